@@ -1,0 +1,233 @@
+"""The flexible-arm model: mass matrix, bias, forward dynamics, kinematics, energy.
+
+Generalised coordinates ``q = [q_1..q_n, q_11..q_1m1, q_21..]``: joint angles
+(relative, rad) then modal amplitudes link by link (m), as in the MLCC paper
+(q = [q_r; q_f], eq. 1–2), Yao 1993 (z, eq. 5) and Robotica 2009 (Q, eq. 3).
+The model is the Lagrangian assumed-modes model of those papers with payload
+mass and rotary inertia at the tip and lumped joint masses and hub inertias
+(Yao 1993 eq. 1–2); see :mod:`flexarm_sim._kernels` for the formulation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _kernels
+from .modes import LinkModes
+from .params import ArmParams
+
+
+def _as_vector(name, value, size):
+    arr = np.ascontiguousarray(value, dtype=float)
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
+    return arr
+
+
+class FlexibleArm:
+    """A planar flexible-link arm built from :class:`ArmParams`."""
+
+    def __init__(self, params: ArmParams):
+        self.params = params
+        self.links = [LinkModes(p.mode_shape, p.n_modes, p.length, p.linear_density,
+                                p.flexural_rigidity) for p in params.links]
+        self.n_joints = params.n_joints
+        self.modes_per_link = tuple(p.n_modes for p in params.links)
+        self.n_modes = sum(self.modes_per_link)
+        self.n_dof = self.n_joints + self.n_modes
+        self.payload_mass = params.payload.mass
+        self.payload_inertia = params.payload.inertia
+        self._km = self._build_kernel_model()
+
+    # ------------------------------------------------------------ structure
+    @property
+    def rigid(self) -> slice:
+        """Index of the joint coordinates q_r in q."""
+        return slice(0, self.n_joints)
+
+    @property
+    def flex(self) -> slice:
+        """Index of the modal coordinates q_f in q."""
+        return slice(self.n_joints, self.n_dof)
+
+    def mode_offsets(self) -> list[int]:
+        """Index in q of each link's first modal coordinate."""
+        return list(self.n_joints + np.cumsum((0,) + self.modes_per_link[:-1]))
+
+    def mode_names(self) -> list[str]:
+        """``link<i>_mode<j>`` (1-based) for every modal coordinate, in q order."""
+        return [f"link{i + 1}_mode{j + 1}" for i, m in enumerate(self.modes_per_link)
+                for j in range(m)]
+
+    def joint_names(self) -> list[str]:
+        return [f"joint{i + 1}" for i in range(self.n_joints)]
+
+    def with_payload(self, mass: float, inertia: float = 0.0) -> "FlexibleArm":
+        """The same arm carrying another payload (shares the compiled model)."""
+        twin = object.__new__(FlexibleArm)
+        twin.__dict__.update(self.__dict__)
+        twin.params = self.params.with_payload(mass, inertia)
+        twin.payload_mass, twin.payload_inertia = twin.params.payload.mass, twin.params.payload.inertia
+        return twin
+
+    def _build_kernel_model(self) -> _kernels.KernelModel:
+        p, n, n_links = self.params, self.n_dof, self.n_joints
+        width = 2 + max(self.modes_per_link)
+        offsets = self.mode_offsets()
+        # absolute angles θ_i = Σ_{k<=i} q_k + Σ_{k<i} α_k, α_k = φ'_k(L)·q_f,k
+        angle = np.zeros((n_links, n))
+        slope = np.zeros((n_links, n))
+        for i, link in enumerate(self.links):
+            slope[i, offsets[i]:offsets[i] + link.n_modes] = link.tip_slope
+            angle[i, : i + 1] = 1.0
+            angle[i] += slope[:i].sum(axis=0)
+        tip_zeta = np.zeros((n_links, width))
+        pts, gpts = [[] for _ in range(n_links)], [[] for _ in range(n_links)]
+        for i, (link, lp) in enumerate(zip(self.links, p.links)):
+            tip = np.zeros(width)
+            tip[:2] = 1.0, lp.length
+            tip[2:2 + link.n_modes] = link.tip_value
+            tip_zeta[i] = tip
+            # Ξ = Σ_k ζ_k ζ_kᵀ: the link's mass as a few exact virtual points
+            lam, vec = np.linalg.eigh(link.moments)
+            for k in range(len(lam)):
+                zeta = np.zeros(width)
+                zeta[:2 + link.n_modes] = np.sqrt(max(lam[k], 0.0)) * vec[:, k]
+                pts[i].append((zeta, 1.0))
+            first_moment = np.zeros(width)
+            first_moment[:2 + link.n_modes] = link.moments[0]
+            gpts[i].append((first_moment, 1.0))
+            if i + 1 < n_links and p.joints[i + 1].mass > 0.0:
+                # the next joint's lumped mass rides on this link's tip
+                pts[i].append((tip, p.joints[i + 1].mass))
+                gpts[i].append((tip, p.joints[i + 1].mass))
+
+        def pack(groups):
+            start = np.cumsum([0] + [len(g) for g in groups]).astype(np.int64)
+            flat = [item for g in groups for item in g]
+            return start, np.array([z for z, _ in flat]), np.array([w for _, w in flat])
+
+        pt_start, pt_zeta, pt_w = pack(pts)
+        gp_start, gp_zeta, gp_w = pack(gpts)
+        rot_omega = np.array([angle[i] for i, j in enumerate(p.joints) if j.hub_inertia > 0.0])
+        rot_inertia = np.array([j.hub_inertia for j in p.joints if j.hub_inertia > 0.0])
+        stiffness = np.zeros((n, n))
+        damping = np.zeros((n, n))
+        for i, (link, lp, jp) in enumerate(zip(self.links, p.links, p.joints)):
+            sl = slice(offsets[i], offsets[i] + link.n_modes)
+            stiffness[sl, sl] = link.stiffness
+            # modal damping ζ: c_j = 2 ζ sqrt(k_jj m_jj) on each mode of the link
+            damping[sl, sl] = np.diag(2.0 * lp.modal_damping *
+                                      np.sqrt(np.diag(link.stiffness) * np.diag(link.modal_mass)))
+            damping[i, i] = jp.viscous_friction
+        return _kernels.KernelModel(
+            link_off=np.array(offsets, dtype=np.int64),
+            link_nm=np.array(self.modes_per_link, dtype=np.int64),
+            angle=angle, tip_zeta=tip_zeta,
+            pt_start=pt_start, pt_zeta=pt_zeta, pt_w=pt_w,
+            gp_start=gp_start, gp_zeta=gp_zeta, gp_w=gp_w,
+            rot_omega=rot_omega.reshape(-1, n), rot_inertia=rot_inertia.reshape(-1),
+            stiffness=stiffness, damping=damping,
+            gravity=np.array(p.gravity, dtype=float),
+            payload_omega=angle[-1] + slope[-1])
+
+    @property
+    def kernel_model(self) -> _kernels.KernelModel:
+        return self._km
+
+    # ------------------------------------------------------------- dynamics
+    def _evaluate(self, q, qd):
+        q = _as_vector("q", q, self.n_dof)
+        qd = _as_vector("qd", qd, self.n_dof)
+        M = np.empty((self.n_dof, self.n_dof))
+        h = np.empty(self.n_dof)
+        out = np.empty(3)
+        _kernels.mass_bias(q, qd, self._km, self.payload_mass, self.payload_inertia, M, h, out)
+        return M, h, out
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """M(q), symmetric positive definite (MLCC paper eq. 1, property I)."""
+        return self._evaluate(q, np.zeros(self.n_dof))[0]
+
+    def bias(self, q, qd) -> np.ndarray:
+        """N(q, q̇): Coriolis/centrifugal + elastic K q + gravity + damping/friction."""
+        return self._evaluate(q, qd)[1]
+
+    def mass_bias(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
+        """M(q) and N(q, q̇) from one evaluation."""
+        M, h, _ = self._evaluate(q, qd)
+        return M, h
+
+    def forward_dynamics(self, q, qd, tau) -> np.ndarray:
+        """q̈ from M q̈ + N = [τ; 0] (MLCC paper eq. 1–2)."""
+        q = _as_vector("q", q, self.n_dof)
+        qd = _as_vector("qd", qd, self.n_dof)
+        tau = _as_vector("tau", tau, self.n_joints)
+        qdd = np.empty(self.n_dof)
+        _kernels.accel(q, qd, tau, self._km, self.payload_mass, self.payload_inertia, qdd)
+        return qdd
+
+    def stiffness_matrix(self) -> np.ndarray:
+        return self._km.stiffness.copy()
+
+    # ------------------------------------------------------------ kinematics
+    def tip_position(self, q) -> np.ndarray:
+        """End-effector (x, y) including link deflections (Yao 1993 eq. 21)."""
+        return self._evaluate(q, np.zeros(self.n_dof))[2][:2].copy()
+
+    def rigid_tip_position(self, q_joints) -> np.ndarray:
+        """End-effector (x, y) of the undeflected arm at joint angles q_r (eq. 22)."""
+        q_joints = _as_vector("q_joints", q_joints, self.n_joints)
+        theta = np.cumsum(q_joints)
+        lengths = np.array([lp.length for lp in self.params.links])
+        return np.array([np.sum(lengths * np.cos(theta)), np.sum(lengths * np.sin(theta))])
+
+    def link_angles(self, q) -> np.ndarray:
+        """Absolute angle of each link frame (joint angles plus upstream tip slopes)."""
+        return self._km.angle @ _as_vector("q", q, self.n_dof)
+
+    def deflection(self, q, link: int, x) -> np.ndarray:
+        """Transverse deflection w_i(x) of link ``link`` (0-based) in its own frame."""
+        return self._modal_field(q, link, x, 0)
+
+    def curvature(self, q, link: int, x) -> np.ndarray:
+        """Curvature ∂²w_i/∂x² of link ``link`` at x (1/m)."""
+        return self._modal_field(q, link, x, 2)
+
+    def strain(self, q, link: int, x) -> np.ndarray:
+        """Bending strain at the link surface, −(t/2)·w''(x); needs the link thickness."""
+        thickness = self.params.links[link].thickness
+        if thickness <= 0.0:
+            raise ValueError(f"link {link} has no thickness: strain is undefined")
+        return -0.5 * thickness * self.curvature(q, link, x)
+
+    def _modal_field(self, q, link, x, derivative):
+        from .modes import mode_shapes
+        q = _as_vector("q", q, self.n_dof)
+        lm = self.links[link]
+        off = self.mode_offsets()[link]
+        shapes = mode_shapes(lm.kind, lm.n_modes, lm.length, x)[derivative]
+        return q[off:off + lm.n_modes] @ shapes
+
+    # ---------------------------------------------------------------- energy
+    def kinetic_energy(self, q, qd) -> float:
+        M = self.mass_matrix(q)
+        qd = _as_vector("qd", qd, self.n_dof)
+        return 0.5 * float(qd @ M @ qd)
+
+    def potential_energy(self, q) -> float:
+        """Strain energy ½ qᵀKq plus gravity potential."""
+        return float(self._evaluate(q, np.zeros(self.n_dof))[2][2])
+
+    def energy(self, q, qd) -> float:
+        """Total mechanical energy T + V (J)."""
+        return self.kinetic_energy(q, qd) + self.potential_energy(q)
+
+    # ------------------------------------------------------------ utilities
+    def natural_frequencies(self, q=None) -> np.ndarray:
+        """Frequencies (rad/s) of the modes with all joints locked at q_r."""
+        from scipy.linalg import eigh
+        q = np.zeros(self.n_dof) if q is None else q
+        M = self.mass_matrix(q)[self.flex, self.flex]
+        K = self._km.stiffness[self.flex, self.flex]
+        return np.sqrt(np.abs(eigh(K, M, eigvals_only=True)))

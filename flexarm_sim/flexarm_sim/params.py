@@ -1,0 +1,231 @@
+"""Arm parameters: links, joints/actuators, payload, gravity.
+
+A parameter set is plain data with SI units. It is read from YAML files
+(``flexarm_sim/config/*.yaml``, one per arm of the seed papers) or built in
+code, and is validated on construction: a bad value raises
+:class:`ParameterError` naming the field and the reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+MODE_SHAPES = ("pinned_pinned", "clamped_free")
+
+
+class ParameterError(ValueError):
+    """A parameter value or file that cannot describe a physical arm."""
+
+
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value <= 0.0:
+        raise ParameterError(f"{name} must be a finite number > 0, got {value!r}")
+    return value
+
+
+def _non_negative(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value < 0.0:
+        raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class LinkParams:
+    """One Euler–Bernoulli link (MLCC paper eq. 1; Robotica 2009 eq. 1, 18–23).
+
+    ``n_modes = 0`` makes the link rigid. ``modal_damping`` is the damping
+    ratio ζ of each of the link's modes (0 = undamped, as in the seeds).
+    ``thickness`` (optional) converts curvature to surface strain.
+    """
+
+    length: float
+    linear_density: float
+    flexural_rigidity: float
+    n_modes: int = 2
+    mode_shape: str = "pinned_pinned"
+    modal_damping: float = 0.0
+    thickness: float = 0.0
+
+    def __post_init__(self):
+        _positive("link length", self.length)
+        _positive("link linear_density", self.linear_density)
+        _positive("link flexural_rigidity (EI)", self.flexural_rigidity)
+        _non_negative("link modal_damping", self.modal_damping)
+        _non_negative("link thickness", self.thickness)
+        if isinstance(self.n_modes, bool) or int(self.n_modes) != self.n_modes or self.n_modes < 0:
+            raise ParameterError(f"link n_modes must be an integer >= 0, got {self.n_modes!r}")
+        if self.mode_shape not in MODE_SHAPES:
+            raise ParameterError(
+                f"link mode_shape must be one of {MODE_SHAPES}, got {self.mode_shape!r}")
+
+
+@dataclass(frozen=True)
+class JointParams:
+    """One revolute joint driven by a DC motor (MLCC paper eq. 42–43).
+
+    ``mass`` is lumped at the joint (for joint i > 1: at the tip of link
+    i − 1, Yao 1993 M_i); ``hub_inertia`` rotates with the link the joint
+    drives; ``viscous_friction`` acts on the joint rate.
+    """
+
+    stall_torque: float
+    no_load_speed: float
+    mass: float = 0.0
+    hub_inertia: float = 0.0
+    viscous_friction: float = 0.0
+
+    def __post_init__(self):
+        _positive("joint stall_torque", self.stall_torque)
+        _positive("joint no_load_speed", self.no_load_speed)
+        _non_negative("joint mass", self.mass)
+        _non_negative("joint hub_inertia", self.hub_inertia)
+        _non_negative("joint viscous_friction", self.viscous_friction)
+
+
+@dataclass(frozen=True)
+class PayloadParams:
+    """Point mass and rotary inertia rigidly fixed to the tip of the last link."""
+
+    mass: float = 0.0
+    inertia: float = 0.0
+
+    def __post_init__(self):
+        _non_negative("payload mass", self.mass)
+        _non_negative("payload inertia", self.inertia)
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """A planar serial arm: ``links[i]`` is driven by ``joints[i]``."""
+
+    links: tuple[LinkParams, ...]
+    joints: tuple[JointParams, ...]
+    payload: PayloadParams = field(default_factory=PayloadParams)
+    gravity: tuple[float, float] = (0.0, 0.0)
+    name: str = "arm"
+
+    def __post_init__(self):
+        object.__setattr__(self, "links", tuple(self.links))
+        object.__setattr__(self, "joints", tuple(self.joints))
+        object.__setattr__(self, "gravity", tuple(float(g) for g in self.gravity))
+        if not self.links:
+            raise ParameterError("an arm needs at least one link")
+        if len(self.joints) != len(self.links):
+            raise ParameterError(
+                f"one joint per link: got {len(self.links)} links and {len(self.joints)} joints")
+        if len(self.gravity) != 2 or not all(math.isfinite(g) for g in self.gravity):
+            raise ParameterError(f"gravity must be two finite numbers (x, y), got {self.gravity!r}")
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.links)
+
+    def with_payload(self, mass: float, inertia: float = 0.0) -> "ArmParams":
+        return dataclasses.replace(self, payload=PayloadParams(mass, inertia))
+
+    def with_modes(self, n_modes) -> "ArmParams":
+        """Same arm with ``n_modes`` per link (an int, or one int per link)."""
+        counts = [n_modes] * self.n_joints if isinstance(n_modes, int) else list(n_modes)
+        if len(counts) != self.n_joints:
+            raise ParameterError(f"need {self.n_joints} mode counts, got {counts!r}")
+        links = [dataclasses.replace(link, n_modes=int(m)) for link, m in zip(self.links, counts)]
+        return dataclasses.replace(self, links=tuple(links))
+
+    def stall_torques(self) -> list[float]:
+        return [j.stall_torque for j in self.joints]
+
+    def no_load_speeds(self) -> list[float]:
+        return [j.no_load_speed for j in self.joints]
+
+    # ----------------------------------------------------------------- YAML
+    @classmethod
+    def from_dict(cls, data: dict) -> "ArmParams":
+        if not isinstance(data, dict):
+            raise ParameterError(f"an arm description is a mapping, got {type(data).__name__}")
+        known = {"name", "source", "notes", "links", "joints", "payload", "gravity"}
+        unknown = set(data) - known
+        if unknown:
+            raise ParameterError(f"unknown arm keys {sorted(unknown)}; known: {sorted(known)}")
+        try:
+            links = [_build(LinkParams, d, f"links[{i}]") for i, d in enumerate(data["links"])]
+            joints = [_build(JointParams, d, f"joints[{i}]") for i, d in enumerate(data["joints"])]
+        except KeyError as exc:
+            raise ParameterError(f"arm description lacks {exc.args[0]!r}") from None
+        payload = _build(PayloadParams, data.get("payload") or {}, "payload")
+        gravity = _value(data.get("gravity", (0.0, 0.0)))
+        try:
+            return cls(links=links, joints=joints, payload=payload, gravity=tuple(gravity),
+                       name=str(data.get("name", "arm")))
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"gravity: {exc}") from None
+
+    @classmethod
+    def from_yaml(cls, path) -> "ArmParams":
+        """Load an arm file, or a built-in arm by name (e.g. ``"mlcc_table1"``)."""
+        path = resolve_arm_file(path)
+        try:
+            data = yaml.safe_load(Path(path).read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise ParameterError(f"cannot read arm file {path}: {exc}") from None
+        try:
+            return cls.from_dict(data)
+        except ParameterError as exc:
+            raise ParameterError(f"{path}: {exc}") from None
+
+
+def _build(kind, data, where):
+    if not isinstance(data, dict):
+        raise ParameterError(f"{where} must be a mapping, got {data!r}")
+    names = {f.name for f in dataclasses.fields(kind)}
+    values = {}
+    for key, value in data.items():
+        if key not in names:
+            raise ParameterError(f"{where}: unknown key {key!r}; known: {sorted(names)}")
+        values[key] = _value(value)
+    try:
+        return kind(**values)
+    except TypeError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
+
+
+def _value(entry):
+    """A value given bare or as ``{value: x, unit: ..., source: ...}``."""
+    return entry["value"] if isinstance(entry, dict) and "value" in entry else entry
+
+
+def config_dir() -> Path:
+    """The folder of built-in arm files: in the source tree, or share/flexarm_sim/config."""
+    here = Path(__file__).resolve().parent.parent / "config"
+    if here.is_dir():
+        return here
+    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [sys.prefix]
+    for prefix in prefixes:
+        candidate = Path(prefix) / "share" / "flexarm_sim" / "config"
+        if prefix and candidate.is_dir():
+            return candidate
+    raise ParameterError("cannot find flexarm_sim's config folder")
+
+
+def resolve_arm_file(name_or_path) -> Path:
+    """A path to an arm file; a bare name (no suffix) means a built-in arm."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        if not path.exists():
+            raise ParameterError(f"arm file {path} does not exist")
+        return path
+    candidate = config_dir() / f"{name_or_path}.yaml"
+    if not candidate.exists():
+        names = sorted(p.stem for p in config_dir().glob("*.yaml"))
+        raise ParameterError(f"no built-in arm {name_or_path!r}; built-in arms: {names}")
+    return candidate

@@ -1,0 +1,126 @@
+"""Stepping the arm one control period at a time (the plant's integrator).
+
+A motor driver samples the torque command once per control period and holds
+it (zero-order hold); the motor delivers only what its torque–speed envelope
+allows at the joint speed of that instant (MLCC paper eq. 42–43).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from . import _kernels
+from .model import FlexibleArm
+from .motor import clamp_torque
+
+INTEGRATORS = ("rk4", "dop853")
+
+
+class SimulationError(RuntimeError):
+    """The integration produced a non-finite state (the state is left unchanged)."""
+
+
+def validate_command(tau, n_joints: int) -> np.ndarray:
+    """A torque command as a finite float vector of length ``n_joints``, or ValueError."""
+    try:
+        arr = np.asarray(tau, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"torque command is not numeric: {tau!r}") from None
+    if arr.shape != (n_joints,):
+        raise ValueError(f"torque command needs {n_joints} values, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"torque command contains NaN or inf: {arr.tolist()}")
+    return arr
+
+
+class Simulator:
+    """Integrates a :class:`FlexibleArm` over fixed control periods.
+
+    ``integrator="rk4"`` uses ``substeps`` classical Runge–Kutta steps per
+    period (compiled); ``"dop853"`` uses scipy's adaptive DOP853 with
+    ``rtol``/``atol`` (slow; a reference).
+    """
+
+    def __init__(self, arm: FlexibleArm, control_period: float, *, substeps: int = 4,
+                 integrator: str = "rk4", rtol: float = 1e-9, atol: float = 1e-12,
+                 apply_envelope: bool = True):
+        if not control_period > 0.0:
+            raise ValueError(f"control_period must be > 0, got {control_period!r}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self.arm = arm
+        self.control_period = float(control_period)
+        self.substeps = int(substeps)
+        self.integrator = integrator
+        self.rtol, self.atol = rtol, atol
+        self.apply_envelope = apply_envelope
+        self._stall = np.array(arm.params.stall_torques())
+        self._no_load = np.array(arm.params.no_load_speeds())
+        self.reset()
+
+    def reset(self, q0=None, qd0=None) -> None:
+        """Back to time 0 at state (q0, q̇0); joint-only vectors leave the modes at rest."""
+        self.state = np.zeros(2 * self.arm.n_dof)
+        self.state[: self.arm.n_dof] = self._full(q0)
+        self.state[self.arm.n_dof:] = self._full(qd0)
+        self.step_count = 0
+        self.applied_torque = np.zeros(self.arm.n_joints)
+
+    def _full(self, values) -> np.ndarray:
+        out = np.zeros(self.arm.n_dof)
+        if values is None:
+            return out
+        values = np.asarray(values, dtype=float).ravel()
+        if values.size not in (self.arm.n_joints, self.arm.n_dof) or not np.all(np.isfinite(values)):
+            raise ValueError(f"initial state needs {self.arm.n_joints} or {self.arm.n_dof} "
+                             f"finite values, got {values.tolist()}")
+        out[: values.size] = values
+        return out
+
+    @property
+    def time(self) -> float:
+        return self.step_count * self.control_period
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.state[: self.arm.n_dof]
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.state[self.arm.n_dof:]
+
+    def envelope_clamp(self, tau) -> np.ndarray:
+        """The torque the motors deliver for command τ at the current joint speed."""
+        if not self.apply_envelope:
+            return np.asarray(tau, dtype=float)
+        return clamp_torque(tau, self.qd[: self.arm.n_joints], self._stall, self._no_load)
+
+    def step(self, tau_command) -> np.ndarray:
+        """Advance one control period under command τ; returns the applied torque."""
+        tau = validate_command(tau_command, self.arm.n_joints)
+        applied = self.envelope_clamp(tau)
+        new_state = self._integrate(self.state, applied)
+        if not np.all(np.isfinite(new_state)):
+            raise SimulationError(f"non-finite state after step {self.step_count}; "
+                                  "reduce the control period or raise substeps")
+        self.state = new_state
+        self.step_count += 1
+        self.applied_torque = applied
+        return applied
+
+    def _integrate(self, state, tau):
+        arm = self.arm
+        if self.integrator == "rk4":
+            return _kernels.rk4(state, tau, self.control_period, self.substeps, arm.kernel_model,
+                                arm.payload_mass, arm.payload_inertia)
+        n = arm.n_dof
+
+        def rhs(_t, y):
+            return np.concatenate([y[n:], arm.forward_dynamics(y[:n], y[n:], tau)])
+
+        sol = solve_ivp(rhs, (0.0, self.control_period), state, method="DOP853",
+                        rtol=self.rtol, atol=self.atol)
+        return sol.y[:, -1]

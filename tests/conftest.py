@@ -1,0 +1,73 @@
+"""Session-wide ROS 2 environment for the flexarm test suite.
+
+The module-level block below runs when pytest loads this conftest, i.e. before any
+test module (and therefore rclpy) is imported, so every rclpy context created in
+this process and every node subprocess spawned with ``ros_env`` stays on loopback
+and on a DDS domain of its own.
+"""
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _test_domain_id() -> str:
+    explicit = os.environ.get('FLEXARM_TEST_DOMAIN_ID')
+    if explicit:
+        return str(int(explicit))
+    # 100..199, distinct per pytest process, away from the demo's 42.
+    return str(100 + os.getpid() % 100)
+
+
+def _apply_ros_env(env) -> None:
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = TEST_DOMAIN_ID
+
+
+TEST_DOMAIN_ID = _test_domain_id()
+_apply_ros_env(os.environ)
+
+if 'rclpy' in sys.modules:  # pragma: no cover - would mean the env came too late
+    raise RuntimeError('rclpy was imported before tests/conftest.py set the ROS env')
+
+
+@pytest.fixture(scope='session', autouse=True)
+def _ros_test_environment():
+    """Keep the per-run ROS environment in force for the whole session."""
+    _apply_ros_env(os.environ)
+    yield TEST_DOMAIN_ID
+
+
+def make_ros_env(**overrides) -> dict:
+    """A fresh copy of os.environ for subprocess.Popen of node processes.
+
+    Loopback-only discovery, this run's ROS_DOMAIN_ID, unbuffered output, and without
+    ``_ROS_WHEELS_BOOTSTRAP_COMPLETE`` (the child python must run the ros-wheels
+    bootstrapper itself, which sets up LD_LIBRARY_PATH).
+    """
+    env = dict(os.environ)
+    _apply_ros_env(env)
+    env['PYTHONUNBUFFERED'] = '1'
+    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
+    env.update(overrides)
+    return env
+
+
+@pytest.fixture(scope='session')
+def ros_env_factory():
+    """Session-scoped: call it (optionally with overrides) to get a fresh env dict."""
+    return make_ros_env
+
+
+@pytest.fixture
+def ros_env():
+    """Env dict for subprocess.Popen of node processes (see make_ros_env)."""
+    return make_ros_env()
+
+
+@pytest.fixture(scope='session')
+def repo_root() -> Path:
+    return REPO_ROOT
