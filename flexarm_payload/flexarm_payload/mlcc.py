@@ -1,0 +1,824 @@
+"""Maximum Load Carrying Capacity (MLCC) of flexible-link arms.
+
+Pure library module (numpy; the arm model comes from :mod:`flexarm_sim`);
+no ROS dependency.
+
+References
+----------
+* B. Yao, M. H. Korayem, A. Basu (1993), "Maximum allowable load of flexible
+  manipulators for given dynamic trajectory": deflection bound eq. 8–10,
+  DC-motor bounds eq. 11, actuator load coefficient eq. 12, 16, total
+  coefficient eq. 17, procedure eq. 18–24.
+* Korayem et al. (2010), "the MLCC paper": open-loop steps 1–11, eq. 42–46;
+  closed loop (Fig. 3): torque clamped to the envelope, the trial passes when
+  the accuracy bound holds over the whole trajectory.
+
+Contents
+--------
+``evaluate_trial``            verdict of one trial (open- or closed-loop).
+``open_loop_response``        prescribed-joint-motion flexible response (eq. 2-I/2-II).
+``open_loop_mlcc``            load-coefficient iteration (steps 5–11), linearised.
+``open_loop_mlcc_bisection``  exact bisection on the same trial (cross-check).
+``search_max_payload``        coarse sweep + bisection over an arbitrary trial.
+
+Load coefficients (what is implemented, and why it differs from the print)
+--------------------------------------------------------------------------
+Both papers define a coefficient as "remaining capacity / increase caused by
+the trial load".  Taken literally (``C = (R_p − Δ_e)/(max Δ_e − max Δ_n)``)
+that is the *extra* load that still fits, in units of the trial load, so the
+allowable load is ``m_p + C·m_p``; Yao's one-shot formula ``m_load = c·m_e``
+and the MLCC paper's update ``m_p ← C·m_p`` (step 11) only have the right
+fixed point if the coefficient is the *total* allowable load in units of the
+trial load.  We therefore use, with every quantity linearised in the load
+(the load enters the dynamics as a tip inertial force, Yao eq. 13–15)::
+
+    deviation   Δ(m) ≈ Δ_n + (m/m_p)(Δ_e − Δ_n)
+    torque      τ(m) ≈ τ_n + (m/m_p)(τ_e − τ_n)
+
+and ``C`` = the largest ``m/m_p`` that keeps every point within its bound:
+
+* accuracy (MLCC eq. 45 / Yao eq. 9; per point k)::
+
+      C_p(k) = 1 + (R_p − Δ_e(k)) / (max_k Δ_e − max_k Δ_n)
+      C_p    = min_k C_p(k) = (R_p − max Δ_n) / (max Δ_e − max Δ_n)
+
+  i.e. the paper's coefficient plus one.  The denominator is Yao's
+  max-minus-max (the load also shifts the vibration frequency, so point-wise
+  differences of the deflection are meaningless, Yao Fig. 2–3).
+
+* actuator (Yao eq. 12, 16 / MLCC eq. 44; per point k and joint i).  With
+  the joint motion prescribed, the DC-motor bounds ``τ_L, τ_U`` (eq. 42) depend
+  on the prescribed q̇ only, hence not on the load.  With the load-induced
+  increment ``Δτ = τ_e − τ_n``::
+
+      Δτ > 0:  C_a(k,i) = (τ_U − τ_n)/Δτ     (= 1 + (τ_U − τ_e)/Δτ)
+      Δτ < 0:  C_a(k,i) = (τ_L − τ_n)/Δτ     (= 1 + (τ_L − τ_e)/Δτ)
+      Δτ = 0:  C_a(k,i) = +inf  (0 if τ_n is already outside)
+
+  i.e. Yao's "max of τ⁺, τ⁻" (12c) is read as "the bound on the side the
+  load pushes the torque towards", and the denominator is the point-wise
+  increment (torques have signs: a max-minus-max denominator would mix
+  different points and joints).  ``C_a = min_{k,i} C_a(k,i)`` (eq. 44).
+
+* ``C = min(C_a, C_p)`` over the requested constraints (eq. 46), clipped to
+  ``[0, max_growth]``.
+
+Step 11 is read as a fixed-point iteration ``m_p ← C·m_p``: since ``C`` is the
+total allowable load in units of ``m_p``, the iteration has converged when the
+trial load *is* the allowable one, ``|C − 1| ≤ tol`` (``converged=True``,
+result ``C·m_p`` as printed).  The printed test ``|C^{i+1} − C^i| ≤ tol`` is
+available as ``stop_rule='paper'`` but is not the default: it also fires when
+the iteration merely creeps (seen on a stiff arm where the binding point
+switches between iterations, stopping 0.6 % short).  When the deviation and
+torques are affine in the load the iteration is exact after one step;
+otherwise it is a secant iteration through the no-load point, safeguarded
+(``accelerate=True``) by Illinois false position on ``C(m) − 1`` once two
+iterates bracket the fixed point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from flexarm_sim.model import FlexibleArm
+from flexarm_sim.motor import envelope_ratio, torque_envelope
+from flexarm_sim.params import ArmParams
+
+__all__ = [
+    'CONSTRAINTS',
+    'TrialVerdict',
+    'evaluate_trial',
+    'OpenLoopResponse',
+    'open_loop_response',
+    'MLCCResult',
+    'open_loop_mlcc',
+    'open_loop_mlcc_bisection',
+    'open_loop_trial',
+    'SearchResult',
+    'search_max_payload',
+]
+
+CONSTRAINTS = ('actuator', 'accuracy')
+_MODES = ('open_loop', 'closed_loop')
+
+
+# --------------------------------------------------------------------------
+# validation helpers
+# --------------------------------------------------------------------------
+
+def _finite_float(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a number, got {value!r}') from None
+    if not math.isfinite(v):
+        raise ValueError(f'{name} must be finite, got {value!r}')
+    return v
+
+
+def _check_bound(accuracy_bound) -> float:
+    r = _finite_float('accuracy_bound (R_p)', accuracy_bound)
+    if r <= 0.0:
+        raise ValueError(f'accuracy_bound (R_p) must be > 0, got {accuracy_bound!r}')
+    return r
+
+
+def _check_constraints(constraints) -> Tuple[str, ...]:
+    if isinstance(constraints, str):
+        constraints = (constraints,)
+    cons = tuple(constraints)
+    if not cons:
+        raise ValueError(f'need at least one constraint of {CONSTRAINTS}')
+    bad = [c for c in cons if c not in CONSTRAINTS]
+    if bad:
+        raise ValueError(f'unknown constraint(s) {bad}; expected a subset of {CONSTRAINTS}')
+    return tuple(c for c in CONSTRAINTS if c in cons)
+
+
+def _array2(name: str, a, rows: int, cols: Optional[int] = None) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim == 1 and cols in (None, 1):
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[0] != rows or (cols is not None and arr.shape[1] != cols):
+        want = f'({rows}, {cols if cols is not None else "n"})'
+        raise ValueError(f'{name} must have shape {want}, got {np.shape(a)}')
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f'{name} contains NaN or inf')
+    return arr
+
+
+# --------------------------------------------------------------------------
+# 1. trial evaluation
+# --------------------------------------------------------------------------
+
+@dataclass
+class TrialVerdict:
+    """Verdict of one trial.
+
+    ``passed``: every *deciding* constraint held at every sample.  Deciding
+    constraints: open loop -> the requested ``constraints`` (default both:
+    envelope ratio ≤ 1 AND deviation ≤ R_p); closed loop -> accuracy only
+    (the torque was clamped, saturation is information).
+    ``binding_constraint``: for a failed trial the violated deciding
+    constraint (if several: the one violated first; equal times -> the larger
+    relative excess); for a passed trial the deciding constraint closest to
+    its limit (highest utilisation); None only without deciding constraints.
+    ``max_torque_ratio`` = max over joints and time of ``envelope_ratio``;
+    ``saturation_time`` = time (zero-order hold over the sample intervals)
+    with any joint at or over its envelope (ratio ≥ 1 − sat_tol).
+    """
+
+    passed: bool
+    binding_constraint: Optional[str]
+    mode: str
+    max_deviation: float
+    max_torque_ratio: float
+    saturation_time: float
+    first_violation_time: Optional[float]
+    violated: Tuple[str, ...]
+    accuracy_bound: float
+    accuracy_utilisation: float          # max_deviation / R_p
+    time_of_max_deviation: float
+    first_accuracy_violation: Optional[float]
+    first_actuator_violation: Optional[float]
+    joint_max_torque_ratio: Tuple[float, ...]
+    joint_saturation_time: Tuple[float, ...]
+    joint_time_of_max_ratio: Tuple[float, ...]
+    saturated: bool = False
+    payload: Optional[float] = None
+    extra: Dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> str:
+        s = 'PASS' if self.passed else 'FAIL'
+        return (f'{s} [{self.mode}] binding={self.binding_constraint} '
+                f'max_dev={self.max_deviation * 1e3:.3f} mm (R_p={self.accuracy_bound * 1e3:.3f} mm) '
+                f'max_ratio={self.max_torque_ratio:.4f} sat={self.saturation_time:.3f} s')
+
+
+def _hold_weights(t: np.ndarray) -> np.ndarray:
+    """Zero-order-hold duration of each sample: t[k+1] − t[k], 0 for the last."""
+    w = np.zeros_like(t)
+    if t.size > 1:
+        w[:-1] = np.diff(t)
+    return w
+
+
+def evaluate_trial(t, tip, tip_ref, tau, qd_joints, stall_torque, no_load_speed,
+                   accuracy_bound, mode: str = 'open_loop',
+                   constraints: Sequence[str] = CONSTRAINTS,
+                   sat_tol: float = 1e-6, torque_tol: float = 1e-9,
+                   payload: Optional[float] = None) -> TrialVerdict:
+    """Judge one trial from its sampled signals.
+
+    ``t`` (k,), ``tip``/``tip_ref`` (k, 2) actual and desired tip positions,
+    ``tau`` (k, n) joint torques (applied, for a closed loop the clamped
+    ones), ``qd_joints`` (k, n) joint rates (the envelope depends on them),
+    ``stall_torque``/``no_load_speed`` scalars or (n,).  Deviation is the
+    Euclidean tip distance (the circular bound of Yao 1993 Fig. 1, eq. 8).
+    ``mode='open_loop'``: the requested ``constraints`` decide;
+    ``mode='closed_loop'``: only the accuracy bound decides, saturation is
+    reported.  A torque violates the envelope when its ratio exceeds
+    ``1 + torque_tol``; a joint is saturated when its ratio is ≥ ``1 − sat_tol``.
+    """
+    if mode not in _MODES:
+        raise ValueError(f'mode must be one of {_MODES}, got {mode!r}')
+    cons = _check_constraints(constraints)
+    r_p = _check_bound(accuracy_bound)
+    t = np.asarray(t, dtype=float).reshape(-1)
+    if t.size == 0:
+        raise ValueError('need at least one sample')
+    if not np.all(np.isfinite(t)):
+        raise ValueError('t contains NaN or inf')
+    if t.size > 1 and np.any(np.diff(t) <= 0):
+        raise ValueError('t must be strictly increasing')
+    k = t.size
+    tip = _array2('tip', tip, k, 2)
+    tip_ref = _array2('tip_ref', tip_ref, k, 2)
+    tau = _array2('tau', tau, k)
+    n = tau.shape[1]
+    qd = _array2('qd_joints', qd_joints, k, n)
+    ts = np.broadcast_to(np.asarray(stall_torque, dtype=float), (n,))
+    wn = np.broadcast_to(np.asarray(no_load_speed, dtype=float), (n,))
+    if not (np.all(np.isfinite(ts)) and np.all(ts > 0) and np.all(np.isfinite(wn))
+            and np.all(wn > 0)):
+        raise ValueError('stall_torque and no_load_speed must be finite and > 0')
+
+    dev = np.linalg.norm(tip - tip_ref, axis=1)
+    ratio = envelope_ratio(tau, qd, ts, wn)             # (k, n)
+    w = _hold_weights(t)
+    sat = ratio >= 1.0 - sat_tol
+    over = ratio > 1.0 + torque_tol
+    acc_bad = dev > r_p
+
+    i_dev = int(np.argmax(dev))
+    max_dev = float(dev[i_dev])
+    max_ratio = float(np.max(ratio))
+    first_acc = float(t[np.argmax(acc_bad)]) if acc_bad.any() else None
+    any_over = over.any(axis=1)
+    first_act = float(t[np.argmax(any_over)]) if any_over.any() else None
+
+    deciding = cons if mode == 'open_loop' else ('accuracy',)
+    util = {'actuator': max_ratio, 'accuracy': max_dev / r_p}
+    first = {'actuator': first_act, 'accuracy': first_acc}
+    violated = tuple(c for c in deciding if first[c] is not None)
+    if violated:
+        binding = min(violated, key=lambda c: (first[c], -util[c]))
+        first_violation = first[binding]
+    else:
+        binding = max(deciding, key=lambda c: util[c]) if deciding else None
+        first_violation = None
+
+    return TrialVerdict(
+        passed=not violated,
+        binding_constraint=binding,
+        mode=mode,
+        max_deviation=max_dev,
+        max_torque_ratio=max_ratio,
+        saturation_time=float(np.sum(w[sat.any(axis=1)])),
+        first_violation_time=first_violation,
+        violated=violated,
+        accuracy_bound=r_p,
+        accuracy_utilisation=max_dev / r_p,
+        time_of_max_deviation=float(t[i_dev]),
+        first_accuracy_violation=first_acc,
+        first_actuator_violation=first_act,
+        joint_max_torque_ratio=tuple(float(v) for v in ratio.max(axis=0)),
+        joint_saturation_time=tuple(float(np.sum(w[sat[:, j]])) for j in range(n)),
+        joint_time_of_max_ratio=tuple(float(t[i]) for i in np.argmax(ratio, axis=0)),
+        saturated=bool(sat.any()),
+        payload=payload,
+    )
+
+
+# --------------------------------------------------------------------------
+# open-loop prescribed-motion response (MLCC paper eq. 2, steps 2–4, 6)
+# --------------------------------------------------------------------------
+
+@dataclass
+class OpenLoopResponse:
+    """Flexible response to a prescribed joint motion on the grid ``t``."""
+
+    t: np.ndarray          # (k,)
+    q: np.ndarray          # (k, n_dof)
+    qd: np.ndarray         # (k, n_dof)
+    qdd_f: np.ndarray      # (k, n_modes)
+    tau: np.ndarray        # (k, n_joints)  eq. 2-I
+    tip: np.ndarray        # (k, 2) flexible tip (deflections included)
+    tip_ref: np.ndarray    # (k, 2) desired tip (rigid FK of the reference)
+    payload: float
+
+    @property
+    def deviation(self) -> np.ndarray:
+        return np.linalg.norm(self.tip - self.tip_ref, axis=1)
+
+    def at(self, idx) -> 'OpenLoopResponse':
+        return OpenLoopResponse(self.t[idx], self.q[idx], self.qd[idx], self.qdd_f[idx],
+                                self.tau[idx], self.tip[idx], self.tip_ref[idx], self.payload)
+
+
+def _evaluator(arm: FlexibleArm):
+    """(q, qd) -> (M, N, tip) with preallocated buffers (compiled kernel)."""
+    try:
+        from flexarm_sim import _kernels
+        km = arm.kernel_model
+        m_p, i_p = float(arm.payload_mass), float(arm.payload_inertia)
+        n = arm.n_dof
+        M = np.empty((n, n))
+        h = np.empty(n)
+        out = np.empty(3)
+
+        def f(q, qd):
+            _kernels.mass_bias(q, qd, km, m_p, i_p, M, h, out)
+            return M, h, out
+
+        f(np.zeros(n), np.zeros(n))
+        return f
+    except Exception:  # pragma: no cover - fall back to the public API
+        def g(q, qd):
+            M, h = arm.mass_bias(q, qd)
+            return M, h, arm.tip_position(q)
+        return g
+
+
+def open_loop_response(arm: FlexibleArm, trajectory, dt: float = 1e-3) -> OpenLoopResponse:
+    """Open-loop flexible response with the joint motion prescribed.
+
+    q_r, q̇_r, q̈_r come from ``trajectory.sample``; the modes start at rest
+    and follow eq. 2-II, ``q̈_f = −M_ff⁻¹(M_fr q̈_r + N_f)``, integrated by
+    classical RK4 with step ``h = T/ceil(T/dt)`` over [0, T]; the joint
+    torque is eq. 2-I, ``τ = M_rr q̈_r + M_rf q̈_f + N_r``.
+    """
+    dt = _finite_float('dt', dt)
+    if dt <= 0:
+        raise ValueError(f'dt must be > 0, got {dt!r}')
+    T = float(trajectory.duration)
+    nj, nd = arm.n_joints, arm.n_dof
+    if trajectory.n_joints != nj:
+        raise ValueError(f'trajectory has {trajectory.n_joints} joints, the arm {nj}')
+    steps = max(1, int(math.ceil(T / dt - 1e-9)))
+    h = T / steps
+    th = np.linspace(0.0, T, 2 * steps + 1)      # nodes and half steps
+    qr, qdr, qddr = (np.ascontiguousarray(a) for a in trajectory.sample(th))
+    ev = _evaluator(arm)
+    r, fl = slice(0, nj), slice(nj, nd)
+    nf = nd - nj
+    q = np.empty(nd)
+    qd = np.empty(nd)
+
+    def acc(j, y):
+        q[r] = qr[j]
+        q[fl] = y[:nf]
+        qd[r] = qdr[j]
+        qd[fl] = y[nf:]
+        M, N, tip = ev(q, qd)
+        a = -np.linalg.solve(M[fl, fl], M[fl, r] @ qddr[j] + N[fl])
+        return a, M, N, tip
+
+    y = np.zeros(2 * nf)
+    k = steps + 1
+    Q = np.empty((k, nd))
+    QD = np.empty((k, nd))
+    AF = np.empty((k, nf))
+    TAU = np.empty((k, nj))
+    TIP = np.empty((k, 2))
+
+    def record(i, y):
+        a, M, N, tip = acc(2 * i, y)
+        Q[i, r], Q[i, fl] = qr[2 * i], y[:nf]
+        QD[i, r], QD[i, fl] = qdr[2 * i], y[nf:]
+        AF[i] = a
+        TAU[i] = M[r, r] @ qddr[2 * i] + M[r, fl] @ a + N[r]
+        TIP[i] = tip[:2]
+        return a
+
+    if nf == 0:
+        for i in range(k):
+            record(i, y)
+    else:
+        k1a = record(0, y)
+        for i in range(steps):
+            j = 2 * i
+            k1 = np.concatenate([y[nf:], k1a])
+            y2 = y + 0.5 * h * k1
+            k2 = np.concatenate([y2[nf:], acc(j + 1, y2)[0]])
+            y3 = y + 0.5 * h * k2
+            k3 = np.concatenate([y3[nf:], acc(j + 1, y3)[0]])
+            y4 = y + h * k3
+            k4 = np.concatenate([y4[nf:], acc(j + 2, y4)[0]])
+            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            if not np.all(np.isfinite(y)):
+                raise FloatingPointError(f'open-loop response diverged at t = {(i + 1) * h:g} s')
+            k1a = record(i + 1, y)
+    t = th[::2].copy()
+    lengths = [lp.length for lp in arm.params.links]
+    tip_ref = np.asarray(trajectory.tip_path(t, lengths), dtype=float).reshape(k, 2)
+    return OpenLoopResponse(t, Q, QD, AF, TAU, TIP, tip_ref, float(arm.payload_mass))
+
+
+def _point_index(t: np.ndarray, n_points: Optional[int]) -> np.ndarray:
+    """Grid indices of Yao's m digitised points (uniform over [0, T])."""
+    if n_points is None:
+        return np.arange(t.size)
+    n_points = int(n_points)
+    if n_points < 2:
+        raise ValueError(f'n_points must be >= 2 (or None for every step), got {n_points}')
+    h = (t[-1] - t[0]) / (t.size - 1)
+    idx = np.rint((np.linspace(t[0], t[-1], n_points) - t[0]) / h).astype(int)
+    return np.unique(np.clip(idx, 0, t.size - 1))
+
+
+# --------------------------------------------------------------------------
+# 2. open-loop MLCC
+# --------------------------------------------------------------------------
+
+@dataclass
+class MLCCResult:
+    """Result of an open-loop MLCC computation.
+
+    ``iterations``: (m_p, C_a, C_p, C) per load-coefficient step (for the
+    bisection: (m, nan, nan, 1.0 if passed else 0.0) per trial);
+    ``final``: verdict of the trial at ``mlcc_kg``.
+    """
+
+    mlcc_kg: float
+    binding_constraint: Optional[str]
+    iterations: List[Tuple[float, float, float, float]]
+    converged: bool
+    final: Optional[TrialVerdict]
+    method: str
+    constraints: Tuple[str, ...]
+    accuracy_bound: float
+    stop_reason: str = ''
+    n_simulations: int = 0
+    bracket: Optional[Tuple[float, float]] = None
+    no_load: Optional[TrialVerdict] = None
+
+
+class _OpenLoopProblem:
+    """Shared set-up: the arm, the trajectory, the digitised points, the no-load case."""
+
+    def __init__(self, arm_params, trajectory, accuracy_bound, constraints, n_points, dt,
+                 inertia_per_kg=0.0):
+        if isinstance(arm_params, FlexibleArm):
+            self.arm = arm_params
+        elif isinstance(arm_params, ArmParams):
+            self.arm = FlexibleArm(arm_params.with_payload(0.0))
+        elif isinstance(arm_params, str):
+            self.arm = FlexibleArm(ArmParams.from_yaml(arm_params).with_payload(0.0))
+        else:
+            raise ValueError('arm_params must be ArmParams, FlexibleArm or a built-in arm name')
+        self.traj = trajectory
+        self.r_p = _check_bound(accuracy_bound)
+        self.constraints = _check_constraints(constraints)
+        self.dt = dt
+        self.n_points = n_points
+        self.inertia_per_kg = float(inertia_per_kg)
+        self.stall = np.array(self.arm.params.stall_torques())
+        self.no_load = np.array(self.arm.params.no_load_speeds())
+        self.n_sims = 0
+        self._cache: Dict[float, OpenLoopResponse] = {}
+        base = self.response(0.0)
+        self.idx = _point_index(base.t, n_points)
+        self.base = base.at(self.idx)
+        qd_r = self.base.qd[:, :self.arm.n_joints]
+        self.tau_lo, self.tau_hi = torque_envelope(qd_r, self.stall, self.no_load)
+
+    def response(self, m: float) -> OpenLoopResponse:
+        key = float(m)
+        if key not in self._cache:
+            arm = self.arm.with_payload(key, self.inertia_per_kg * key)
+            self._cache[key] = open_loop_response(arm, self.traj, self.dt)
+            self.n_sims += 1
+        return self._cache[key]
+
+    def points(self, m: float) -> OpenLoopResponse:
+        return self.response(m).at(self.idx)
+
+    def verdict(self, resp: OpenLoopResponse) -> TrialVerdict:
+        nj = self.arm.n_joints
+        return evaluate_trial(resp.t, resp.tip, resp.tip_ref, resp.tau, resp.qd[:, :nj],
+                              self.stall, self.no_load, self.r_p, mode='open_loop',
+                              constraints=self.constraints, payload=resp.payload)
+
+    def trial(self, m: float) -> TrialVerdict:
+        return self.verdict(self.points(m))
+
+    # load coefficients ---------------------------------------------------
+    def c_actuator(self, loaded: OpenLoopResponse) -> np.ndarray:
+        """C_a(k, i), see the module docstring."""
+        tn, te = self.base.tau, loaded.tau
+        d = te - tn
+        with np.errstate(divide='ignore', invalid='ignore'):
+            c = np.where(d > 0, (self.tau_hi - tn) / d,
+                         np.where(d < 0, (self.tau_lo - tn) / d, np.inf))
+        inside = (tn <= self.tau_hi) & (tn >= self.tau_lo)
+        c = np.where((d == 0) & ~inside, 0.0, c)
+        return np.maximum(c, 0.0)
+
+    def c_accuracy(self, loaded: OpenLoopResponse) -> np.ndarray:
+        """C_p(k), see the module docstring."""
+        de, dn = loaded.deviation, self.base.deviation
+        den = float(de.max() - dn.max())
+        if den > 1e-15:
+            c = 1.0 + (self.r_p - de) / den
+        elif de.max() <= self.r_p:
+            c = np.full_like(de, np.inf)      # the load does not raise the peak deviation
+        else:                                 # over the bound and not load-driven: shrink
+            c = np.full_like(de, self.r_p / de.max())
+        return np.maximum(c, 0.0)
+
+
+def open_loop_trial(arm_params, trajectory, accuracy_bound, payload,
+                    constraints=CONSTRAINTS, n_points: Optional[int] = 64,
+                    dt: float = 1e-3) -> TrialVerdict:
+    """Verdict of one open-loop trial at ``payload`` (same points as the MLCC routines)."""
+    prob = _OpenLoopProblem(arm_params, trajectory, accuracy_bound, constraints, n_points, dt)
+    m = _finite_float('payload', payload)
+    if m < 0:
+        raise ValueError(f'payload must be >= 0, got {payload!r}')
+    return prob.trial(m)
+
+
+def open_loop_mlcc(arm_params, trajectory, accuracy_bound, m_init: float = 0.1,
+                   tol: float = 1e-3, max_iter: int = 30,
+                   constraints: Sequence[str] = CONSTRAINTS, n_points: Optional[int] = 64,
+                   dt: float = 1e-3, max_growth: float = 10.0,
+                   inertia_init: float = 0.0, stop_rule: str = 'fixed_point',
+                   accelerate: bool = True) -> MLCCResult:
+    """Open-loop MLCC by the load-coefficient iteration (MLCC steps 1–11).
+
+    ``m_init`` is the initial end-effector mass m_e (step 5); the load's
+    rotary inertia scales with the mass (Yao eq. 17c), starting at
+    ``inertia_init``.  Constraints are checked at ``n_points`` digitised
+    points (uniform over [0, T], nearest integration nodes; None = every
+    step).  See the module docstring for C_a, C_p.
+
+    Step 11: ``m_p ← C·m_p`` (C clipped to ``[0, max_growth]``) until
+    ``|C − 1| ≤ tol`` (``stop_rule='fixed_point'``, default) or also when
+    ``|C^{i+1} − C^i| ≤ tol`` (``stop_rule='paper'``, the printed test; it
+    can stop early when the iteration creeps); the result is ``C·m_p``.
+    ``accelerate``: once two iterates bracket the fixed point (C − 1 changes
+    sign) the next trial load is the Illinois false-position root of
+    ``C(m) − 1`` instead of ``C·m_p`` (the plain step can creep or cycle when
+    the binding point or joint switches between iterations).  The result is
+    the linearised fixed point: the final trial may exceed a bound by O(tol).
+    """
+    if stop_rule not in ('fixed_point', 'paper'):
+        raise ValueError(f"stop_rule must be 'fixed_point' or 'paper', got {stop_rule!r}")
+    m = _finite_float('m_init', m_init)
+    if m <= 0:
+        raise ValueError(f'm_init must be > 0, got {m_init!r}')
+    tol = _finite_float('tol', tol)
+    if tol <= 0:
+        raise ValueError(f'tol must be > 0, got {tol!r}')
+    if int(max_iter) < 1:
+        raise ValueError(f'max_iter must be >= 1, got {max_iter!r}')
+    prob = _OpenLoopProblem(arm_params, trajectory, accuracy_bound, constraints, n_points, dt,
+                            _finite_float('inertia_init', inertia_init) / m)
+    no_load = prob.verdict(prob.base)
+    iterations: List[Tuple[float, float, float, float]] = []
+    c_prev = None
+    converged = False
+    reason = 'max_iter'
+    binding = None
+    lo = hi = None            # bracketing iterates (m, C − 1): C > 1 at lo, C < 1 at hi
+    side = 0                  # Illinois: which end was kept last
+    for _ in range(int(max_iter)):
+        loaded = prob.points(m)
+        ca = float(prob.c_actuator(loaded).min()) if 'actuator' in prob.constraints else math.inf
+        cp = float(prob.c_accuracy(loaded).min()) if 'accuracy' in prob.constraints else math.inf
+        binding = 'actuator' if ca <= cp else 'accuracy'
+        c = min(max(min(ca, cp), 0.0), max_growth)
+        iterations.append((m, ca, cp, c))
+        if c == 0.0:
+            m, reason, converged = 0.0, 'no_capacity', True
+            break
+        if abs(c - 1.0) <= tol:
+            m, reason, converged = c * m, 'fixed_point', True
+            break
+        if (stop_rule == 'paper' and c_prev is not None and abs(c - c_prev) <= tol
+                and c < max_growth):
+            m, reason = c * m, 'coefficient_stalled'
+            break
+        c_prev = c
+        f = c - 1.0
+        if f > 0:
+            if lo is None or m > lo[0]:
+                lo = [m, f]
+            if side == 1 and hi is not None:
+                hi[1] *= 0.5
+            side = 1
+        else:
+            if hi is None or m < hi[0]:
+                hi = [m, f]
+            if side == -1 and lo is not None:
+                lo[1] *= 0.5
+            side = -1
+        if accelerate and lo is not None and hi is not None:
+            m = lo[0] - lo[1] * (hi[0] - lo[0]) / (hi[1] - lo[1])
+        else:
+            m = c * m
+    final = prob.trial(m)
+    return MLCCResult(mlcc_kg=float(m), binding_constraint=binding, iterations=iterations,
+                      converged=converged, final=final, method='load_coefficient',
+                      constraints=prob.constraints, accuracy_bound=prob.r_p,
+                      stop_reason=reason, n_simulations=prob.n_sims, no_load=no_load)
+
+
+def open_loop_mlcc_bisection(arm_params, trajectory, accuracy_bound, m_init: float = 0.1,
+                             tol: float = 1e-4, max_iter: int = 60,
+                             constraints: Sequence[str] = CONSTRAINTS,
+                             n_points: Optional[int] = 64, dt: float = 1e-3,
+                             m_max: float = 1e4, inertia_init: float = 0.0) -> MLCCResult:
+    """Largest payload passing the open-loop trial at every point, by bisection.
+
+    Brackets by doubling from ``m_init`` until a trial fails (up to
+    ``m_max``), then bisects to ``tol`` (kg).  Exact up to ``tol`` for the
+    same digitised points as :func:`open_loop_mlcc`, assuming the pass/fail
+    boundary is a single threshold.  ``mlcc_kg`` is the last passing payload.
+    """
+    m0 = _finite_float('m_init', m_init)
+    if m0 <= 0:
+        raise ValueError(f'm_init must be > 0, got {m_init!r}')
+    tol = _finite_float('tol', tol)
+    if tol <= 0:
+        raise ValueError(f'tol must be > 0, got {tol!r}')
+    prob = _OpenLoopProblem(arm_params, trajectory, accuracy_bound, constraints, n_points, dt,
+                            _finite_float('inertia_init', inertia_init) / m0)
+    no_load = prob.verdict(prob.base)
+    iterations: List[Tuple[float, float, float, float]] = []
+    verdicts: Dict[float, TrialVerdict] = {0.0: no_load}
+
+    def judge(m):
+        v = prob.trial(m)
+        verdicts[m] = v
+        iterations.append((m, math.nan, math.nan, 1.0 if v.passed else 0.0))
+        return v.passed
+
+    if not no_load.passed:
+        return MLCCResult(0.0, no_load.binding_constraint, iterations, True, no_load,
+                          'bisection', prob.constraints, prob.r_p, 'no_capacity',
+                          prob.n_sims, (0.0, 0.0), no_load)
+    lo, hi = 0.0, m0
+    while judge(hi):
+        lo, hi = hi, 2.0 * hi
+        if hi > m_max:
+            return MLCCResult(lo, verdicts[lo].binding_constraint, iterations, False,
+                              verdicts[lo], 'bisection', prob.constraints, prob.r_p,
+                              'above_m_max', prob.n_sims, (lo, math.inf), no_load)
+    n = 0
+    while hi - lo > tol and n < max_iter:
+        mid = 0.5 * (lo + hi)
+        if judge(mid):
+            lo = mid
+        else:
+            hi = mid
+        n += 1
+    return MLCCResult(lo, verdicts[hi].binding_constraint, iterations, hi - lo <= tol,
+                      verdicts[lo], 'bisection', prob.constraints, prob.r_p,
+                      'bracket_below_tol' if hi - lo <= tol else 'max_iter',
+                      prob.n_sims, (lo, hi), no_load)
+
+
+# --------------------------------------------------------------------------
+# 3. generic (closed-loop) search
+# --------------------------------------------------------------------------
+
+@dataclass
+class SearchResult:
+    """Result of :func:`search_max_payload`.
+
+    ``mlcc_kg``: largest payload that passed with every smaller tested payload
+    of the sweep passing too (None when ``m_lo`` fails); ``bracket``:
+    (last pass, first fail) after bisection (hi = inf when all passed);
+    ``pattern``: pass/fail of the coarse sweep in payload order, at
+    ``sweep_payloads``; ``monotonic``: all tested payloads (sweep and
+    bisection), sorted, pass-then-fail; ``trials``: (payload, verdict) in
+    the order used, cached/resumed ones included (``reused`` lists those).
+    """
+
+    mlcc_kg: Optional[float]
+    bracket: Tuple[Optional[float], float]
+    monotonic: bool
+    pattern: List[bool]
+    sweep_payloads: List[float]
+    trials: List[Tuple[float, Any]]
+    n_evaluated: int
+    reused: List[float]
+    status: str
+    tol: float
+
+
+def _passed(v) -> bool:
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, dict):
+        return bool(v['passed'])
+    return bool(v.passed)
+
+
+def _key(m: float) -> float:
+    return round(float(m), 12)
+
+
+def search_max_payload(trial_fn: Callable, m_lo: float, m_hi: float, coarse_points: int = 6,
+                       tol: float = 0.01, done: Optional[Dict[float, Any]] = None,
+                       vectorized: bool = False, max_trials: int = 200) -> SearchResult:
+    """Coarse sweep over [m_lo, m_hi], then bisection between the last pass
+    and the first fail to ``tol`` (kg).
+
+    ``trial_fn(m) -> verdict`` (anything with ``.passed``, a dict with
+    'passed', or a bool); with ``vectorized=True`` ``trial_fn(array) ->
+    list of verdicts`` and the whole coarse sweep is one call.  No payload is
+    evaluated twice; ``done`` maps finished payloads to verdicts (resume) and
+    is updated in place with every new trial.  A non-monotonic sweep (e.g.
+    pass-fail-pass) is reported (``monotonic=False``); the bisection then
+    uses the first fail and the pass just below it, so ``mlcc_kg`` is the
+    largest payload below which every tested payload passed.
+    """
+    m_lo = _finite_float('m_lo', m_lo)
+    m_hi = _finite_float('m_hi', m_hi)
+    tol = _finite_float('tol', tol)
+    if m_lo < 0:
+        raise ValueError(f'm_lo must be >= 0, got {m_lo}')
+    if m_hi <= m_lo:
+        raise ValueError(f'm_hi must be > m_lo, got m_lo={m_lo}, m_hi={m_hi}')
+    if tol <= 0:
+        raise ValueError(f'tol must be > 0, got {tol}')
+    if int(coarse_points) != coarse_points or coarse_points < 2:
+        raise ValueError(f'coarse_points must be an integer >= 2, got {coarse_points!r}')
+    cache: Dict[float, Any] = {}
+    if done is not None:
+        for m, v in done.items():
+            mk = _finite_float('done payload', m)
+            cache[_key(mk)] = v
+    trials: List[Tuple[float, Any]] = []
+    reused: List[float] = []
+    used = set()
+    n_eval = 0
+
+    def use(m, v, fresh):
+        k = _key(m)
+        if k in used:
+            return
+        used.add(k)
+        trials.append((float(m), v))
+        if not fresh:
+            reused.append(float(m))
+
+    def run(ms: List[float]) -> List[Any]:
+        nonlocal n_eval
+        todo = []
+        for m in ms:
+            k = _key(m)
+            if k in cache:
+                use(m, cache[k], False)
+            elif k not in {_key(x) for x in todo}:
+                todo.append(m)
+        if todo:
+            if n_eval + len(todo) > max_trials:
+                raise RuntimeError(f'search exceeded max_trials={max_trials}')
+            if vectorized:
+                out = list(trial_fn(np.array(todo, dtype=float)))
+                if len(out) != len(todo):
+                    raise ValueError(f'vectorised trial_fn returned {len(out)} verdicts '
+                                     f'for {len(todo)} payloads')
+            else:
+                out = [trial_fn(float(m)) for m in todo]
+            for m, v in zip(todo, out):
+                cache[_key(m)] = v
+                if done is not None:
+                    done[float(m)] = v
+                use(m, v, True)
+            n_eval += len(todo)
+        return [cache[_key(m)] for m in ms]
+
+    grid = [float(x) for x in np.linspace(m_lo, m_hi, int(coarse_points))]
+    pattern = [_passed(v) for v in run(grid)]
+
+    def monotone() -> bool:
+        seen = sorted((m, _passed(v)) for m, v in trials)
+        flags = [p for _, p in seen]
+        return all(a or not b for a, b in zip(flags, flags[1:]))
+
+    if not pattern[0]:
+        return SearchResult(None, (None, grid[0]), monotone(), pattern, grid, trials, n_eval,
+                            reused, 'below_range', tol)
+    if all(pattern):
+        return SearchResult(grid[-1], (grid[-1], math.inf), monotone(), pattern, grid, trials,
+                            n_eval, reused, 'above_range', tol)
+    i_fail = pattern.index(False)
+    lo, hi = grid[i_fail - 1], grid[i_fail]
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if _passed(run([mid])[0]):
+            lo = mid
+        else:
+            hi = mid
+    mono = monotone()
+    return SearchResult(lo, (lo, hi), mono, pattern, grid, trials, n_eval, reused,
+                        'found' if mono else 'found_non_monotonic', tol)

@@ -1,0 +1,211 @@
+"""Plant node: the simulated flexible arm behind ros2_control-style topics.
+
+Publishes ``/joint_states`` (effort = applied torque), ``/strain_gauges``
+(modal amplitudes), ``/tip_position`` and, in lockstep, ``/clock``; takes
+torques on ``/effort_controller/commands``. Lockstep: every accepted command
+advances the simulation by one control period and publishes the next sample;
+realtime: a wall-clock timer steps at the control rate, holding the last
+command, and a watchdog applies zero torque when commands stop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PointStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from .model import FlexibleArm
+from .params import ArmParams, ParameterError
+from .ros_util import RELIABLE, descriptor, run_node, stamp
+from .simulator import INTEGRATORS, SimulationError, Simulator, validate_command
+
+MODES = ("lockstep", "realtime")
+
+
+class PlantNode(Node):
+    def __init__(self):
+        super().__init__("plant")
+        self._declare_parameters()
+        get = lambda name: self.get_parameter(name).value  # noqa: E731
+        self.mode = get("mode")
+        if self.mode not in MODES:
+            raise ParameterError(f"mode must be one of {MODES}, got {self.mode!r}")
+        self.period_ns = int(round(get("control_period") * 1e9))
+        self._sim_settings = dict(substeps=get("substeps"), integrator=get("integrator"))
+        self._check_initial_state(get("initial_joint_positions"), get("initial_joint_velocities"))
+        if get("integrator") not in INTEGRATORS:
+            raise ParameterError(f"integrator must be one of {INTEGRATORS}")
+        self.joint_names = self.base_arm.joint_names()
+        self.mode_names = self.base_arm.mode_names()
+
+        self.pub_joints = self.create_publisher(JointState, "/joint_states", RELIABLE)
+        self.pub_strain = self.create_publisher(JointState, "/strain_gauges", RELIABLE)
+        self.pub_tip = self.create_publisher(PointStamped, "/tip_position", RELIABLE)
+        self.pub_clock = self.create_publisher(Clock, "/clock", RELIABLE) if self.mode == "lockstep" else None
+        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.command = np.zeros(self.base_arm.n_joints)
+        self.last_command_ns = None
+        self.watchdog_tripped = False
+        self.reset()
+        if self.mode == "lockstep":
+            # republish an unanswered sample so a controller that starts late still gets it
+            self.create_timer(get("heartbeat_period"), self._heartbeat)
+        else:
+            self.create_timer(self.period_ns * 1e-9, self._realtime_tick)
+        self.get_logger().info(
+            f"plant ready: arm {self.params.name!r} ({self.base_arm.n_joints} joints, "
+            f"{self.base_arm.n_modes} modes), {self.mode} at {1e9 / self.period_ns:.0f} Hz, "
+            f"payload {self.sim.arm.payload_mass} kg")
+
+    # ------------------------------------------------------------ parameters
+    def _declare_parameters(self):
+        d = descriptor
+        self.declare_parameter("arm", "mlcc_table1", d(
+            "Arm parameter file (YAML) or built-in arm name.", read_only=True))
+        self.declare_parameter("mode", "lockstep", d(
+            "lockstep: one control period per command, simulated time on /clock; "
+            "realtime: wall-clock stepping with a command watchdog.", read_only=True, choices=MODES))
+        self.params = ArmParams.from_yaml(self.get_parameter("arm").value)
+        self.base_arm = FlexibleArm(self.params)
+        zeros = [0.0] * self.base_arm.n_joints
+        self.declare_parameter("payload_mass", self.params.payload.mass, d(
+            "Payload mass at the tip (kg); applied at reset.", lo=0.0, hi=1e4))
+        self.declare_parameter("payload_inertia", self.params.payload.inertia, d(
+            "Payload rotary inertia (kg m^2); applied at reset.", lo=0.0, hi=1e4))
+        self.declare_parameter("control_period", 0.001, d("Control period (s).", lo=1e-5, hi=1.0, read_only=True))
+        self.declare_parameter("integrator", "rk4", d("Integrator.", read_only=True, choices=INTEGRATORS))
+        self.declare_parameter("substeps", 8, d("RK4 steps per control period.", lo=1, hi=10000, integer=True, read_only=True))
+        self.declare_parameter("initial_joint_positions", zeros, d("Joint angles at reset (rad); applied at reset."))
+        self.declare_parameter("initial_joint_velocities", zeros, d("Joint rates at reset (rad/s); applied at reset."))
+        self.declare_parameter("position_noise_std", 0.0, d("Encoder noise std (rad).", lo=0.0, hi=1.0))
+        self.declare_parameter("velocity_noise_std", 0.0, d("Tachometer noise std (rad/s).", lo=0.0, hi=10.0))
+        self.declare_parameter("strain_noise_std", 0.0, d("Strain-gauge (modal amplitude) noise std (m).", lo=0.0, hi=1.0))
+        self.declare_parameter("noise_seed", 0, d("Seed of the sensor noise; reseeded at reset.", lo=0, hi=2**31 - 1, integer=True))
+        self.declare_parameter("watchdog_timeout", 0.1, d("Realtime: zero torque after this long without a command (s).", lo=1e-3, hi=60.0))
+        self.declare_parameter("heartbeat_period", 0.5, d("Lockstep: republish an unanswered sample after this long (s).", lo=0.01, hi=60.0, read_only=True))
+
+    def _check_initial_state(self, positions, velocities):
+        n = self.base_arm.n_joints
+        for name, values in (("initial_joint_positions", positions), ("initial_joint_velocities", velocities)):
+            values = np.asarray(values, dtype=float)
+            if values.shape != (n,) or not np.all(np.isfinite(values)):
+                raise ParameterError(f"{name} needs {n} finite values, got {list(values)}")
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        try:
+            for p in params:
+                if p.name in ("initial_joint_positions", "initial_joint_velocities"):
+                    self._check_initial_state(p.value, [0.0] * self.base_arm.n_joints)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        changed = [p.name for p in params if p.name in ("payload_mass", "payload_inertia",
+                                                        "initial_joint_positions", "initial_joint_velocities")]
+        if changed:
+            self.get_logger().info(f"{', '.join(changed)} changed: takes effect at the next reset")
+        return SetParametersResult(successful=True)
+
+    # ----------------------------------------------------------- simulation
+    def reset(self):
+        """Apply pending parameters and return to the initial state at t = 0."""
+        get = lambda name: self.get_parameter(name).value  # noqa: E731
+        arm = self.base_arm.with_payload(get("payload_mass"), get("payload_inertia"))
+        self.sim = Simulator(arm, self.period_ns * 1e-9, **self._sim_settings)
+        self.sim.reset(get("initial_joint_positions"), get("initial_joint_velocities"))
+        self.rng = np.random.default_rng(get("noise_seed"))
+        self.noise = (get("position_noise_std"), get("velocity_noise_std"), get("strain_noise_std"))
+        self.command[:] = 0.0
+        self._publish_sample()
+
+    def _on_reset(self, _request, response):
+        self.reset()
+        response.success = True
+        response.message = (f"reset to t=0 with payload {self.sim.arm.payload_mass} kg, "
+                            f"inertia {self.sim.arm.payload_inertia} kg m^2")
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_command(self, msg: Float64MultiArray):
+        data = list(msg.data)
+        if data and all(np.isnan(v) for v in data):
+            return  # forward_command_controller convention: an all-NaN command is ignored
+        try:
+            tau = validate_command(data, self.sim.arm.n_joints)
+        except ValueError as exc:
+            self.get_logger().warning(f"command rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self.command = tau
+        self.last_command_ns = self.get_clock().now().nanoseconds
+        if self.mode == "lockstep":
+            self._advance()
+
+    def _advance(self):
+        try:
+            self.sim.step(self.command)
+        except SimulationError as exc:
+            self.get_logger().error(f"{exc}; state kept, send a reset")
+            return
+        self._publish_sample()
+
+    def _heartbeat(self):
+        now = self.get_clock().now().nanoseconds
+        quiet_ns = self.get_parameter("heartbeat_period").value * 1e9
+        if self.last_command_ns is None or now - self.last_command_ns > quiet_ns:
+            self._publish_sample()
+
+    def _realtime_tick(self):
+        now = self.get_clock().now().nanoseconds
+        timeout_ns = self.get_parameter("watchdog_timeout").value * 1e9
+        stale = self.last_command_ns is None or now - self.last_command_ns > timeout_ns
+        if stale and not self.watchdog_tripped:
+            self.get_logger().warning("watchdog: no command within the timeout, applying zero torque")
+        self.watchdog_tripped = stale
+        if stale:
+            self.command = np.zeros(self.sim.arm.n_joints)
+        self._advance()
+
+    # ------------------------------------------------------------ messages
+    def _publish_sample(self):
+        sim, arm = self.sim, self.sim.arm
+        if self.mode == "lockstep":
+            t_ns = sim.step_count * self.period_ns
+            self.pub_clock.publish(Clock(clock=stamp(t_ns)))
+        else:
+            t_ns = self.get_clock().now().nanoseconds
+        q, qd = sim.q.copy(), sim.qd.copy()
+        pos_std, vel_std, strain_std = self.noise
+        n = arm.n_joints
+        measured_q, measured_qd, measured_f = q[:n], qd[:n], q[n:]
+        if pos_std or vel_std or strain_std:
+            measured_q = measured_q + pos_std * self.rng.standard_normal(n)
+            measured_qd = measured_qd + vel_std * self.rng.standard_normal(n)
+            measured_f = measured_f + strain_std * self.rng.standard_normal(arm.n_modes)
+        header_stamp = stamp(t_ns)
+        strain = JointState(name=self.mode_names, position=measured_f.tolist())
+        strain.header.stamp = header_stamp
+        self.pub_strain.publish(strain)
+        tip = arm.tip_position(q)
+        point = PointStamped()
+        point.header.stamp, point.header.frame_id = header_stamp, "base"
+        point.point.x, point.point.y = float(tip[0]), float(tip[1])
+        self.pub_tip.publish(point)
+        joints = JointState(name=self.joint_names, position=measured_q.tolist(),
+                            velocity=measured_qd.tolist(), effort=sim.applied_torque.tolist())
+        joints.header.stamp = header_stamp
+        self.pub_joints.publish(joints)
+
+
+def main(args=None):
+    raise SystemExit(run_node(PlantNode, args))
+
+
+if __name__ == "__main__":
+    main()

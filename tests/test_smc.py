@@ -1,0 +1,237 @@
+"""Sliding-mode controller + observer (flexarm_control.smc) on the MLCC Table 1 arm.
+
+Plant: two pinned–pinned modes per link; controller/observer: one mode per
+link; default trajectory smc.DEFAULT_TRAJECTORY (3 s). Measured values are
+printed (pytest -s) and asserted with margin.
+"""
+import time
+
+import numpy as np
+import pytest
+
+from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.motor import clamp_torque, torque_envelope
+from flexarm_control import smc
+from flexarm_control.trajectories import make_trajectory
+
+DT = 1e-3
+T = smc.DEFAULT_DURATION
+TIP_BOUND = 0.010          # m; measured 1.7 mm nominal, ≤ 4.3 mm with ±50 % payload error
+
+
+@pytest.fixture(scope="module")
+def P():
+    return ArmParams.from_yaml("mlcc_table1")
+
+
+@pytest.fixture(scope="module")
+def plant(P):
+    return FlexibleArm(P)
+
+
+@pytest.fixture(scope="module")
+def ctrl_arm(P):
+    return FlexibleArm(P.with_modes(1))
+
+
+@pytest.fixture(scope="module")
+def traj():
+    return make_trajectory(smc.DEFAULT_TRAJECTORY)
+
+
+def run(plant, ctrl_arm, traj, q0=None, **kw):
+    c = smc.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T, **kw)
+    return smc.simulate_closed_loop(plant, c, T, DT, substeps=8, q0=q0)
+
+
+@pytest.fixture(scope="module")
+def nominal(plant, ctrl_arm, traj):
+    return run(plant, ctrl_arm, traj)
+
+
+def tv(tau):
+    return np.abs(np.diff(tau, axis=0)).sum(axis=0)
+
+
+def test_mode_selection():
+    assert smc.mode_selection((2, 2), (1, 1)).tolist() == [0, 2]
+    assert smc.mode_selection((3, 2), (2, 0)).tolist() == [0, 1]
+    np.testing.assert_array_equal(smc.select_modes([1., 2., 3., 4.], (2, 2), (1, 1)), [1., 3.])
+    with pytest.raises(ValueError):
+        smc.mode_selection((1, 1), (2, 1))
+    lp = smc.lambda_prime_matrix(0.3, (1, 2))
+    np.testing.assert_array_equal(lp, [[0.3, 0, 0], [0, 0.3, 0.3]])
+
+
+def test_schur_and_observer_model_match_eq4_eq33(ctrl_arm):
+    rng = np.random.default_rng(0)
+    q, qd, u = rng.normal(size=4) * 0.3, rng.normal(size=4), rng.normal(size=2) * 5
+    M, N = ctrl_arm.mass_bias(q, qd)
+    r, f = slice(0, 2), slice(2, 4)
+    Mbar = M[r, r] - M[r, f] @ np.linalg.solve(M[f, f], M[f, r])
+    Nbar = N[r] - M[r, f] @ np.linalg.solve(M[f, f], N[f])
+    Mhat, Nhat, _, _ = smc._NominalModel(ctrl_arm).evaluate(q, qd)
+    np.testing.assert_allclose(Mhat, Mbar, rtol=1e-12)
+    np.testing.assert_allclose(Nhat, Nbar, rtol=1e-12)
+    # eq. 33: [M_ff − M_fr M_rr⁻¹ M_rf]⁻¹[−N_f + M_fr M_rr⁻¹ N_r − M_fr M_rr⁻¹ u]
+    A = M[f, f] - M[f, r] @ np.linalg.solve(M[r, r], M[r, f])
+    fhat = np.linalg.solve(A, -N[f] + M[f, r] @ np.linalg.solve(M[r, r], N[r] - u))
+    obs = smc.SlidingModeObserver(ctrl_arm, DT)
+    obs.reset(qd_f=qd[2:])
+    np.testing.assert_allclose(obs.f_hat(q[:2], qd[:2], q[2:], u), fhat, rtol=1e-10)
+
+
+def test_geometric_mean():
+    A = np.array([[2.0, 0.3], [0.3, 1.0]])
+    B = np.array([[5.0, -0.4], [-0.4, 3.0]])
+    G = smc.geometric_mean_spd(A, B)
+    np.testing.assert_allclose(G, G.T)
+    np.testing.assert_allclose(G @ np.linalg.solve(A, G), B, rtol=1e-10)   # G A⁻¹ G = B
+    np.testing.assert_allclose(smc.geometric_mean_spd(np.diag([1., 4.]), np.diag([9., 1.])),
+                               np.diag([3., 2.]))
+
+
+def test_jitted_clamp_equals_motor_clamp(P):
+    rng = np.random.default_rng(1)
+    stall, nl = np.array(P.stall_torques()), np.array(P.no_load_speeds())
+    for _ in range(50):
+        tau, qd = rng.normal(size=2) * 80, rng.normal(size=2) * 4
+        out, sat = np.empty(2), np.empty(2, bool)
+        smc._motor_clamp(tau, qd, stall, nl, out, sat)
+        ref = clamp_torque(tau, qd, stall, nl)
+        np.testing.assert_array_equal(out, ref)
+        np.testing.assert_array_equal(sat, ref != tau)
+
+
+def test_tip_tracking_and_sliding_layer(nominal):
+    e = nominal["tip_error"]
+    print(f"\ntip error max {e.max()*1e3:.2f} mm, RMS {np.sqrt(np.mean(e**2))*1e3:.2f} mm, "
+          f"hold max {e[2000:].max()*1e3:.2f} mm; max|s| {np.abs(nominal['s']).max(0)}")
+    assert e.max() < TIP_BOUND / 2
+    assert np.all(np.abs(nominal["s"]) <= smc.DEFAULT_PHI)   # starts on s = 0, never leaves
+
+
+def test_reaching_from_offset(plant, ctrl_arm, traj):
+    # s0 = 1.5 Φ. NB: larger/other offsets (0.012, 0.02 rad) saturate the motors, excite
+    # link 1's first mode (~2 mm, undamped plant, λ' = 0 adds no damping) and the elastic
+    # term of N̄ then keeps |s| out of the layer for ~1.5 s (0.012 rad: 0.27 m tip error).
+    r = run(plant, ctrl_arm, traj, q0=[0.015, -0.015])
+    inside = np.all(np.abs(r["s"]) <= smc.DEFAULT_PHI, axis=1)
+    out = np.flatnonzero(~inside)
+    t_reach = (out.max() + 1) * DT if out.size else 0.0
+    print(f"\nreaching time from s0 = {np.abs(r['s'][0])}: {t_reach*1e3:.0f} ms; "
+          f"tip error after 0.5 s {r['tip_error'][500:].max()*1e3:.2f} mm")
+    assert out.size and t_reach < 0.2
+    assert r["tip_error"][500:].max() < TIP_BOUND
+
+
+def test_torque_inside_envelope(nominal, P):
+    stall, nl = P.stall_torques(), P.no_load_speeds()
+    lo, hi = torque_envelope(nominal["qd"][:, :2], stall, nl)
+    tau = nominal["tau"]
+    assert np.all(tau >= lo - 1e-12) and np.all(tau <= hi + 1e-12)
+    np.testing.assert_array_equal(tau[:-1], clamp_torque(nominal["tau_raw"][:-1],
+                                                         nominal["qd"][:-1, :2], stall, nl))
+    peak = np.abs(tau).max(0) / np.array(stall)
+    print(f"\npeak |tau|/stall {peak}")
+    assert not nominal["saturated"].any() and np.all(peak > 0.2)
+
+
+def test_observer_convergence(plant, ctrl_arm, traj):
+    from flexarm_sim.simulator import Simulator
+    res = {}
+    for name, gains in (("default", smc.DEFAULT_OBSERVER_GAINS), ("paper", smc.PAPER_OBSERVER_GAINS)):
+        c = smc.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T,
+                                     observer_gains=gains)
+        sim = Simulator(plant, DT, substeps=8)
+        sim.reset(np.zeros(2))
+        c.reset(qd_f_hat=np.full(2, 0.05))     # 0.05 m/s initial estimate error
+        err = []
+        for k in range(int(T / DT) + 1):
+            q, qd = sim.q, sim.qd
+            r = c.step(k * DT, q[:2], qd[:2], q[[2, 4]])
+            err.append(r.qd_f_hat - qd[[2, 4]])
+            sim.step(r.tau)
+        res[name] = np.abs(np.array(err))
+    d, p = res["default"], res["paper"]
+    sig_last = np.sqrt(np.mean(plant_qdf_last(plant, ctrl_arm, traj) ** 2))
+    rms = lambda e, a, b: np.sqrt(np.mean(e[a:b] ** 2))
+    print(f"\nobserver |x̃2| (0.05 at t=0): default k12=1e3: {d[10].max():.4f} @10 ms, "
+          f"{d[100].max():.5f} @0.1 s, RMS last 1 s {rms(d, 2000, 3001):.2e} "
+          f"(q̇_f RMS {sig_last:.2e}); paper k12=1e5: {p[1000].max():.4f} @1 s, "
+          f"{p[3000].max():.4f} @3 s")
+    assert d[100].max() < 0.05 * 0.05                   # ~e^{-100 t}
+    assert rms(d, 2000, 3001) < 0.1 * rms(d, 0, 100)
+    assert rms(d, 2000, 3001) < 0.5 * sig_last
+    assert 0.2 * 0.05 < p[1000].max() < 0.8 * 0.05      # paper gains: rate k22/k12 ≈ 1/s
+
+
+def plant_qdf_last(plant, ctrl_arm, traj, _cache={}):
+    if "v" not in _cache:
+        r = run(plant, ctrl_arm, traj)
+        _cache["v"] = r["qd"][2000:, [2, 4]]
+    return _cache["v"]
+
+
+def test_boundary_layer_reduces_chattering(plant, ctrl_arm, traj, nominal):
+    sign = run(plant, ctrl_arm, traj, switching="sign")
+    ratio = tv(sign["tau"]).sum() / tv(nominal["tau"]).sum()
+    print(f"\ntorque total variation: sat {tv(nominal['tau'])}, sign {tv(sign['tau'])}, "
+          f"ratio {ratio:.0f}; sign tip max {sign['tip_error'].max()*1e3:.0f} mm")
+    assert ratio > 20
+
+
+@pytest.mark.parametrize("nominal_payload", [1.0, 3.0, (1.0, 3.0)])
+def test_payload_mismatch(plant, ctrl_arm, traj, nominal_payload):
+    r = run(plant.with_payload(2.0), ctrl_arm, traj, payload=nominal_payload)
+    e = r["tip_error"]
+    print(f"\nplant 2 kg, nominal {nominal_payload}: tip max {e.max()*1e3:.2f} mm, "
+          f"peak tau {np.abs(r['tau']).max(0)}")
+    assert np.all(np.isfinite(e)) and e.max() < TIP_BOUND
+
+
+def test_rigid_exact_model_is_computed_torque_limit(P, traj):
+    rigid = FlexibleArm(P.with_modes(0))
+    r = run(rigid, rigid, traj, lambda_prime=0.0)
+    print(f"\nrigid exact model: tip max {r['tip_error'].max():.2e} m")
+    assert r["tip_error"].max() < 1e-5
+    assert np.abs(r["s"]).max() < 1e-3
+
+
+def test_open_loop_prescribed_motion(ctrl_arm, plant, traj):
+    ol = smc.OpenLoopController(ctrl_arm, traj, control_period=DT, duration=T)
+    m = ol.motion
+    k = 700
+    M, N = ctrl_arm.mass_bias(m["q"][k], m["qd"][k])
+    np.testing.assert_allclose(M @ m["qdd"][k] + N, np.r_[m["tau"][k], 0, 0], atol=1e-9)
+    r = smc.simulate_closed_loop(ctrl_arm, ol, T, DT)        # matched plant follows it
+    assert np.abs(r["q"] - m["q"]).max() < 2e-3
+    r = smc.simulate_closed_loop(plant, ol, T, DT)
+    print(f"\nopen loop on the 2-mode plant: tip max {r['tip_error'].max()*1e3:.2f} mm")
+    assert r["tip_error"].max() < 0.02
+
+
+def test_computed_torque_baseline(plant, ctrl_arm, traj):
+    ct = smc.ComputedTorqueController(ctrl_arm, traj, control_period=DT, duration=T)
+    r = smc.simulate_closed_loop(plant, ct, T, DT)
+    print(f"\ncomputed torque: tip max {r['tip_error'].max()*1e3:.2f} mm")
+    assert r["tip_error"].max() < TIP_BOUND
+
+
+def test_varying_boundary_layer_runs(plant, ctrl_arm, traj):
+    r = run(plant, ctrl_arm, traj, varying_phi=True, k_phi=0.01)
+    assert r["tip_error"].max() < TIP_BOUND
+
+
+def test_step_cost(ctrl_arm, traj):
+    c = smc.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T)
+    z = np.zeros(2)
+    for k in range(200):
+        c.step(k * DT, z, z, z)
+    n = 5000
+    t0 = time.perf_counter()
+    for k in range(n):
+        c.step((k % 3000) * DT, z, z, z)
+    us = (time.perf_counter() - t0) / n * 1e6
+    print(f"\ncontroller + observer: {us:.1f} µs per step")
+    assert us < 100.0       # target ≤ 20 µs; loose bound for loaded CI machines
