@@ -1,0 +1,152 @@
+"""Test helpers: node processes and an in-test probe node talking real DDS."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from flexarm_sim.ros_util import RELIABLE
+
+BIN = Path(sys.executable).parent
+
+
+class NodeProcess:
+    """A node started as its own process; waits for a line in its log; SIGINT on exit."""
+
+    def __init__(self, script: str, *args: str, env: dict, log_dir: Path, ready: str | None = "ready"):
+        self.log_path = Path(log_dir) / f"{script}-{time.monotonic_ns()}.log"
+        self.cmd = [str(BIN / script), *args]
+        self.env, self.ready = env, ready
+        self.proc = None
+
+    def __enter__(self) -> "NodeProcess":
+        self._log = open(self.log_path, "w")
+        self.proc = subprocess.Popen(self.cmd, env=self.env, stdout=self._log, stderr=subprocess.STDOUT)
+        if self.ready:
+            self.wait_for_log(self.ready, timeout=60)
+        return self
+
+    def log(self) -> str:
+        return self.log_path.read_text()
+
+    def wait_for_log(self, text: str, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log():
+                return
+            if self.proc.poll() is not None:
+                raise AssertionError(f"{self.cmd} exited with {self.proc.returncode}:\n{self.log()}")
+            time.sleep(0.05)
+        raise AssertionError(f"{self.cmd}: no {text!r} in the log after {timeout} s:\n{self.log()}")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def __exit__(self, *exc):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+
+
+def run_to_exit(script: str, *args: str, env: dict, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([str(BIN / script), *args], env=env, capture_output=True, text=True, timeout=timeout)
+
+
+class Probe:
+    """An rclpy node in the test process, spun in a background thread."""
+
+    def __init__(self, name: str = "probe"):
+        if not rclpy.ok():
+            rclpy.init()
+        self.node = Node(name)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.messages: dict[str, list] = {}
+        self._lock = threading.Lock()
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop and rclpy.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def subscribe(self, topic: str, msg_type, qos=RELIABLE) -> None:
+        self.messages[topic] = []
+
+        def store(msg, topic=topic):
+            with self._lock:
+                self.messages[topic].append(msg)
+        self.node.create_subscription(msg_type, topic, store, qos)
+
+    def count(self, topic: str) -> int:
+        with self._lock:
+            return len(self.messages[topic])
+
+    def latest(self, topic: str):
+        with self._lock:
+            return self.messages[topic][-1]
+
+    def wait_until(self, predicate, timeout: float = 10.0, what: str = "condition") -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                if predicate():
+                    return
+            time.sleep(0.002)
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    def wait_for_subscribers(self, publisher, timeout: float = 10.0) -> None:
+        self.wait_until(lambda: publisher.get_subscription_count() > 0, timeout, "a matched subscriber")
+
+    def call(self, srv_type, name: str, request, timeout: float = 10.0):
+        client = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise AssertionError(f"service {name} not available")
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"service {name} did not answer")
+            time.sleep(0.005)
+        self.node.destroy_client(client)
+        return future.result()
+
+    def set_parameters(self, node_name: str, **values):
+        """Set parameters on another node; returns the list of SetParametersResult."""
+        request = SetParameters.Request(parameters=[Parameter(name=k, value=_param_value(v))
+                                                    for k, v in values.items()])
+        return self.call(SetParameters, f"/{node_name}/set_parameters", request).results
+
+    def close(self):
+        self._stop = True
+        self._thread.join(timeout=5)
+        self.node.destroy_node()
+
+
+def _param_value(v) -> ParameterValue:
+    if isinstance(v, bool):
+        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=v)
+    if isinstance(v, int):
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=v)
+    if isinstance(v, float):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)
+    if isinstance(v, str):
+        return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v)
+    return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=list(v))
+
