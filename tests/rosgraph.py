@@ -15,7 +15,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from flexarm_sim.ros_util import RELIABLE
+from flexarm_sim.ros_util import STREAM
 
 BIN = Path(sys.executable).parent
 
@@ -86,7 +86,7 @@ class Probe:
         while not self._stop and rclpy.ok():
             self.executor.spin_once(timeout_sec=0.05)
 
-    def subscribe(self, topic: str, msg_type, qos=RELIABLE) -> None:
+    def subscribe(self, topic: str, msg_type, qos=STREAM) -> None:
         self.messages[topic] = []
 
         def store(msg, topic=topic):

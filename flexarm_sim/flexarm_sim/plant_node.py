@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
-from .ros_util import RELIABLE, descriptor, run_node, stamp
+from .ros_util import RELIABLE, STREAM, descriptor, run_node, stamp
 from .simulator import INTEGRATORS, SimulationError, Simulator, validate_command
 
 MODES = ("lockstep", "realtime")
@@ -44,10 +44,10 @@ class PlantNode(Node):
         self.joint_names = self.base_arm.joint_names()
         self.mode_names = self.base_arm.mode_names()
 
-        self.pub_joints = self.create_publisher(JointState, "/joint_states", RELIABLE)
-        self.pub_strain = self.create_publisher(JointState, "/strain_gauges", RELIABLE)
-        self.pub_tip = self.create_publisher(PointStamped, "/tip_position", RELIABLE)
-        self.pub_clock = self.create_publisher(Clock, "/clock", RELIABLE) if self.mode == "lockstep" else None
+        self.pub_joints = self.create_publisher(JointState, "/joint_states", STREAM)
+        self.pub_strain = self.create_publisher(JointState, "/strain_gauges", STREAM)
+        self.pub_tip = self.create_publisher(PointStamped, "/tip_position", STREAM)
+        self.pub_clock = self.create_publisher(Clock, "/clock", STREAM) if self.mode == "lockstep" else None
         self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)

@@ -11,8 +11,11 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from builtin_interfaces.msg import Time
 
-#: /joint_states as joint_state_broadcaster publishes it; commands likewise.
+#: commands and services' peers: reliable, depth 10 (the ros2_control convention)
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: published state streams: reliable with a 1000-sample history, so that a recorder or
+#: monitor that lags the lockstep loop by up to a second still gets every message
+STREAM = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def descriptor(description: str, *, lo=None, hi=None, integer=False, read_only=False,

@@ -1,0 +1,148 @@
+"""Controller node: SMC + observer (or open loop / computed torque) over ros2_control topics.
+
+Subscribes ``/joint_states`` and ``/strain_gauges``; for every state sample
+(both topics with the same stamp, answered once) publishes the clamped torque
+on ``/effort_controller/commands``, the observer estimate on
+``/observer/estimate`` and ``/controller/diagnostics``. Samples stamped at or
+after ``run_duration`` are not answered: in lockstep that ends a trial.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
+
+from flexarm_sim.ros_util import RELIABLE, STREAM, descriptor, run_node, stamp_ns
+
+from .settings import SETTINGS, build_controller, with_defaults
+
+#: rows of the diagnostics matrix (after data[0] = sample time)
+DIAGNOSTIC_FIELDS = ("s", "q_ref", "qd_ref", "tau_raw", "tau", "saturated")
+#: settings that rebuild the controller when changed (applied at the next reset)
+_REBUILD_ON_RESET = {s.name for s in SETTINGS if not s.read_only}
+
+
+class ControllerNode(Node):
+    def __init__(self):
+        super().__init__("controller")
+        for s in SETTINGS:
+            self.declare_parameter(s.name, s.default, descriptor(
+                s.description, lo=s.lo, hi=s.hi, integer=isinstance(s.default, int) and not isinstance(s.default, bool),
+                read_only=s.read_only, choices=s.choices))
+        self.values = with_defaults({s.name: self.get_parameter(s.name).value for s in SETTINGS})
+        self.controller = build_controller(self.values)
+        arm = self.controller.arm
+        self.joint_names = arm.joint_names()
+        self.mode_names = arm.mode_names()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.pub_cmd = self.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
+        self.pub_est = self.create_publisher(JointState, "/observer/estimate", STREAM)
+        self.pub_diag = self.create_publisher(Float64MultiArray, "/controller/diagnostics", STREAM)
+        self.create_subscription(JointState, "/joint_states", self._on_joints, RELIABLE)
+        self.create_subscription(JointState, "/strain_gauges", self._on_strain, RELIABLE)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.latest_joints = self.latest_strain = None
+        self.answered_stamp = None
+        self.get_logger().info(
+            f"controller ready: {self.values['control_mode']} on a {arm.n_modes}-mode nominal model, "
+            f"trajectory {self.values['trajectory.type']}, run_duration {self.values['run_duration']} s")
+
+    # ------------------------------------------------------------ parameters
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        candidate = dict(self.values)
+        candidate.update({p.name: p.value for p in params})
+        try:
+            build_controller(candidate)
+        except (ValueError, OSError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.values = with_defaults(candidate)
+        if any(p.name in _REBUILD_ON_RESET for p in params):
+            self.get_logger().info("controller settings changed: they take effect at the next reset")
+        return SetParametersResult(successful=True)
+
+    def _on_reset(self, _request, response):
+        self.controller = build_controller(self.values)
+        self.controller.reset()
+        self.answered_stamp = None
+        self.latest_joints = self.latest_strain = None
+        response.success = True
+        response.message = (f"controller reset: {self.values['control_mode']}, payload estimate "
+                            f"{self.values['payload_estimate']} kg")
+        return response
+
+    # ------------------------------------------------------------ samples
+    def _on_joints(self, msg: JointState):
+        self.latest_joints = msg
+        self._try_answer()
+
+    def _on_strain(self, msg: JointState):
+        self.latest_strain = msg
+        self._try_answer()
+
+    def _try_answer(self):
+        joints, strain = self.latest_joints, self.latest_strain
+        if joints is None or strain is None:
+            return
+        t_ns = stamp_ns(joints.header.stamp)
+        if stamp_ns(strain.header.stamp) != t_ns or t_ns == self.answered_stamp:
+            return  # wait for the matching sample; never answer one twice
+        if t_ns * 1e-9 >= self.values["run_duration"] - 1e-12:
+            return  # the trial is over
+        try:
+            q_r, qd_r = self._select(joints, self.joint_names, velocity=True)
+            q_f, _ = self._select(strain, self.mode_names, velocity=False)
+        except ValueError as exc:
+            self.get_logger().error(f"sample at t={t_ns * 1e-9:.6f} s not used: {exc}",
+                                    throttle_duration_sec=1.0)
+            return
+        self.answered_stamp = t_ns
+        result = self.controller.step(t_ns * 1e-9, q_r, qd_r, q_f)
+        self.pub_cmd.publish(Float64MultiArray(data=result.tau.tolist()))
+        self._publish_estimate(joints.header.stamp, result)
+        self._publish_diagnostics(t_ns, result)
+
+    @staticmethod
+    def _select(msg: JointState, names, velocity: bool):
+        index = {name: i for i, name in enumerate(msg.name)}
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise ValueError(f"missing {missing} in {list(msg.name)}")
+        idx = [index[n] for n in names]
+        pos = np.asarray(msg.position, dtype=float)
+        vel = np.asarray(msg.velocity, dtype=float)
+        if pos.size != len(msg.name) or (velocity and vel.size != len(msg.name)):
+            raise ValueError("position/velocity arrays do not match the names")
+        q = pos[idx]
+        qd = vel[idx] if velocity else None
+        if not np.all(np.isfinite(q)) or (velocity and not np.all(np.isfinite(qd))):
+            raise ValueError("NaN or inf in the measurement")
+        return q, qd
+
+    def _publish_estimate(self, header_stamp, result):
+        msg = JointState(name=self.mode_names, position=result.q_f_hat.tolist(),
+                         velocity=result.qd_f_hat.tolist())
+        msg.header.stamp = header_stamp
+        self.pub_est.publish(msg)
+
+    def _publish_diagnostics(self, t_ns, result):
+        n = len(self.joint_names)
+        rows = (result.s, result.q_ref, result.qd_ref, result.tau_raw, result.tau,
+                np.asarray(result.saturated, dtype=float))
+        msg = Float64MultiArray(data=[t_ns * 1e-9] + np.concatenate(rows).tolist())
+        msg.layout.data_offset = 1  # data[0] is the sample time
+        msg.layout.dim = [MultiArrayDimension(label=",".join(DIAGNOSTIC_FIELDS), size=len(rows), stride=len(rows) * n),
+                          MultiArrayDimension(label=",".join(self.joint_names), size=n, stride=n)]
+        self.pub_diag.publish(msg)
+
+
+def main(args=None):
+    raise SystemExit(run_node(ControllerNode, args))
+
+
+if __name__ == "__main__":
+    main()

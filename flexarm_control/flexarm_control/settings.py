@@ -1,0 +1,136 @@
+"""Controller settings: every parameter in one table, and the controller they build.
+
+The controller node declares exactly these ROS parameters (with their
+descriptions and ranges); the in-process search builds the same controller
+from the same names, so both paths agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from flexarm_sim import ArmParams, FlexibleArm
+
+from .smc import (DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY, ClosedLoopController,
+                  ComputedTorqueController, OpenLoopController)
+from .trajectories import make_trajectory
+
+CONTROL_MODES = ("smc", "open_loop", "computed_torque")
+TRAJECTORY_TYPES = ("quintic", "quintic_tip", "cartesian_quintic", "yao1993", "waypoints")
+#: trajectory.* parameters each trajectory type reads
+TRAJECTORY_KEYS = {
+    "quintic": ("q0", "qf", "duration"),
+    "quintic_tip": ("p0", "pf", "duration", "elbow"),
+    "cartesian_quintic": ("p0", "pf", "duration", "elbow"),
+    "yao1993": ("a", "b", "duration", "elbow"),
+    "waypoints": ("file",),
+}
+
+
+@dataclass(frozen=True)
+class Setting:
+    name: str
+    default: object
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple | None = None
+    read_only: bool = False
+
+
+SETTINGS = (
+    Setting("arm", "mlcc_table1", "Nominal-model arm file (YAML) or built-in arm name.", read_only=True),
+    Setting("modes_per_link", 1, "Modes per link of the nominal model (MLCC paper: 1).", 0, 20, read_only=True),
+    Setting("control_mode", "smc", "Controller.", choices=CONTROL_MODES),
+    Setting("control_period", 0.001, "Control period (s); must equal the plant's.", 1e-5, 1.0),
+    Setting("run_duration", DEFAULT_DURATION, "A trial ends at this time (s): no command for later samples.", 0.0, 1e6),
+    Setting("payload_estimate", 0.0, "Nominal payload (kg) of the controller's model.", 0.0, 1e4),
+    Setting("payload_max", 0.0, "If > payload_estimate: model payload range [payload_estimate, payload_max] "
+            "and M̂ = geometric mean of the bounds (MLCC eq. 22–25).", 0.0, 1e4),
+    Setting("lam", 10.0, "Sliding-surface slope λ (1/s), MLCC eq. 8.", 0.0, 1e4),
+    Setting("K", 25.0, "Switching gain K (rad/s^2), MLCC eq. 27.", 0.0, 1e6),
+    Setting("phi", 0.1, "Boundary-layer width Φ (rad/s), MLCC eq. 27.", 1e-9, 1e4),
+    Setting("lambda_prime", 0.0, "Modal coupling λ' in the sliding surface (link i's modes on joint i).", -1e3, 1e3),
+    Setting("switching", "sat", "sat: boundary layer (eq. 27); sign: pure sign() (eq. 15).", choices=("sat", "sign")),
+    Setting("varying_phi", False, "Time-varying boundary layer (eq. 31)."),
+    Setting("k_phi", 0.01, "Gain of the time-varying boundary layer.", 0.0, 1e3),
+    Setting("observer.enabled", True, "Estimate q̇_f with the sliding-mode observer (else q̇_f = 0)."),
+    *(Setting(f"observer.{k}", v, f"Observer gain {k} (MLCC eq. 35).", 0.0, 1e12)
+      for k, v in DEFAULT_OBSERVER_GAINS.items()),
+    Setting("kp", 100.0, "computed_torque: position gain (1/s^2).", 0.0, 1e6),
+    Setting("kd", 20.0, "computed_torque: rate gain (1/s).", 0.0, 1e6),
+    Setting("trajectory.type", DEFAULT_TRAJECTORY["type"], "Reference trajectory.", choices=TRAJECTORY_TYPES),
+    Setting("trajectory.q0", list(DEFAULT_TRAJECTORY["q0"]), "quintic: start joint angles (rad)."),
+    Setting("trajectory.qf", list(DEFAULT_TRAJECTORY["qf"]), "quintic: goal joint angles (rad)."),
+    Setting("trajectory.p0", [1.0, 1.0], "quintic_tip/cartesian_quintic: start tip point (m)."),
+    Setting("trajectory.pf", [0.5, 1.5], "quintic_tip/cartesian_quintic: goal tip point (m)."),
+    Setting("trajectory.duration", DEFAULT_TRAJECTORY["duration"], "Motion time (s).", 1e-3, 1e6),
+    Setting("trajectory.elbow", "down", "IK branch: down (q2 >= 0) or up (q2 <= 0).", choices=("down", "up")),
+    Setting("trajectory.a", 0.1, "yao1993: x = L - a t^2 (m/s^2), Yao 1993 eq. 28.", -1e3, 1e3),
+    Setting("trajectory.b", 0.01, "yao1993: y = L + b t^2 (m/s^2).", -1e3, 1e3),
+    Setting("trajectory.file", "", "waypoints: CSV/YAML table (t, q..., optional tau...)."),
+)
+DEFAULTS = {s.name: s.default for s in SETTINGS}
+
+
+def with_defaults(values: dict | None = None) -> dict:
+    """The full settings dict; unknown names raise ValueError."""
+    values = dict(values or {})
+    unknown = set(values) - set(DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown controller settings {sorted(unknown)}")
+    merged = dict(DEFAULTS)
+    merged.update(values)
+    for s in SETTINGS:
+        v = merged[s.name]
+        if s.choices and v not in s.choices:
+            raise ValueError(f"{s.name} must be one of {s.choices}, got {v!r}")
+        if s.lo is not None and not (s.lo <= v <= s.hi):
+            raise ValueError(f"{s.name} must be within [{s.lo}, {s.hi}], got {v!r}")
+    return merged
+
+
+def trajectory_spec(values: dict) -> dict:
+    kind = values["trajectory.type"]
+    spec = {"type": kind}
+    for key in TRAJECTORY_KEYS[kind]:
+        spec[key] = values[f"trajectory.{key}"]
+    if kind == "waypoints" and not spec["file"]:
+        raise ValueError("trajectory.type waypoints needs trajectory.file")
+    return spec
+
+
+def build_trajectory(values: dict, arm_params: ArmParams):
+    lengths = [link.length for link in arm_params.links]
+    base_dir = Path(values["trajectory.file"]).parent if values["trajectory.file"] else None
+    return make_trajectory(trajectory_spec(values), lengths=lengths, base_dir=base_dir)
+
+
+def nominal_arm(values: dict) -> FlexibleArm:
+    params = ArmParams.from_yaml(values["arm"]).with_modes(int(values["modes_per_link"]))
+    return FlexibleArm(params.with_payload(values["payload_estimate"]))
+
+
+def build_controller(values: dict, plant_modes_per_link=None):
+    """The controller object for these settings (all settings validated)."""
+    values = with_defaults(values)
+    arm = nominal_arm(values)
+    traj = build_trajectory(values, arm.params)
+    dt, duration = values["control_period"], max(values["run_duration"], traj.duration)
+    payload = values["payload_estimate"]
+    if values["payload_max"] > payload:
+        payload = (payload, values["payload_max"])
+    mode = values["control_mode"]
+    if mode == "open_loop":
+        return OpenLoopController(arm, traj, control_period=dt, duration=duration)
+    if mode == "computed_torque":
+        return ComputedTorqueController(arm, traj, control_period=dt, kp=values["kp"], kd=values["kd"],
+                                        payload=payload, duration=duration)
+    gains = {k: values[f"observer.{k}"] for k in DEFAULT_OBSERVER_GAINS}
+    return ClosedLoopController(
+        arm, traj, control_period=dt, lam=values["lam"], K=values["K"], phi=values["phi"],
+        lambda_prime=values["lambda_prime"], payload=payload, switching=values["switching"],
+        varying_phi=values["varying_phi"], k_phi=values["k_phi"], observer_gains=gains,
+        observer=values["observer.enabled"], measured_modes_per_link=plant_modes_per_link,
+        duration=duration)

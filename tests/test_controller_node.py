@@ -1,0 +1,100 @@
+"""Plant and controller as separate processes, closed loop over real DDS."""
+
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PointStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from flexarm_control.settings import build_controller
+from flexarm_control.smc import simulate_closed_loop
+from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.ros_util import RELIABLE, stamp_ns
+from rosgraph import NodeProcess, Probe
+
+pytestmark = pytest.mark.ros
+DURATION = 1.0  # s of the default trajectory (keeps the test short)
+
+
+@pytest.fixture(scope="module")
+def probe():
+    p = Probe("controller_probe")
+    for topic, kind in (("/joint_states", JointState), ("/strain_gauges", JointState),
+                        ("/observer/estimate", JointState), ("/tip_position", PointStamped),
+                        ("/effort_controller/commands", Float64MultiArray),
+                        ("/controller/diagnostics", Float64MultiArray)):
+        p.subscribe(topic, kind)
+    p.fake_joints = p.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    p.fake_strain = p.node.create_publisher(JointState, "/strain_gauges", RELIABLE)
+    yield p
+    p.close()
+    rclpy.try_shutdown()
+
+
+@pytest.fixture(scope="module")
+def graph(ros_env_factory, tmp_path_factory, probe):
+    logs = tmp_path_factory.mktemp("graph")
+    env = ros_env_factory()
+    with NodeProcess("flexarm-plant", "--ros-args", "-p", "arm:=mlcc_table1", env=env, log_dir=logs) as plant, \
+            NodeProcess("flexarm-controller", "--ros-args", "-p", f"run_duration:={DURATION}",
+                        env=env, log_dir=logs) as controller:
+        yield plant, controller
+
+
+def run_trial(probe):
+    for msgs in probe.messages.values():
+        msgs.clear()
+    assert probe.call(Trigger, "/controller/reset", Trigger.Request()).success
+    assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
+    last = int(round(DURATION * 1e9))
+    probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == last for m in probe.messages["/joint_states"]),
+                     timeout=60, what="the end of the trial")
+    return {stamp_ns(m.header.stamp): m for m in probe.messages["/joint_states"]}
+
+
+def test_closed_loop_over_dds_equals_the_in_process_loop(graph, probe):
+    samples = run_trial(probe)
+    n = int(round(DURATION / 1e-3))
+    assert sorted(samples) == [k * 1_000_000 for k in range(n + 1)]  # one command per sample
+    assert len(probe.messages["/effort_controller/commands"]) == n
+    plant = FlexibleArm(ArmParams.from_yaml("mlcc_table1"))
+    rec = simulate_closed_loop(plant, build_controller({"run_duration": DURATION}), DURATION, 1e-3, substeps=8)
+    dds_q = np.array([samples[k * 1_000_000].position for k in range(n + 1)])
+    assert np.max(np.abs(dds_q - rec["q"][:, :2])) == 0.0  # same trajectory, to the last bit
+    tip_error = np.array([np.hypot(m.point.x - x, m.point.y - y) for m, (x, y)
+                          in zip(probe.messages["/tip_position"][-n - 1:], rec["tip_ref"])])
+    print(f"max tip error over DDS: {tip_error.max() * 1e3:.3f} mm")
+    assert tip_error.max() < 5e-3
+    est = probe.messages["/observer/estimate"][-1]
+    assert est.name == ["link1_mode1", "link2_mode1"] and len(est.velocity) == 2
+    diag = probe.messages["/controller/diagnostics"][-1]
+    assert diag.layout.data_offset == 1 and len(diag.data) == 1 + 6 * 2
+
+
+def test_reset_gives_the_same_trial_twice(graph, probe):
+    first = run_trial(probe)
+    second = run_trial(probe)
+    assert all(first[k].position.tolist() == second[k].position.tolist() for k in first)
+
+
+def test_corrupted_samples_get_no_command_and_the_node_survives(graph, probe):
+    plant, controller = graph
+    run_trial(probe)  # the trial is over: the controller is idle at t = DURATION
+    before = len(probe.messages["/effort_controller/commands"])
+    strain_names = ["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"]
+    for k, (name, value) in enumerate(((["joint1", "joint2"], float("nan")), (["joint1", "elbow"], 0.0))):
+        stamp = 5_000_000 + k * 1_000_000  # fresh stamps inside the trial window
+        strain = JointState(name=strain_names, position=[0.0] * 4)
+        joints = JointState(name=name, position=[value, 0.0], velocity=[0.0, 0.0])
+        strain.header.stamp.nanosec = joints.header.stamp.nanosec = stamp
+        probe.fake_strain.publish(strain)
+        probe.fake_joints.publish(joints)
+        time.sleep(1.1)  # the refusal log is throttled to one line per second
+    controller.wait_for_log("NaN or inf in the measurement")
+    controller.wait_for_log("missing ['joint2']")
+    assert len(probe.messages["/effort_controller/commands"]) == before
+    assert controller.alive() and plant.alive()
