@@ -51,8 +51,11 @@ def make_executor():
 def spin(executor) -> None:
     """Spin until shutdown. (EventsExecutor.spin() busy-waits and misses SIGINT in this
     rclpy; a spin_once loop sleeps in the middleware and exits on shutdown.)"""
-    while rclpy.ok():
-        executor.spin_once(timeout_sec=0.2)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
+    except ExternalShutdownException:
+        pass
 
 
 def run_node(factory, args=None) -> int:

@@ -1,0 +1,92 @@
+"""``flexarm-mlcc``: the MLCC search in-process (no ROS graph), same settings and outputs.
+
+Settings come from a ROS 2 parameters file with sections ``plant`` (arm,
+control_period, substeps), ``controller`` (flexarm_control.settings) and
+``search`` (SearchConfig fields) — the same file the nodes take with
+``--params-file`` — and ``--set section.name=value`` overrides.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import yaml
+
+from .search import SearchConfig, run_search
+
+PLANT_KEYS = {"arm": "arm", "control_period": "control_period", "substeps": "substeps"}
+
+
+def load_params_file(path) -> dict:
+    """{node: parameters} from a ROS 2 parameters file (``node: {ros__parameters: ...}``)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"cannot read parameters file {path}: {exc}") from None
+    sections = {}
+    for node, body in data.items():
+        params = (body or {}).get("ros__parameters", {})
+        sections[node.strip("/")] = _flatten(params)
+    return sections
+
+
+def _flatten(params: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def config_from_sections(sections: dict) -> SearchConfig:
+    """SearchConfig from the plant/controller/search parameter sections."""
+    plant = sections.get("plant", {})
+    values = {PLANT_KEYS[k]: v for k, v in plant.items() if k in PLANT_KEYS}
+    search = dict(sections.get("search", {}))
+    search.pop("output_dir", None)
+    search.pop("record_bags", None)
+    search.pop("trial_timeout", None)
+    values.update(search)
+    values["controller"] = {k: v for k, v in sections.get("controller", {}).items() if k != "control_period"}
+    return SearchConfig.from_dict(values)
+
+
+def _apply_overrides(sections: dict, overrides) -> None:
+    for item in overrides or []:
+        key, sep, raw = item.partition("=")
+        section, dot, name = key.partition(".")
+        if not sep or not dot:
+            raise ValueError(f"--set needs section.name=value, got {item!r}")
+        sections.setdefault(section, {})[name] = yaml.safe_load(raw)
+
+
+def mlcc_main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="flexarm-mlcc", description=__doc__.splitlines()[0])
+    parser.add_argument("--params-file", help="ROS 2 parameters file (plant/controller/search)")
+    parser.add_argument("--output", default="out/mlcc", help="output folder (default: out/mlcc)")
+    parser.add_argument("--set", action="append", metavar="SECTION.NAME=VALUE",
+                        help="override one setting, e.g. search.accuracy_bound=0.005")
+    args = parser.parse_args(argv)
+    try:
+        sections = load_params_file(args.params_file) if args.params_file else {}
+        _apply_overrides(sections, args.set)
+        config = config_from_sections(sections)
+        summary = run_search(config, args.output)
+    except ValueError as exc:
+        print(f"flexarm-mlcc: {exc}", file=sys.stderr)
+        return 2
+    print(f"open-loop MLCC:   {summary.get('mlcc_open_loop_kg')} kg "
+          f"(binding: {summary.get('binding_constraint_open_loop')})")
+    print(f"closed-loop MLCC: {summary.get('mlcc_closed_loop_kg')} kg "
+          f"(binding: {summary.get('binding_constraint_closed_loop')})")
+    print(f"results: {Path(args.output) / 'results.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(mlcc_main())

@@ -1,0 +1,304 @@
+"""The MLCC search: configuration, trials, results on disk (no ROS).
+
+One search = the open-loop MLCC (MLCC paper steps 1–11, prescribed joint
+motion, :func:`flexarm_payload.mlcc.open_loop_mlcc`) and the closed-loop
+MLCC (MLCC paper Fig. 3: the controlled plant with torques clamped to the
+DC-motor envelope; a trial passes when the tip stays within R_p over the
+whole trial), found by a coarse sweep plus bisection
+(:func:`flexarm_payload.mlcc.search_max_payload`). The closed-loop trials run
+either in-process (:func:`in_process_trial`) or through the ROS graph (the
+search node supplies its own trial function); both judge the trial from the
+same signals (:func:`trial_verdict`), so they give the same MLCC.
+
+Results are written after every trial, atomically: ``results.json`` (summary
+and every trial) and ``trials.csv``. Re-running a search with the same
+configuration in the same folder resumes it: finished trials are reused.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from flexarm_control.settings import build_controller, build_trajectory, with_defaults
+from flexarm_sim import ArmParams, FlexibleArm
+
+from .mlcc import TrialVerdict, evaluate_trial, open_loop_mlcc, search_max_payload
+
+RESULTS_FILE, TRIALS_FILE = "results.json", "trials.csv"
+TRIAL_COLUMNS = ("index", "payload_kg", "passed", "binding_constraint", "max_deviation_m",
+                 "max_torque_ratio", "saturation_time_s", "first_violation_s", "bag")
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Everything that defines a search (plant, controller, bounds, tolerances)."""
+
+    arm: str = "mlcc_table1"
+    accuracy_bound: float = 0.01
+    payload_min: float = 0.0
+    payload_max: float = 10.0
+    coarse_points: int = 6
+    tolerance: float = 0.01
+    controller_follows_payload: bool = True
+    open_loop: bool = True
+    open_loop_initial_payload: float = 1.0
+    control_period: float = 1e-3
+    substeps: int = 8
+    controller: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        checks = [
+            (self.accuracy_bound > 0 and math.isfinite(self.accuracy_bound),
+             f"accuracy_bound (R_p) must be > 0, got {self.accuracy_bound}"),
+            (self.payload_min >= 0 and math.isfinite(self.payload_min),
+             f"payload_min must be >= 0, got {self.payload_min}"),
+            (self.payload_max > self.payload_min and math.isfinite(self.payload_max),
+             f"empty payload range [{self.payload_min}, {self.payload_max}]"),
+            (self.tolerance > 0, f"tolerance must be > 0, got {self.tolerance}"),
+            (int(self.coarse_points) == self.coarse_points and self.coarse_points >= 2,
+             f"coarse_points must be an integer >= 2, got {self.coarse_points}"),
+            (self.open_loop_initial_payload > 0,
+             f"open_loop_initial_payload must be > 0, got {self.open_loop_initial_payload}"),
+            (self.control_period > 0, f"control_period must be > 0, got {self.control_period}"),
+            (int(self.substeps) == self.substeps and self.substeps >= 1,
+             f"substeps must be an integer >= 1, got {self.substeps}"),
+        ]
+        for ok, reason in checks:
+            if not ok:
+                raise ValueError(reason)
+        settings = dict(self.controller)
+        settings["control_period"] = self.control_period
+        object.__setattr__(self, "controller", with_defaults(settings))
+        ArmParams.from_yaml(self.arm)  # refuse an unknown or invalid arm now
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "SearchConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(values) - names
+        if unknown:
+            raise ValueError(f"unknown search settings {sorted(unknown)}; known: {sorted(names)}")
+        return cls(**values)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+    @property
+    def duration(self) -> float:
+        return float(self.controller["run_duration"])
+
+    def plant_params(self, payload: float = 0.0) -> ArmParams:
+        return ArmParams.from_yaml(self.arm).with_payload(payload)
+
+    def controller_settings(self, payload: float) -> dict:
+        settings = dict(self.controller)
+        if self.controller_follows_payload:
+            settings["payload_estimate"] = float(payload)
+        return settings
+
+    def trajectory(self):
+        return build_trajectory(self.controller, self.plant_params())
+
+
+# ---------------------------------------------------------------- trials
+def trial_verdict(config: SearchConfig, payload: float, t, tip, q_ref, tau, qd_joints) -> TrialVerdict:
+    """Closed-loop verdict from the samples k = 0..N−1 of a trial.
+
+    ``tip`` (N, 2) true tip; ``q_ref`` (N, n) joint references (the desired
+    tip is their rigid forward kinematics, the path the reference encodes);
+    ``tau`` (N, n) torque applied over [t_k, t_k+1); ``qd_joints`` (N, n).
+    """
+    params = config.plant_params(payload)
+    lengths = np.array([link.length for link in params.links])
+    angles = np.cumsum(np.asarray(q_ref, dtype=float), axis=1)
+    tip_ref = np.stack([np.cos(angles) @ lengths, np.sin(angles) @ lengths], axis=1)
+    return evaluate_trial(t, tip, tip_ref, tau, qd_joints, params.stall_torques(),
+                          params.no_load_speeds(), config.accuracy_bound, mode="closed_loop",
+                          payload=float(payload))
+
+
+def in_process_trial(config: SearchConfig, payload: float):
+    """One closed-loop trial without ROS: (verdict, the trial's recorded arrays)."""
+    from flexarm_control import fastloop  # compiled closed loop
+    plant = FlexibleArm(config.plant_params(payload))
+    controller = build_controller(config.controller_settings(payload), plant.modes_per_link)
+    rec = fastloop.run_closed_loop(plant, controller, config.duration, config.control_period,
+                                   config.substeps)
+    n, nj = int(round(config.duration / config.control_period)), plant.n_joints
+    q_ref = controller.trajectory.sample(rec["t"][:n])[0]
+    verdict = trial_verdict(config, payload, rec["t"][:n], rec["tip"][:n], q_ref,
+                            rec["tau"][:n], rec["qd"][:n, :nj])
+    return verdict, rec
+
+
+# --------------------------------------------------------------- results
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def verdict_row(index: int, verdict: TrialVerdict, bag: Optional[str]) -> dict:
+    return {"index": index, "payload_kg": verdict.payload, "passed": verdict.passed,
+            "binding_constraint": verdict.binding_constraint,
+            "max_deviation_m": verdict.max_deviation, "max_torque_ratio": verdict.max_torque_ratio,
+            "saturation_time_s": verdict.saturation_time,
+            "first_violation_s": verdict.first_violation_time, "bag": bag}
+
+
+class ResultsStore:
+    """``results.json`` + ``trials.csv`` in an output folder, rewritten atomically."""
+
+    def __init__(self, out_dir, config: SearchConfig):
+        self.dir = Path(out_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.config = config
+        self.rows: list[dict] = []
+        self.summary: dict = {}
+        existing = self.dir / RESULTS_FILE
+        if existing.exists():
+            try:
+                old = json.loads(existing.read_text())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise ValueError(f"{existing} is unreadable ({exc}); move it away to start afresh") from None
+            if old.get("config_digest") != config.digest():
+                raise ValueError(f"{self.dir} holds a search with another configuration; "
+                                 "choose another output folder or delete it")
+            self.rows = list(old.get("trials", []))
+            self.summary = {k: v for k, v in old.items() if k not in ("trials",)}
+
+    def finished(self, bag_ok: Callable[[str], bool] = lambda bag: True) -> dict:
+        """payload → row of the trials already done (whose bag, if any, is complete)."""
+        return {row["payload_kg"]: row for row in self.rows if row["bag"] is None or bag_ok(row["bag"])}
+
+    def add_trial(self, verdict: TrialVerdict, bag: Optional[str]) -> dict:
+        row = verdict_row(len(self.rows), verdict, bag)
+        self.rows.append(row)
+        self.write(status="running")
+        return row
+
+    def write(self, status: str, **summary) -> None:
+        self.summary.update(summary)
+        trajectory = {k.split(".", 1)[1]: v for k, v in self.config.controller.items()
+                      if k.startswith("trajectory.")}
+        doc = {"mlcc_open_loop_kg": None, "mlcc_closed_loop_kg": None,
+               "binding_constraint_open_loop": None, "binding_constraint_closed_loop": None}
+        doc.update(self.summary)
+        doc.update({"status": status, "arm": self.config.arm, "trajectory": trajectory,
+                    "accuracy_bound_m": self.config.accuracy_bound,
+                    "config_digest": self.config.digest(), "config": self.config.to_dict(),
+                    "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "trials": self.rows})
+        _atomic_write(self.dir / RESULTS_FILE, json.dumps(doc, indent=2, default=_json_default) + "\n")
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=TRIAL_COLUMNS)
+        writer.writeheader()
+        for row in sorted(self.rows, key=lambda r: r["index"]):
+            writer.writerow({k: ("" if row[k] is None else row[k]) for k in TRIAL_COLUMNS})
+        _atomic_write(self.dir / TRIALS_FILE, buf.getvalue())
+
+
+def _json_default(value):
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    raise TypeError(f"not JSON serialisable: {value!r}")
+
+
+# ---------------------------------------------------------------- search
+class _Row:
+    """A finished trial as the bisection sees it (``.passed``)."""
+
+    def __init__(self, row: dict):
+        self.passed = bool(row["passed"])
+        self.row = row
+
+
+def run_search(config: SearchConfig, out_dir, closed_loop_trial: Optional[Callable] = None,
+               bag_ok: Callable[[str], bool] = lambda bag: True,
+               log: Callable[[str], None] = print) -> dict:
+    """Open- and closed-loop MLCC; writes results after every trial; returns the summary.
+
+    ``closed_loop_trial(payload, index) -> (verdict, bag_path or None)``;
+    default: :func:`in_process_trial` without bags.
+    """
+    store = ResultsStore(out_dir, config)
+    if closed_loop_trial is None:
+        closed_loop_trial = lambda m, _i: (in_process_trial(config, m)[0], None)  # noqa: E731
+    summary = {}
+    if config.open_loop:
+        log("open loop: load-coefficient iteration (MLCC paper steps 1-11) ...")
+        ol = open_loop_mlcc(config.plant_params(), config.trajectory(), config.accuracy_bound,
+                            m_init=config.open_loop_initial_payload,
+                            dt=config.control_period)
+        summary.update(mlcc_open_loop_kg=ol.mlcc_kg, binding_constraint_open_loop=ol.binding_constraint,
+                       open_loop={"converged": ol.converged, "stop_reason": ol.stop_reason,
+                                  "iterations": [dict(zip(("payload_kg", "C_a", "C_p", "C"), it))
+                                                 for it in ol.iterations],
+                                  "max_deviation_m": ol.final.max_deviation,
+                                  "max_torque_ratio": ol.final.max_torque_ratio})
+        log(f"open loop: MLCC {ol.mlcc_kg:.4f} kg, binding {ol.binding_constraint}, "
+            f"{len(ol.iterations)} iterations")
+        store.write(status="running", **summary)
+
+    done = {m: _Row(row) for m, row in store.finished(bag_ok).items()}
+    if done:
+        log(f"resuming: {len(done)} finished closed-loop trials reused")
+    expected = config.coarse_points + max(1, math.ceil(math.log2(
+        (config.payload_max - config.payload_min) / (config.coarse_points - 1) / config.tolerance)))
+
+    def trial(m: float):
+        index = len(store.rows)
+        log(f"closed loop: trial {index + 1} of ~{expected}, payload {m:.4f} kg ...")
+        verdict, bag = closed_loop_trial(m, index)
+        row = store.add_trial(verdict, bag)
+        log(f"  {verdict.summary()}")
+        return _Row(row)
+
+    result = search_max_payload(trial, config.payload_min, config.payload_max,
+                                coarse_points=config.coarse_points, tol=config.tolerance, done=done)
+    binding = _closed_loop_binding(result)
+    summary.update(mlcc_closed_loop_kg=result.mlcc_kg, binding_constraint_closed_loop=binding,
+                   closed_loop={"status": result.status, "monotonic": result.monotonic,
+                                "pattern": result.pattern, "sweep_payloads_kg": result.sweep_payloads,
+                                "bracket_kg": list(result.bracket), "n_trials": len(store.rows),
+                                "saturated_at_mlcc": _saturated_at(store.rows, result.mlcc_kg)})
+    if not result.monotonic:
+        log("WARNING: pass/fail is not monotonic in the payload: " +
+            ", ".join(f"{m:.3f}:{'pass' if r.passed else 'fail'}" for m, r in sorted(result.trials)))
+    store.write(status="complete", **summary)
+    log(f"closed loop: MLCC {result.mlcc_kg} kg ({result.status}), {len(store.rows)} trials")
+    return dict(store.summary, status="complete")
+
+
+def _closed_loop_binding(result) -> Optional[str]:
+    """What stops the closed loop: the first failing trial above the MLCC fails the accuracy
+    bound; it is 'actuator' when its torques saturated (the controller ran out of motor),
+    'accuracy' when the tip left the bound with torque to spare, None if nothing failed."""
+    fails = sorted((m, r) for m, r in result.trials if not r.passed)
+    if result.mlcc_kg is None or not fails:
+        return None
+    return "actuator" if fails[0][1].row["saturation_time_s"] > 0 else "accuracy"
+
+
+def _saturated_at(rows, mlcc):
+    match = [r for r in rows if mlcc is not None and abs(r["payload_kg"] - mlcc) < 1e-12]
+    return bool(match[0]["saturation_time_s"] > 0) if match else None

@@ -1,0 +1,281 @@
+"""Payload-search node: the MLCC search through the running plant and controller.
+
+For each candidate payload it sets ``payload_mass`` on the plant (and
+``payload_estimate`` on the controller when it follows), resets controller
+then plant, records every topic of the lockstep trial to a bag (rosbag2 MCAP
+layout) until the controller's ``run_duration`` is reached, judges the trial
+and writes ``results.json`` / ``trials.csv``. The search itself
+(:func:`flexarm_payload.search.run_search`) is the one the in-process
+``flexarm-mlcc`` uses.
+"""
+
+from __future__ import annotations
+
+import shutil
+import struct
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PointStamped
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
+from flexarm_sim.ros_util import STREAM, descriptor, make_executor, spin
+
+from .bag import BagWriter, is_finished
+from .search import SearchConfig, run_search, trial_verdict
+
+#: every topic of a trial: (name, type, message class, QoS the publisher offers)
+TOPICS = (
+    ("/clock", "rosgraph_msgs/msg/Clock", Clock),
+    ("/joint_states", "sensor_msgs/msg/JointState", JointState),
+    ("/strain_gauges", "sensor_msgs/msg/JointState", JointState),
+    ("/tip_position", "geometry_msgs/msg/PointStamped", PointStamped),
+    ("/effort_controller/commands", "std_msgs/msg/Float64MultiArray", Float64MultiArray),
+    ("/observer/estimate", "sensor_msgs/msg/JointState", JointState),
+    ("/controller/diagnostics", "std_msgs/msg/Float64MultiArray", Float64MultiArray),
+)
+_STAMPED = {"/clock", "/joint_states", "/strain_gauges", "/tip_position", "/observer/estimate"}
+_VALUE_GETTERS = {
+    ParameterType.PARAMETER_BOOL: "bool_value", ParameterType.PARAMETER_INTEGER: "integer_value",
+    ParameterType.PARAMETER_DOUBLE: "double_value", ParameterType.PARAMETER_STRING: "string_value",
+    ParameterType.PARAMETER_DOUBLE_ARRAY: "double_array_value",
+    ParameterType.PARAMETER_INTEGER_ARRAY: "integer_array_value",
+}
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """The header stamp of a serialized stamped message (little-endian CDR: header first)."""
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class TrialRecorder:
+    """Raw subscriptions to every trial topic; writes them to the current bag.
+
+    Log time: the header stamp (simulated time) of stamped messages; the
+    latest /clock for commands and diagnostics (the sample they answer, at
+    most one control period later).
+    """
+
+    def __init__(self, node: Node):
+        self._lock = threading.Lock()
+        self._writer = None
+        self.messages = {name: [] for name, _, _ in TOPICS}
+        self.clock_ns = 0
+        for name, _, cls in TOPICS:
+            node.create_subscription(cls, name, lambda data, name=name: self._on_message(name, data),
+                                     STREAM, raw=True)
+
+    def _on_message(self, topic: str, data: bytes):
+        t_ns = cdr_stamp_ns(data) if topic in _STAMPED else self.clock_ns
+        if topic == "/clock":
+            self.clock_ns = t_ns
+        with self._lock:
+            if self._writer is None:
+                return
+            self.messages[topic].append((t_ns, data))
+            self._writer.write_serialized(topic, data, t_ns)
+
+    def start(self, bag_path: Path, custom_data: dict):
+        writer = BagWriter(bag_path, overwrite=True, custom_data=custom_data)
+        for name, msg_type, _ in TOPICS:
+            writer.add_topic(name, msg_type, "reliable")
+        with self._lock:
+            self.messages = {name: [] for name, _, _ in TOPICS}
+            self._writer = writer
+
+    def count(self, topic: str) -> int:
+        with self._lock:
+            return len(self.messages[topic])
+
+    def last_stamp(self, topic: str):
+        with self._lock:
+            return self.messages[topic][-1][0] if self.messages[topic] else None
+
+    def stop(self):
+        with self._lock:
+            writer, self._writer = self._writer, None
+        writer.close()
+        return self.messages
+
+    def abort(self):
+        with self._lock:
+            writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.abort()
+
+
+class SearchNode(Node):
+    def __init__(self):
+        super().__init__("search")
+        d = descriptor
+        self.declare_parameter("output_dir", "out/search", d("Folder for results.json, trials.csv and bags."))
+        self.declare_parameter("accuracy_bound", 0.01, d("End-effector accuracy bound R_p (m).", lo=1e-9, hi=10.0))
+        self.declare_parameter("payload_min", 0.0, d("Smallest payload tried (kg).", lo=0.0, hi=1e4))
+        self.declare_parameter("payload_max", 10.0, d("Largest payload of the coarse sweep (kg).", lo=0.0, hi=1e4))
+        self.declare_parameter("coarse_points", 6, d("Payloads of the coarse sweep.", lo=2, hi=1000, integer=True))
+        self.declare_parameter("tolerance", 0.01, d("Bisection tolerance (kg).", lo=1e-9, hi=1e3))
+        self.declare_parameter("controller_follows_payload", True, d("Set the controller's payload_estimate to each trial payload."))
+        self.declare_parameter("open_loop", True, d("Also compute the open-loop MLCC (prescribed motion)."))
+        self.declare_parameter("open_loop_initial_payload", 1.0, d("Initial load m_e of the open-loop iteration (kg).", lo=1e-9, hi=1e4))
+        self.declare_parameter("record_bags", True, d("Record every trial to a bag."))
+        self.declare_parameter("trial_timeout", 300.0, d("Wall-clock limit of one trial (s).", lo=1.0, hi=1e5))
+        self.recorder = TrialRecorder(self)
+        self.period_ns = None
+        # clients made once, here: the search runs in the main thread while the executor spins
+        self.clients_by_name = {
+            f"/{node}/{srv}": self.create_client(kind, f"/{node}/{srv}")
+            for node in ("plant", "controller")
+            for srv, kind in (("reset", Trigger), ("get_parameters", GetParameters),
+                              ("set_parameters", SetParameters))}
+
+    def value(self, name):
+        return self.get_parameter(name).value
+
+    # ---------------------------------------------------------- services
+    def _call(self, name: str, request, timeout: float = 30.0):
+        client = self.clients_by_name[name]
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise RuntimeError(f"service {name} is not available (is the node running?)")
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"service {name} did not answer within {timeout} s")
+            time.sleep(0.001)
+        return future.result()
+
+    def remote_parameters(self, node: str, names) -> dict:
+        reply = self._call(f"/{node}/get_parameters", GetParameters.Request(names=list(names)))
+        values = {}
+        for name, value in zip(names, reply.values):
+            if value.type in _VALUE_GETTERS:
+                v = getattr(value, _VALUE_GETTERS[value.type])
+                values[name] = list(v) if value.type in (ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                                         ParameterType.PARAMETER_INTEGER_ARRAY) else v
+        return values
+
+    def set_remote(self, node: str, name: str, value: float):
+        request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))])
+        (result,) = self._call(f"/{node}/set_parameters", request).results
+        if not result.successful:
+            raise ValueError(f"/{node} refused {name}={value}: {result.reason}")
+
+    def reset(self, node: str):
+        reply = self._call(f"/{node}/reset", Trigger.Request())
+        if not reply.success:
+            raise RuntimeError(f"/{node}/reset failed: {reply.message}")
+
+    # ------------------------------------------------------------ search
+    def configure(self) -> SearchConfig:
+        """SearchConfig from this node's parameters and the running plant's and controller's."""
+        plant = self.remote_parameters("plant", ["arm", "control_period", "substeps", "mode"])
+        if plant.get("mode") != "lockstep":
+            raise ValueError("the search needs the plant in lockstep mode")
+        controller = self.remote_parameters("controller", [s.name for s in CONTROLLER_SETTINGS])
+        controller.pop("control_period", None)
+        self.period_ns = int(round(plant["control_period"] * 1e9))
+        return SearchConfig(
+            arm=plant["arm"], control_period=plant["control_period"], substeps=plant["substeps"],
+            controller=controller, **{name: self.value(name) for name in (
+                "accuracy_bound", "payload_min", "payload_max", "coarse_points", "tolerance",
+                "controller_follows_payload", "open_loop", "open_loop_initial_payload")})
+
+    def graph_trial(self, config: SearchConfig, payload: float, index: int):
+        """One closed-loop trial through the graph: (verdict, bag path or None)."""
+        out = Path(self.value("output_dir"))
+        bag_path = out / "trials" / f"trial_{index:03d}_{payload:.4f}kg"
+        self.set_remote("plant", "payload_mass", payload)
+        if config.controller_follows_payload:
+            self.set_remote("controller", "payload_estimate", payload)
+        self.reset("controller")
+        n = int(round(config.duration * 1e9 / self.period_ns))
+        self.recorder.start(bag_path, {"payload_kg": repr(payload), "trial_index": str(index),
+                                       "config_digest": config.digest()})
+        try:
+            self.reset("plant")
+            deadline = time.monotonic() + self.value("trial_timeout")
+            while not (self.recorder.count("/joint_states") >= n + 1 and
+                       self.recorder.last_stamp("/joint_states") == n * self.period_ns and
+                       self.recorder.count("/controller/diagnostics") >= n and
+                       self.recorder.count("/tip_position") >= n + 1):
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"trial {index} (payload {payload} kg) timed out")
+                time.sleep(0.005)
+            messages = self.recorder.stop()
+        except BaseException:
+            self.recorder.abort()  # leaves <bag>.partial, never mistaken for a finished bag
+            raise
+        if not self.value("record_bags"):
+            shutil.rmtree(bag_path, ignore_errors=True)
+        return self._verdict(config, payload, messages, n), (str(bag_path) if self.value("record_bags") else None)
+
+    def _verdict(self, config, payload, messages, n):
+        joints = {t: deserialize_message(d, JointState) for t, d in messages["/joint_states"]}
+        tips = {t: deserialize_message(d, PointStamped) for t, d in messages["/tip_position"]}
+        diag = [deserialize_message(d, Float64MultiArray).data for _, d in messages["/controller/diagnostics"]]
+        stamps = [k * self.period_ns for k in range(n + 1)]
+        missing = [s for s in stamps if s not in joints or s not in tips]
+        if missing:
+            raise RuntimeError(f"trial lost samples at {missing[:5]} ns")
+        nj = len(joints[0].position)
+        by_time = {int(round(row[0] * 1e9 / self.period_ns)): np.asarray(row[1 + nj:1 + 2 * nj]) for row in diag}
+        t = np.arange(n) * self.period_ns * 1e-9
+        tip = np.array([[tips[s].point.x, tips[s].point.y] for s in stamps[:n]])
+        q_ref = np.array([by_time[k] for k in range(n)])
+        tau = np.array([joints[s].effort for s in stamps[1:]])  # applied over [t_k, t_k+1)
+        qd = np.array([joints[s].velocity for s in stamps[:n]])
+        return trial_verdict(config, payload, t, tip, q_ref, tau, qd)
+
+    def run(self) -> dict:
+        config = self.configure()
+        out = self.value("output_dir")
+        self.get_logger().info(f"search ready: arm {config.arm!r}, R_p {config.accuracy_bound} m, "
+                               f"payloads [{config.payload_min}, {config.payload_max}] kg, output {out}")
+        return run_search(config, out, closed_loop_trial=lambda m, i: self.graph_trial(config, m, i),
+                          bag_ok=is_finished, log=self.get_logger().info)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = SearchNode()
+    executor = make_executor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=spin, args=(executor,), daemon=True)
+    spinner.start()
+    status = 0
+    try:
+        summary = node.run()
+        print(f"open-loop MLCC:   {summary['mlcc_open_loop_kg']} kg "
+              f"(binding: {summary['binding_constraint_open_loop']})", flush=True)
+        print(f"closed-loop MLCC: {summary['mlcc_closed_loop_kg']} kg "
+              f"(binding: {summary['binding_constraint_closed_loop']})", flush=True)
+    except (ValueError, RuntimeError) as exc:
+        node.get_logger().error(str(exc))
+        status = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        print("search interrupted: finished trials and results are kept", file=sys.stderr)
+        status = 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        spinner.join(timeout=2)
+    raise SystemExit(status)
+
+
+if __name__ == "__main__":
+    main()
