@@ -32,13 +32,23 @@ import importlib
 import struct
 import sys
 import time
+from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from flexarm_sim.ros_util import STREAM, descriptor, stamp
 
 from .bag import BagError, BagMessage, BagWriter, bag_info, read_bag
 
 #: the plant's per-sample topics, in the order the plant publishes them
 PLANT_TOPICS = ("/clock", "/strain_gauges", "/tip_position", "/joint_states")
 COMMAND_TOPIC = "/effort_controller/commands"
+#: what a lockstep consumer (the controller) subscribes
+CONSUMER_INPUTS = ("/joint_states", "/strain_gauges")
 #: message types whose CDR payload starts with a builtin_interfaces/Time (a header or the clock)
 _STAMP_FIRST = frozenset({
     "rosgraph_msgs/msg/Clock", "std_msgs/msg/Header", "sensor_msgs/msg/JointState",
@@ -147,21 +157,16 @@ class _Config:
             raise ValueError(f"rate must be a positive number, got {rate}")
         if wait_timeout < 0 or answer_timeout <= 0:
             raise ValueError("timeouts must be positive")
-        if output and mode != "lockstep":
-            raise ValueError("--output is only for --lockstep")
+        if output and (mode != "lockstep" or loop):
+            raise ValueError("--output is only for --lockstep without --loop")
+        if output and (Path(output).exists() or Path(output + ".partial").exists()):
+            raise ValueError(f"--output {output} exists")
         self.bag, self.mode, self.rate, self.topics, self.loop = bag, mode, rate, topics, loop
         self.wait_timeout, self.answer_timeout = wait_timeout, answer_timeout
         self.output, self.reset = output, reset
 
 
 # ----------------------------------------------------------------------------- node
-
-import rclpy  # noqa: E402  (after the pure helpers, which tests use without a context)
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-
-from flexarm_sim.ros_util import STREAM, descriptor, stamp  # noqa: E402
 
 
 class _Stop(Exception):
@@ -245,36 +250,48 @@ class ReplayNode(Node):
                                f"{' (loop)' if cfg.loop else ''}")
 
     # ----------------------------------------------------------------- helpers
-    def _spin_for(self, seconds: float):
-        """Serve callbacks for ``seconds`` (at least one pass)."""
+    def _spin_for(self, seconds: float, until=None) -> bool:
+        """Serve callbacks for ``seconds`` or until ``until()`` is true (returned)."""
         deadline = time.monotonic() + seconds
         while True:
             if not rclpy.ok():
                 raise _Stop
+            if until is not None and until():
+                return True
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                return
+                return False
             if remaining > 0.002:
                 self.executor_.spin_once(timeout_sec=remaining - 0.001)
             else:
                 time.sleep(remaining)
 
     def _wait_for_matches(self) -> bool:
+        """Wait (up to wait_timeout) for subscribers on the topics before the first publish.
+
+        Timed: all published topics. Lockstep: the consumer's inputs (/joint_states,
+        /strain_gauges) and a publisher on the command topic; the other topics are not waited
+        for (a controller does not subscribe them).
+        """
         timeout = self.cfg.wait_timeout
         deadline = time.monotonic() + timeout
         lockstep = self.cfg.mode == "lockstep"
+        needed = [t for t in self.pubs if not lockstep or t in CONSUMER_INPUTS] or list(self.pubs)
         while True:
-            missing = [t for t, p in self.pubs.items() if p.get_subscription_count() == 0]
+            missing = [t for t in needed if self.pubs[t].get_subscription_count() == 0]
             no_consumer = lockstep and self.sub_cmd.get_publisher_count() == 0
             if not missing and not no_consumer:
-                self.get_logger().info(f"matched subscribers on all {len(self.pubs)} topics"
-                                       + (f" and a publisher on {COMMAND_TOPIC}" if lockstep else ""))
+                others = [t for t in self.pubs if t not in needed and self.pubs[t].get_subscription_count() == 0]
+                self.get_logger().info(
+                    f"matched subscribers on {', '.join(needed)}"
+                    + (f" and a publisher on {COMMAND_TOPIC}" if lockstep else "")
+                    + (f" (none yet on {', '.join(others)})" if others else ""))
                 return True
             if time.monotonic() >= deadline:
                 if missing:
                     self.get_logger().warning(
-                        f"no matched subscriber after {timeout:g} s on {', '.join(missing)}; "
-                        "publishing anyway")
+                        f"no matched subscriber after {timeout:g} s on {', '.join(missing)}"
+                        + ("" if no_consumer else "; publishing anyway"))
                 if no_consumer:
                     self.get_logger().error(
                         f"no publisher on {COMMAND_TOPIC} after {timeout:g} s: lockstep needs a "
@@ -344,18 +361,12 @@ class ReplayNode(Node):
                 if writer is not None:
                     for topic, m in sample.items():
                         writer.write_serialized(topic, m.data, t_ns)
+                got = lambda: len(self.answers) > before  # noqa: E731
                 deadline = time.monotonic() + (self.cfg.answer_timeout if expect else GRACE)
-                next_beat = time.monotonic() + HEARTBEAT
-                while len(self.answers) == before:
-                    now = time.monotonic()
-                    if now >= deadline:
-                        break
-                    if expect and now >= next_beat:
+                while not got() and time.monotonic() < deadline:
+                    beat = min(HEARTBEAT, deadline - time.monotonic()) if expect else deadline - time.monotonic()
+                    if not self._spin_for(beat, got) and expect and time.monotonic() < deadline:
                         self._publish_sample(t_ns, sample)  # answered once per stamp: safe
-                        next_beat = now + HEARTBEAT
-                    self._spin_for(min(deadline, next_beat) - now if expect else deadline - now)
-                    if len(self.answers) > before:
-                        break
                 if len(self.answers) > before:
                     data = self.answers[before]
                     answered.append((t_ns, data))

@@ -23,6 +23,7 @@ import rclpy
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -252,7 +253,12 @@ class SearchNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    node = SearchNode()
+    try:
+        node = SearchNode()
+    except (ValueError, ParameterException) as exc:
+        print(f"[flexarm] refused configuration: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        raise SystemExit(2)
     executor = make_executor()
     executor.add_node(node)
     spinner = threading.Thread(target=spin, args=(executor,), daemon=True)

@@ -6,6 +6,7 @@ import sys
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -65,7 +66,7 @@ def run_node(factory, args=None) -> int:
     try:
         try:
             node = factory()
-        except ValueError as exc:
+        except (ValueError, ParameterException) as exc:
             print(f"[flexarm] refused configuration: {exc}", file=sys.stderr, flush=True)
             return 2
         executor = make_executor()

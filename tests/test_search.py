@@ -1,0 +1,165 @@
+"""The MLCC search: in-process and through the ROS graph, bags, resume, bad settings."""
+
+import json
+import signal
+import subprocess
+
+import pytest
+import yaml
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from flexarm_payload.bag import bag_info, is_finished
+from flexarm_payload.cli import config_from_sections, load_params_file, mlcc_main
+from flexarm_payload.search import SearchConfig, run_search
+from rosgraph import BIN, NodeProcess, run_to_exit
+
+#: a short search: 1 s trials (0.8 s quintic), coarse sweep of 4 over [0, 9] kg, 0.25 kg tolerance
+SHORT = {
+    "plant": {"arm": "mlcc_table1", "mode": "lockstep", "control_period": 0.001, "substeps": 8},
+    "controller": {"run_duration": 1.0, "trajectory": {"type": "quintic", "q0": [0.0, 0.0],
+                                                        "qf": [0.5, 0.3], "duration": 0.8}},
+    "search": {"accuracy_bound": 0.01, "payload_min": 0.0, "payload_max": 9.0, "coarse_points": 4,
+               "tolerance": 0.25, "open_loop": False},
+}
+
+
+@pytest.fixture(scope="module")
+def params_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("params") / "short.yaml"
+    path.write_text(yaml.safe_dump({node: {"ros__parameters": p} for node, p in SHORT.items()}))
+    return path
+
+
+@pytest.fixture(scope="module")
+def short_config(params_file):
+    return config_from_sections(load_params_file(params_file))
+
+
+@pytest.fixture(scope="module")
+def in_process(short_config, tmp_path_factory):
+    out = tmp_path_factory.mktemp("inproc")
+    return run_search(short_config, out, log=lambda _: None), out
+
+
+def test_search_settings_are_validated():
+    for bad, reason in (({"payload_min": -1.0}, "payload_min"), ({"payload_max": 0.0}, "empty payload range"),
+                        ({"accuracy_bound": 0.0}, "accuracy_bound"), ({"tolerance": -0.1}, "tolerance"),
+                        ({"arm": "no_such_arm"}, "no built-in arm"), ({"bogus": 1}, "unknown search settings")):
+        with pytest.raises(ValueError, match=reason):
+            SearchConfig.from_dict(bad)
+    with pytest.raises(ValueError, match="unknown controller settings"):
+        SearchConfig(controller={"gain": 3.0})
+
+
+def test_cli_refuses_bad_settings_with_status_2(params_file, tmp_path, capsys):
+    assert mlcc_main(["--params-file", str(params_file), "--output", str(tmp_path),
+                      "--set", "search.accuracy_bound=-0.01"]) == 2
+    assert "accuracy_bound" in capsys.readouterr().err
+
+
+def test_in_process_search_finds_a_bracketed_mlcc(in_process, short_config):
+    summary, out = in_process
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["status"] == "complete" and doc["config_digest"] == short_config.digest()
+    mlcc = doc["mlcc_closed_loop_kg"]
+    trials = {t["payload_kg"]: t for t in doc["trials"]}
+    passed = [m for m, t in trials.items() if t["passed"]]
+    failed = [m for m, t in trials.items() if not t["passed"]]
+    assert mlcc == max(passed) and min(failed) - mlcc <= short_config.tolerance
+    assert all(trials[m]["max_deviation_m"] <= 0.01 for m in passed)
+    assert all(trials[m]["max_deviation_m"] > 0.01 for m in failed)
+    assert doc["closed_loop"]["monotonic"]
+    lines = (out / "trials.csv").read_text().splitlines()
+    assert lines[0].startswith("index,payload_kg,passed") and len(lines) == len(trials) + 1
+
+
+def test_interrupted_search_resumes_without_repeating_trials(short_config, in_process, tmp_path):
+    calls = []
+
+    def flaky(m, index):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(m)
+        from flexarm_payload.search import in_process_trial
+        return in_process_trial(short_config, m)[0], None
+
+    with pytest.raises(KeyboardInterrupt):
+        run_search(short_config, tmp_path, closed_loop_trial=flaky, log=lambda _: None)
+    partial = json.loads((tmp_path / "results.json").read_text())
+    assert partial["status"] == "running" and len(partial["trials"]) == 2
+    summary = run_search(short_config, tmp_path, log=lambda _: None)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    full = json.loads((in_process[1] / "results.json").read_text())
+    assert summary["mlcc_closed_loop_kg"] == full["mlcc_closed_loop_kg"]
+    assert len(doc["trials"]) == len(full["trials"])  # the two finished trials were not rerun
+    with pytest.raises(ValueError, match="another configuration"):
+        run_search(SearchConfig.from_dict(dict(short_config.to_dict(), accuracy_bound=0.02)), tmp_path)
+
+
+@pytest.mark.ros
+def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_process, ros_env, tmp_path):
+    out = tmp_path / "graph"
+    args = ["--ros-args", "--params-file", str(params_file)]
+    with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path), \
+            NodeProcess("flexarm-controller", *args, env=ros_env, log_dir=tmp_path):
+        result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env, timeout=600)
+    assert result.returncode == 0, result.stderr
+    graph = json.loads((out / "results.json").read_text())
+    local = json.loads((in_process[1] / "results.json").read_text())
+    assert graph["mlcc_closed_loop_kg"] == local["mlcc_closed_loop_kg"]
+    for g, p in zip(graph["trials"], local["trials"]):  # the same trials, the same figures
+        assert g["payload_kg"] == p["payload_kg"] and g["passed"] == p["passed"]
+        assert g["max_deviation_m"] == pytest.approx(p["max_deviation_m"], rel=1e-12, abs=1e-15)
+    # every trial's bag: finished, readable by an independent reader with the right types and counts
+    store = get_typestore(Stores.ROS2_JAZZY)
+    n = 1000
+    for trial in graph["trials"]:
+        assert is_finished(trial["bag"])
+        with Reader(trial["bag"]) as reader:
+            types = {c.topic: c.msgtype for c in reader.connections}
+            counts = {c.topic: c.msgcount for c in reader.connections}
+            assert types["/joint_states"] == "sensor_msgs/msg/JointState"
+            assert types["/effort_controller/commands"] == "std_msgs/msg/Float64MultiArray"
+            assert counts["/joint_states"] == n + 1 and counts["/effort_controller/commands"] == n
+            stamps = []
+            for conn, t_ns, raw in reader.messages(connections=[c for c in reader.connections
+                                                                 if c.topic == "/joint_states"]):
+                msg = store.deserialize_cdr(raw, conn.msgtype)
+                assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t_ns
+                stamps.append(t_ns)
+            assert stamps == [k * 1_000_000 for k in range(n + 1)]
+    doctor = BIN / "pymcap-cli"
+    if doctor.exists():
+        mcap = next((out / "trials").glob("*/*.mcap"))
+        check = subprocess.run([str(doctor), "doctor", str(mcap)], capture_output=True, text=True)
+        assert check.returncode == 0, check.stdout + check.stderr
+
+
+@pytest.mark.ros
+def test_graph_search_interrupted_keeps_finished_bags_and_resumes(params_file, ros_env, tmp_path):
+    out = tmp_path / "graph"
+    args = ["--ros-args", "--params-file", str(params_file)]
+    with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path), \
+            NodeProcess("flexarm-controller", *args, env=ros_env, log_dir=tmp_path):
+        search = NodeProcess("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env,
+                             log_dir=tmp_path, ready="trial 3 of")
+        with search:
+            search.proc.send_signal(signal.SIGINT)
+            search.proc.wait(timeout=30)
+        doc = json.loads((out / "results.json").read_text())
+        assert doc["status"] == "running" and len(doc["trials"]) == 2
+        for trial in doc["trials"]:
+            assert bag_info(trial["bag"])["message_count"] > 0
+        leftovers = list((out / "trials").glob("*.partial"))  # the interrupted trial, clearly unfinished
+        assert all(not is_finished(p) for p in leftovers)
+        result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env, timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert "resuming: 2 finished" in result.stdout + result.stderr
+    assert json.loads((out / "results.json").read_text())["status"] == "complete"
+
+
+@pytest.mark.ros
+def test_search_node_refuses_invalid_parameters(ros_env):
+    result = run_to_exit("flexarm-search", "--ros-args", "-p", "accuracy_bound:=-1.0", env=ros_env)
+    assert result.returncode == 2 and "accuracy_bound" in result.stderr
