@@ -42,7 +42,10 @@ DURATION = 3.0          # simulated seconds per measurement
 PERIOD = 1e-3           # control period (s)
 PERIOD_NS = 1_000_000
 WARMUP = 0.5            # simulated seconds before the DDS echo measurement window
-DDS_BUDGET = 55.0       # wall seconds per DDS benchmark, process start to teardown
+# wall-clock budgets (s) from process start to the last sample; teardown adds <= 5 s per
+# process, so each DDS benchmark ends within 60 s even if a node hangs
+ECHO_BUDGET = 24.0      # each of the two echo runs (plant, null plant) of plant_lockstep_rtf_dds
+GRAPH_BUDGET = 48.0     # graph_lockstep_rtf_dds (two node processes)
 
 
 def torque(t: float) -> np.ndarray:
@@ -186,8 +189,9 @@ class Proc:
 
     def __enter__(self):
         self._log = open(self.log_path, "w")
+        # own process group, so that the teardown reaches anything the node started
         self.proc = subprocess.Popen(self.cmd, env=ros_env(), stdout=self._log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL)
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
         return self
 
     def wait_ready(self):
@@ -203,14 +207,24 @@ class Proc:
 
 
 def stop(proc, timeout: float = 5.0):
-    if proc is None or proc.poll() is not None:
+    """SIGINT to the process group of ``proc`` (started with start_new_session), then SIGKILL."""
+    if proc is None:
         return
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+
+    def signal_group(sig):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            pass
+
+    if proc.poll() is None:
+        signal_group(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            pass
+    signal_group(signal.SIGKILL)  # whatever is left of the group (the node itself if it hung)
+    proc.wait()
 
 
 class RosClient:
@@ -256,7 +270,7 @@ def _stamp_ns(msg_stamp) -> int:
 
 
 def echo_rtf(cmd: list[str], reset_service: str, ready: str, repeats: int = 2,
-             budget: float = DDS_BUDGET) -> tuple[float, list[float]]:
+             budget: float = ECHO_BUDGET) -> tuple[float, list[float]]:
     """Simulated s / wall s of the lockstep loop process ↔ echo controller, best of ``repeats``."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -307,19 +321,28 @@ def echo_rtf(cmd: list[str], reset_service: str, ready: str, repeats: int = 2,
     return max(rates), rates
 
 
-def graph_rtf(repeats: int = 2, budget: float = DDS_BUDGET) -> tuple[float, list[float]]:
-    """3.0 / wall s of a trial of flexarm-plant + flexarm-controller, best of ``repeats``."""
+def graph_rtf(repeats: int = 2, budget: float = GRAPH_BUDGET, probe: str = "clock") -> tuple[float, list[float]]:
+    """3.0 / wall s of a trial of flexarm-plant + flexarm-controller, best of ``repeats``.
+
+    ``probe="clock"``: the end is the plant's /clock at 3.0 s. A subscriber on a plant topic
+    makes every plant step dearer (a matched publish costs ~5x an unmatched one), so
+    ``probe="diagnostics"`` watches the controller's /controller/diagnostics instead (published
+    after its command, off the plant's critical path): the end is the answer to t = 2.999 s.
+    """
     from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
     from flexarm_sim.ros_util import STREAM
 
     deadline = Deadline(budget)
     end_ns = int(DURATION * 1e9)
-    state = dict(started=False, t1=None, seen_end=False)
+    if probe == "diagnostics":
+        end_ns -= PERIOD_NS  # the last sample the controller answers
+    state = dict(started=False, t1=None, seen_end=False, last_sample=time.monotonic())
     rates = []
 
     def setup(node):
-        def on_clock(msg):
-            t_ns = _stamp_ns(msg.clock)
+        def on_sample(t_ns):
+            state["last_sample"] = time.monotonic()
             if t_ns >= end_ns:
                 state["seen_end"] = True
                 if state["started"] and state["t1"] is None:
@@ -327,7 +350,13 @@ def graph_rtf(repeats: int = 2, budget: float = DDS_BUDGET) -> tuple[float, list
             elif state["t1"] is None and state["t0"] is not None:
                 state["started"] = True  # a sample of this trial (not a heartbeat of the last one)
 
-        state["sub"] = node.create_subscription(Clock, "/clock", on_clock, STREAM)
+        if probe == "clock":
+            state["sub"] = node.create_subscription(
+                Clock, "/clock", lambda msg: on_sample(_stamp_ns(msg.clock)), STREAM)
+        else:
+            state["sub"] = node.create_subscription(
+                Float64MultiArray, "/controller/diagnostics",
+                lambda msg: on_sample(int(round(msg.data[0] * 1e9))), STREAM)
 
     state["t0"] = None
     with tempfile.TemporaryDirectory(prefix="flexarm-bench-") as logs, \
@@ -340,10 +369,13 @@ def graph_rtf(repeats: int = 2, budget: float = DDS_BUDGET) -> tuple[float, list
             plant.wait_ready()
             controller.wait_ready()
             # the controller answers the plant's heartbeat on its own: let that first trial
-            # (the warm-up) end before resetting, so that only one command chain runs
+            # (the warm-up) end before resetting, so that only one command chain runs; the
+            # diagnostics go quiet at the end (/clock has the plant's heartbeat)
+            since = time.monotonic()
             try:
-                ros.spin_until(lambda: state["seen_end"], Deadline(min(30.0, deadline.left() - 10.0)),
-                               "the start-up trial")
+                ros.spin_until(lambda: state["seen_end"] or (
+                    time.monotonic() - max(state["last_sample"], since + 2.0) > 1.0),
+                    Deadline(min(30.0, deadline.left() - 10.0)), "the start-up trial")
             except BenchTimeout:
                 pass
             for _ in range(repeats):

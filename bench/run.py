@@ -106,6 +106,10 @@ def main() -> int:
             r = dict(r, module=name, ratio=ratio(r))
             results.append(r)
             print(line(r), flush=True)
+    try:
+        info["loadavg_at_end"] = list(os.getloadavg())
+    except OSError:
+        pass
     RESULTS.write_text(json.dumps(dict(machine=info, modules=modules, results=results),
                                   indent=2, default=str) + "\n")
     print(f"wrote {RESULTS.relative_to(REPO_ROOT)}", flush=True)

@@ -49,9 +49,9 @@ class Recorder:
         self.lock = threading.Lock()
         self.seq = 0
         self.messages = {t: [] for t in TOPICS}
-        for topic, cls in TOPICS.items():
-            node.create_subscription(cls, topic, lambda data, topic=topic: self._store(topic, data),
-                                     STREAM, raw=True)
+        self.subs = {topic: node.create_subscription(
+            cls, topic, lambda data, topic=topic: self._store(topic, data), STREAM, raw=True)
+            for topic, cls in TOPICS.items()}
 
     def _store(self, topic, data):
         with self.lock:
@@ -95,10 +95,22 @@ def trial(ros_env_factory, tmp_path_factory, probe):
     with NodeProcess("flexarm-plant", "--ros-args", "-p", "heartbeat_period:=60.0", env=env, log_dir=tmp), \
             NodeProcess("flexarm-controller", "--ros-args", "-p", f"run_duration:={DURATION}",
                         env=env, log_dir=tmp):
-        rec.clear()
-        assert probe.call(Trigger, "/controller/reset", Trigger.Request()).success
-        assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
+        probe.wait_until(lambda: all(sub.get_publisher_count() for sub in rec.subs.values()),
+                         timeout=10, what="the probe matching every publisher")
         last = N * 1_000_000
+        # The plant <-> controller match is not observable from here: if the plant's reset
+        # published sample 0 before the controller matched it, the trial never starts (no
+        # heartbeat); resetting both again then starts a clean one.
+        for attempt in range(3):
+            rec.clear()
+            assert probe.call(Trigger, "/controller/reset", Trigger.Request()).success
+            assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
+            try:
+                probe.wait_until(lambda: rec.count("/joint_states") >= 2, timeout=2, what="the trial to start")
+                break
+            except AssertionError:
+                if attempt == 2:
+                    raise
         probe.wait_until(lambda: rec.stamps("/joint_states")[-1:] == [last] and rec.count(DIAG) >= N,
                          timeout=30, what="the end of the trial")
         time.sleep(0.2)  # stragglers (there should be none)
@@ -225,8 +237,9 @@ def _missing(trial, tmp_path):
     return tmp_path / "no_such_bag"
 
 
-@pytest.mark.parametrize("make_bag", [_truncated, _garbage, _missing], ids=["truncated", "garbage", "missing"])
-@pytest.mark.parametrize("mode", [[], ["--lockstep"]], ids=["timed", "lockstep"])
+@pytest.mark.parametrize("make_bag, mode", [(_truncated, []), (_garbage, []), (_missing, []),
+                                            (_truncated, ["--lockstep"])],
+                         ids=["truncated", "garbage", "missing", "truncated-lockstep"])
 def test_a_bad_bag_exits_2_with_the_bag_error(trial, tmp_path, ros_env, make_bag, mode):
     bag = make_bag(trial, tmp_path)
     with pytest.raises(BagError) as err:

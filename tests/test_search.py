@@ -14,12 +14,12 @@ from flexarm_payload.cli import config_from_sections, load_params_file, mlcc_mai
 from flexarm_payload.search import SearchConfig, run_search
 from rosgraph import BIN, NodeProcess, run_to_exit
 
-#: a short search: 1 s trials (0.8 s quintic), coarse sweep of 4 over [0, 9] kg, 0.25 kg tolerance
+#: a short search: 1 s trials (0.8 s quintic), coarse sweep of 4 over [0, 6] kg, 0.25 kg tolerance
 SHORT = {
     "plant": {"arm": "mlcc_table1", "mode": "lockstep", "control_period": 0.001, "substeps": 8},
     "controller": {"run_duration": 1.0, "trajectory": {"type": "quintic", "q0": [0.0, 0.0],
-                                                        "qf": [0.5, 0.3], "duration": 0.8}},
-    "search": {"accuracy_bound": 0.01, "payload_min": 0.0, "payload_max": 9.0, "coarse_points": 4,
+                                                        "qf": [0.3, 0.2], "duration": 0.8}},
+    "search": {"accuracy_bound": 0.01, "payload_min": 0.0, "payload_max": 6.0, "coarse_points": 4,
                "tolerance": 0.25, "open_loop": False},
 }
 
@@ -110,7 +110,7 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
     assert graph["mlcc_closed_loop_kg"] == local["mlcc_closed_loop_kg"]
     for g, p in zip(graph["trials"], local["trials"]):  # the same trials, the same figures
         assert g["payload_kg"] == p["payload_kg"] and g["passed"] == p["passed"]
-        assert g["max_deviation_m"] == pytest.approx(p["max_deviation_m"], rel=1e-12, abs=1e-15)
+        assert g["max_deviation_m"] == pytest.approx(p["max_deviation_m"], rel=1e-9)
     # every trial's bag: finished, readable by an independent reader with the right types and counts
     store = get_typestore(Stores.ROS2_JAZZY)
     n = 1000

@@ -434,7 +434,8 @@ def main(args=None) -> int:
     try:
         try:
             node = ReplayNode(cli)
-        except ValueError as exc:  # BagError is a ValueError
+        except (ValueError, rclpy.exceptions.ParameterException,
+                rclpy.exceptions.InvalidTopicNameException) as exc:  # BagError is a ValueError
             return _error(str(exc))
         return node.run()
     except BagError as exc:

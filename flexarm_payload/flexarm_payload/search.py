@@ -81,6 +81,8 @@ class SearchConfig:
                 raise ValueError(reason)
         settings = dict(self.controller)
         settings["control_period"] = self.control_period
+        if self.controller_follows_payload:  # set per trial: the configured value is irrelevant
+            settings["payload_estimate"] = 0.0
         object.__setattr__(self, "controller", with_defaults(settings))
         ArmParams.from_yaml(self.arm)  # refuse an unknown or invalid arm now
 
@@ -206,6 +208,7 @@ class ResultsStore:
                     "accuracy_bound_m": self.config.accuracy_bound,
                     "config_digest": self.config.digest(), "config": self.config.to_dict(),
                     "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "trials": self.rows})
+        self.document = doc
         _atomic_write(self.dir / RESULTS_FILE, json.dumps(doc, indent=2, default=_json_default) + "\n")
         buf = io.StringIO()
         writer = csv.DictWriter(buf, fieldnames=TRIAL_COLUMNS)
@@ -235,7 +238,7 @@ class _Row:
 def run_search(config: SearchConfig, out_dir, closed_loop_trial: Optional[Callable] = None,
                bag_ok: Callable[[str], bool] = lambda bag: True,
                log: Callable[[str], None] = print) -> dict:
-    """Open- and closed-loop MLCC; writes results after every trial; returns the summary.
+    """Open- and closed-loop MLCC; writes results after every trial; returns results.json's content.
 
     ``closed_loop_trial(payload, index) -> (verdict, bag_path or None)``;
     default: :func:`in_process_trial` without bags.
@@ -286,7 +289,7 @@ def run_search(config: SearchConfig, out_dir, closed_loop_trial: Optional[Callab
             ", ".join(f"{m:.3f}:{'pass' if r.passed else 'fail'}" for m, r in sorted(result.trials)))
     store.write(status="complete", **summary)
     log(f"closed loop: MLCC {result.mlcc_kg} kg ({result.status}), {len(store.rows)} trials")
-    return dict(store.summary, status="complete")
+    return store.document
 
 
 def _closed_loop_binding(result) -> Optional[str]:

@@ -68,25 +68,33 @@ class TrialRecorder:
 
     Log time: the header stamp (simulated time) of stamped messages; the
     latest /clock for commands and diagnostics (the sample they answer, at
-    most one control period later).
+    most one control period later). A stamped topic is recorded from its
+    sample at t = 0 on, so a republished sample of the previous trial never
+    enters the bag.
     """
 
     def __init__(self, node: Node):
         self._lock = threading.Lock()
         self._writer = None
         self.messages = {name: [] for name, _, _ in TOPICS}
+        self._started = set()
         self.clock_ns = 0
         for name, _, cls in TOPICS:
             node.create_subscription(cls, name, lambda data, name=name: self._on_message(name, data),
                                      STREAM, raw=True)
 
     def _on_message(self, topic: str, data: bytes):
-        t_ns = cdr_stamp_ns(data) if topic in _STAMPED else self.clock_ns
+        stamped = topic in _STAMPED
+        t_ns = cdr_stamp_ns(data) if stamped else self.clock_ns
         if topic == "/clock":
             self.clock_ns = t_ns
         with self._lock:
             if self._writer is None:
                 return
+            if stamped and topic not in self._started:
+                if t_ns != 0:
+                    return
+                self._started.add(topic)
             self.messages[topic].append((t_ns, data))
             self._writer.write_serialized(topic, data, t_ns)
 
@@ -96,15 +104,14 @@ class TrialRecorder:
             writer.add_topic(name, msg_type, "reliable")
         with self._lock:
             self.messages = {name: [] for name, _, _ in TOPICS}
+            self._started = set()
             self._writer = writer
 
-    def count(self, topic: str) -> int:
+    def complete(self, n: int) -> bool:
+        """All messages of an n-step trial arrived (n + 1 samples, n answers)."""
         with self._lock:
-            return len(self.messages[topic])
-
-    def last_stamp(self, topic: str):
-        with self._lock:
-            return self.messages[topic][-1][0] if self.messages[topic] else None
+            return all(len(self.messages[name]) >= (n + 1 if name in _STAMPED and name != "/observer/estimate" else n)
+                       for name, _, _ in TOPICS)
 
     def stop(self):
         with self._lock:
@@ -210,10 +217,7 @@ class SearchNode(Node):
         try:
             self.reset("plant")
             deadline = time.monotonic() + self.value("trial_timeout")
-            while not (self.recorder.count("/joint_states") >= n + 1 and
-                       self.recorder.last_stamp("/joint_states") == n * self.period_ns and
-                       self.recorder.count("/controller/diagnostics") >= n and
-                       self.recorder.count("/tip_position") >= n + 1):
+            while not self.recorder.complete(n):
                 if time.monotonic() > deadline:
                     raise RuntimeError(f"trial {index} (payload {payload} kg) timed out")
                 time.sleep(0.005)
