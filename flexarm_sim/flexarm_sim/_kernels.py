@@ -221,3 +221,25 @@ def rk4(x, tau, dt, substeps, km, m_p, i_p):
             y[i] += h / 6.0 * (v1 + 2.0 * v2[i] + 2.0 * v3[i] + qd[i])
             y[n + i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return y
+
+
+@njit(cache=True)
+def tip_position(q, km, out):
+    """End-effector position (kinematics only): out[0:2] = r of the last link's tip."""
+    n = q.shape[0]
+    ox = 0.0
+    oy = 0.0
+    for i in range(km.link_off.shape[0]):
+        th = 0.0
+        for k in range(n):
+            th += km.angle[i, k] * q[k]
+        c = np.cos(th)
+        s = np.sin(th)
+        px = km.tip_zeta[i, 1]
+        py = 0.0
+        for j in range(km.link_nm[i]):
+            py += q[km.link_off[i] + j] * km.tip_zeta[i, 2 + j]
+        ox += c * px - s * py
+        oy += s * px + c * py
+    out[0] = ox
+    out[1] = oy

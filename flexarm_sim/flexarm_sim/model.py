@@ -173,7 +173,9 @@ class FlexibleArm:
     # ------------------------------------------------------------ kinematics
     def tip_position(self, q) -> np.ndarray:
         """End-effector (x, y) including link deflections (Yao 1993 eq. 21)."""
-        return self._evaluate(q, np.zeros(self.n_dof))[2][:2].copy()
+        out = np.empty(2)
+        _kernels.tip_position(_as_vector("q", q, self.n_dof), self._km, out)
+        return out
 
     def rigid_tip_position(self, q_joints) -> np.ndarray:
         """End-effector (x, y) of the undeflected arm at joint angles q_r (eq. 22)."""

@@ -174,16 +174,16 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------ messages
     def _publish_sample(self):
+        """Publish the current sample: the controller's inputs first, then /clock and the tip."""
         sim, arm = self.sim, self.sim.arm
         if self.mode == "lockstep":
             t_ns = sim.step_count * self.period_ns
-            self.pub_clock.publish(Clock(clock=stamp(t_ns)))
         else:
             t_ns = self.get_clock().now().nanoseconds
-        q, qd = sim.q.copy(), sim.qd.copy()
-        pos_std, vel_std, strain_std = self.noise
         n = arm.n_joints
+        q, qd = sim.q, sim.qd
         measured_q, measured_qd, measured_f = q[:n], qd[:n], q[n:]
+        pos_std, vel_std, strain_std = self.noise
         if pos_std or vel_std or strain_std:
             measured_q = measured_q + pos_std * self.rng.standard_normal(n)
             measured_qd = measured_qd + vel_std * self.rng.standard_normal(n)
@@ -192,15 +192,17 @@ class PlantNode(Node):
         strain = JointState(name=self.mode_names, position=measured_f.tolist())
         strain.header.stamp = header_stamp
         self.pub_strain.publish(strain)
+        joints = JointState(name=self.joint_names, position=measured_q.tolist(),
+                            velocity=measured_qd.tolist(), effort=sim.applied_torque.tolist())
+        joints.header.stamp = header_stamp
+        self.pub_joints.publish(joints)
+        if self.pub_clock is not None:
+            self.pub_clock.publish(Clock(clock=header_stamp))
         tip = arm.tip_position(q)
         point = PointStamped()
         point.header.stamp, point.header.frame_id = header_stamp, "base"
         point.point.x, point.point.y = float(tip[0]), float(tip[1])
         self.pub_tip.publish(point)
-        joints = JointState(name=self.joint_names, position=measured_q.tolist(),
-                            velocity=measured_qd.tolist(), effort=sim.applied_torque.tolist())
-        joints.header.stamp = header_stamp
-        self.pub_joints.publish(joints)
 
 
 def main(args=None):

@@ -1,0 +1,103 @@
+"""flexarm_control.fastloop: the compiled closed loop equals smc.simulate_closed_loop bit for bit.
+
+MLCC Table 1 plant (2 + 2 modes) with payloads 0 / 3 / 6 kg (6 kg drives the
+torques into the motor envelope), controllers from settings.build_controller.
+Every recorded array is compared with np.array_equal (exact), together with
+its dtype and shape, and the controller's state after the run.
+"""
+import numpy as np
+import pytest
+
+from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.simulator import SimulationError
+from flexarm_control import fastloop, smc
+from flexarm_control.settings import build_controller
+from flexarm_control.trajectories import make_trajectory
+
+DT = 1e-3
+T = 1.0
+
+
+def plant(m):
+    return FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_payload(m))
+
+
+def assert_same(ref: dict, got: dict):
+    assert list(got) == list(ref)
+    for key in ref:
+        a, b = np.asarray(ref[key]), np.asarray(got[key])
+        assert a.dtype == b.dtype and a.shape == b.shape, key
+        assert np.array_equal(a, b), f"{key}: max |diff| {np.max(np.abs(a.astype(float) - b)):.3g}"
+
+
+def controller_state(c):
+    return [c.observer.x1.copy(), c.observer.x2.copy(), c.observer.fhat.copy(),
+            c.smc.phi.copy(), np.array(c.last_tau, float)]
+
+
+@pytest.mark.parametrize("m, modes_known", [(0.0, False), (3.0, True), (6.0, False)])
+def test_equals_simulate_closed_loop(m, modes_known):
+    arm = plant(m)
+    c = build_controller({"payload_estimate": m}, arm.modes_per_link if modes_known else None)
+    ref = smc.simulate_closed_loop(arm, c, T, DT, substeps=8)
+    ref_state = controller_state(c)
+    got = fastloop.run_closed_loop(arm, c, T, DT, substeps=8)
+    assert_same(ref, got)
+    for a, b in zip(ref_state, controller_state(c)):
+        assert np.array_equal(a, b)
+    if m == 6.0:
+        assert got["saturated"].any()          # the envelope clamp is exercised
+        assert np.any(got["tau"] != got["tau_raw"])
+    else:
+        assert not got["saturated"].any()
+
+
+def test_varying_phi_payload_range_and_q0():
+    arm = plant(2.0)
+    c = build_controller({"payload_estimate": 1.0, "payload_max": 3.0, "varying_phi": True})
+    q0 = [0.05, -0.02]
+    assert_same(smc.simulate_closed_loop(arm, c, 0.3, DT, q0=q0),
+                fastloop.run_closed_loop(arm, c, 0.3, DT, q0=q0))
+
+
+def test_batch_equals_single_runs():
+    arm = plant(0.0)
+    payloads = [0.0, 3.0, 6.0]
+    batch = fastloop.run_closed_loop_batch(arm, payloads, T, DT)
+    fixed = fastloop.run_closed_loop_batch(arm, payloads[:2], T, DT, controller_payload=1.5,
+                                           workers=1)
+    assert len(batch) == 3 and len(fixed) == 2
+    for m, rec in zip(payloads, batch):
+        assert_same(fastloop.run_closed_loop(plant(m), build_controller({"payload_estimate": m}),
+                                             T, DT), rec)
+    for m, rec in zip(payloads, fixed):
+        assert_same(fastloop.run_closed_loop(plant(m), build_controller({"payload_estimate": 1.5}),
+                                             T, DT), rec)
+
+
+def test_open_loop_compiled_and_computed_torque_fallback():
+    arm = plant(1.0)
+    traj = make_trajectory(smc.DEFAULT_TRAJECTORY)
+    ctrl_arm = FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_modes(1))
+    ol = smc.OpenLoopController(ctrl_arm, traj, control_period=DT, duration=T)
+    assert fastloop.is_compiled(ol)
+    assert_same(smc.simulate_closed_loop(arm, ol, 0.5, DT), fastloop.run_closed_loop(arm, ol, 0.5, DT))
+    ct = smc.ComputedTorqueController(ctrl_arm, traj, control_period=DT, duration=T)
+    assert not fastloop.is_compiled(ct)
+    assert_same(smc.simulate_closed_loop(arm, ct, 0.2, DT), fastloop.run_closed_loop(arm, ct, 0.2, DT))
+
+
+def test_same_errors_as_python_loop():
+    arm = plant(6.0)
+    errors = []
+    for run in (smc.simulate_closed_loop, fastloop.run_closed_loop):
+        c = build_controller({"control_period": 0.005})
+        with pytest.raises(SimulationError) as info:
+            run(arm, c, 1.0, 0.005, substeps=1)
+        errors.append(str(info.value))
+    assert errors[0] == errors[1]
+    with pytest.raises(ValueError):
+        fastloop.run_closed_loop(arm, build_controller({}), 0.1, 2e-3)   # period mismatch
+    with pytest.raises(ValueError):
+        c = build_controller({})
+        fastloop.run_closed_loop_batch(arm, [0.0, 1.0], 0.1, controllers=[c, c])
