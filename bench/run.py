@@ -22,6 +22,7 @@ os.environ["PYTHONUNBUFFERED"] = "1"
 MODULES = [
     "bench.bench_plant",
     "bench.bench_closed_loop",
+    "bench.bench_search",
 ]
 
 import datetime  # noqa: E402

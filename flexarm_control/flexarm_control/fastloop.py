@@ -9,12 +9,17 @@ payload trials concurrently (one thread per core; the compiled trial releases
 the GIL).
 
 Where the time went (MLCC Table 1 arm: plant 2 + 2 modes, controller 1 + 1,
-3 s at 1 kHz, 8 RK4 substeps): ``simulate_closed_loop`` spends ~45 % in the
-compiled RK4 (≈ 44 µs a period: 32 forward-dynamics evaluations at ≈ 1.4 µs,
-a third of which is the allocation of 15 small work arrays), ~45 % in Python
-(``Simulator.step`` validation/clamp, ``ClosedLoopController.step`` argument
-handling and the numba dispatch of two 30-argument calls per period, recording)
-and ~10 % in the compiled controller step.
+3 s at 1 kHz, 8 RK4 substeps; 2-core AMD EPYC, shared): ``simulate_closed_loop``
+takes 0.23 s (13x real time). cProfile: 47 % in the compiled ``_kernels.rk4``
+(44 µs a period: 32 forward-dynamics evaluations of 1.4 µs, a third of it the
+allocation of 15 small work arrays and calls with dozens of array arguments),
+~45 % Python around it (``Simulator.step`` validation/clamp/finite check ≈ 10 µs,
+``ClosedLoopController.step`` ≈ 10 µs of which 4 µs in ``_closed_loop_step``,
+the tip pass, recording) and the rest in the controller kernel.
+``run_closed_loop``: 54 ms (55x; 18 µs a period = RK4 15.5 µs — 32 × 0.49 µs:
+mass-matrix points ≈ 0.3, Cholesky ≈ 0.13, sin/cos ≈ 0.015 — controller 1.9 µs,
+the rest 0.7 µs). What is left is the arithmetic itself: halving ``substeps``
+halves the time (4 substeps: ≈ 92x, tip within 2e-7 m of 16 substeps).
 
 Here the loop is one compiled function, and the plant integrator is an exact,
 allocation-free replica of ``_kernels.rk4``: the same floating-point operations
@@ -27,6 +32,7 @@ in the same order, minus work whose result is not used or is exactly zero:
   rows and modes of links ≤ i): the skipped Jacobian entries are ±0, so their
   products add ±0 to sums that start at +0 and are unchanged by it (finite
   values; a sum started at +0 never becomes −0 under round-to-nearest);
+* gravity points are skipped when gravity is zero (they subtract w·(J·0) = ±0);
 * the tip position is computed from the tip chain only (it depends on no
   Jacobian).
 
@@ -40,7 +46,6 @@ with ``np.array_equal``).
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple, Optional, Sequence
@@ -494,7 +499,7 @@ def _grid_reference(controller, t):
         out = [np.empty((t.size, nj)) for _ in range(3)]
         rest = np.arange(t.size)
     for k in rest:
-        for dst, val in zip(out, ref(t[k])):
+        for dst, val in zip(out, ref(float(t[k]))):
             dst[k] = val
     return out
 
@@ -622,23 +627,26 @@ def run_closed_loop_batch(plant_arm: FlexibleArm, payloads: Optional[Sequence[fl
                           workers: Optional[int] = None, errors="raise") -> list:
     """Several closed-loop trials at once; a list of :func:`run_closed_loop` dicts.
 
+    Trial i is ``run_closed_loop(plant_i, controller_i, duration, ...)``, bit for bit.
     ``payloads``: plant payload masses m_i (plant i = ``plant_arm.with_payload(m_i,
     plant_arm.payload_inertia)``); None: every trial uses ``plant_arm`` as is.
     ``controllers``: one controller per trial (distinct objects), or None to
     build them with :func:`flexarm_control.settings.build_controller` from
     ``settings`` (a dict) with ``payload_estimate`` = m_i
     (``controller_payload="follow"``) or the given number for all trials.
-    ``duration``: default the controller's trajectory duration + 1 s hold
-    (:data:`smc.DEFAULT_DURATION` for the default trajectory); see ``settings``'
-    ``run_duration``. ``workers``: threads (default: CPU count); the compiled
+    ``duration``: default the settings' ``run_duration`` (required with
+    ``controllers``). ``workers``: threads (default: CPU count); the compiled
     trials run in parallel (they release the GIL). ``errors="return"`` puts
     the exception object in the list instead of raising the first one.
     """
     if payloads is None and controllers is None:
         raise ValueError("give payloads, controllers, or both")
+    if errors not in ("raise", "return"):
+        raise ValueError(f"errors must be 'raise' or 'return', got {errors!r}")
     if controllers is None:
         from .settings import build_controller, with_defaults
         base = dict(settings or {})
+        base.setdefault("control_period", float(control_period))
         controllers = []
         for m in payloads:
             est = float(m) if controller_payload == "follow" else float(controller_payload)
@@ -655,13 +663,13 @@ def run_closed_loop_batch(plant_arm: FlexibleArm, payloads: Optional[Sequence[fl
     if len({id(c) for c in controllers}) != len(controllers):
         raise ValueError("every trial needs its own controller object")
     if duration is None:
-        duration = max(c.trajectory.duration for c in controllers) + 1.0
+        raise ValueError("duration is required with controllers")
 
     def one(i):
         try:
             return run_closed_loop(plants[i], controllers[i], duration, control_period,
                                    substeps, q0)
-        except (ValueError, SimulationError) as exc:
+        except (ValueError, ArithmeticError, SimulationError) as exc:
             if errors == "return":
                 return exc
             raise

@@ -140,7 +140,7 @@ class SearchNode(Node):
         self.declare_parameter("open_loop", True, d("Also compute the open-loop MLCC (prescribed motion)."))
         self.declare_parameter("open_loop_initial_payload", 1.0, d("Initial load m_e of the open-loop iteration (kg).", lo=1e-9, hi=1e4))
         self.declare_parameter("record_bags", True, d("Record every trial to a bag."))
-        self.declare_parameter("trial_timeout", 300.0, d("Wall-clock limit of one trial (s).", lo=1.0, hi=1e5))
+        self.declare_parameter("trial_timeout", 120.0, d("Wall-clock limit of one trial (s).", lo=1.0, hi=1e5))
         self.recorder = TrialRecorder(self)
         self.period_ns = None
         # clients made once, here: the search runs in the main thread while the executor spins

@@ -1,0 +1,80 @@
+"""Wall time of the closed-loop MLCC search on the default arm (demo parameters).
+
+* ``search_in_process_s``: ``run_search`` with the compiled closed loop
+  (flexarm_control.fastloop); baseline: the same search with the plain
+  Python closed loop ``smc.simulate_closed_loop`` per trial.
+* ``search_graph_s``: the graph search (plant, controller, search processes,
+  every trial recorded to a bag); baseline: the in-process search above.
+"""
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from bench.bench_plant import Deadline, Proc, result, ros_env
+from flexarm_control.settings import build_controller
+from flexarm_control.smc import simulate_closed_loop
+from flexarm_payload.cli import config_from_sections, load_params_file
+from flexarm_payload.search import in_process_trial, run_search, trial_verdict
+from flexarm_sim import FlexibleArm
+
+PARAMS = Path(__file__).resolve().parents[1] / "flexarm_payload" / "config" / "demo.yaml"
+BIN = Path(sys.executable).parent
+
+
+def _config():
+    sections = load_params_file(PARAMS)
+    sections["search"]["open_loop"] = False  # the closed-loop search only
+    return config_from_sections(sections)
+
+
+def _plain_trial(config):
+    def trial(m, _index):
+        plant = FlexibleArm(config.plant_params(m))
+        controller = build_controller(config.controller_settings(m), plant.modes_per_link)
+        rec = simulate_closed_loop(plant, controller, config.duration, config.control_period, config.substeps)
+        n, nj = int(round(config.duration / config.control_period)), plant.n_joints
+        q_ref = controller.trajectory.sample(rec["t"][:n])[0]
+        return trial_verdict(config, m, rec["t"][:n], rec["tip"][:n], q_ref, rec["tau"][:n],
+                             rec["qd"][:n, :nj]), None
+    return trial
+
+
+def _timed_search(config, **kwargs):
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        doc = run_search(config, out, log=lambda _: None, **kwargs)
+        return time.perf_counter() - start, doc
+
+
+def run() -> list[dict]:
+    config = _config()
+    in_process_trial(config, 0.0)  # compile before timing
+    fast, doc = min((_timed_search(config) for _ in range(2)), key=lambda r: r[0])
+    plain, plain_doc = _timed_search(config, closed_loop_trial=_plain_trial(config))
+    assert plain_doc["mlcc_closed_loop_kg"] == doc["mlcc_closed_loop_kg"]
+    trials = len(doc["trials"])
+    out = [result("search_in_process_s", fast, "s", plain, "plain Python closed loop", higher_is_better=False,
+                  trials=trials, mlcc_kg=doc["mlcc_closed_loop_kg"])]
+    with tempfile.TemporaryDirectory() as logs:
+        deadline = Deadline(600)
+        args = ["--ros-args", "--params-file", str(PARAMS)]
+        with Proc([str(BIN / "flexarm-plant"), *args], logs, "plant ready", deadline) as plant, \
+                Proc([str(BIN / "flexarm-controller"), *args], logs, "controller ready", deadline) as ctrl:
+            plant.wait_ready()
+            ctrl.wait_ready()
+            start = time.perf_counter()
+            search = subprocess.run([str(BIN / "flexarm-search"), *args, "-p", f"output_dir:={logs}/out",
+                                     "-p", "open_loop:=false"], env=ros_env(), timeout=deadline.left(),
+                                    capture_output=True, text=True)
+            graph = time.perf_counter() - start
+            if search.returncode != 0:
+                raise RuntimeError(f"graph search failed ({search.returncode}): {search.stderr[-2000:]}")
+        graph_doc = json.loads((Path(logs) / "out" / "results.json").read_text())
+    out.append(result("search_graph_s", graph, "s", fast, "in-process search", higher_is_better=False,
+                      trials=len(graph_doc["trials"]), mlcc_kg=graph_doc["mlcc_closed_loop_kg"],
+                      same_mlcc=graph_doc["mlcc_closed_loop_kg"] == doc["mlcc_closed_loop_kg"]))
+    return out
