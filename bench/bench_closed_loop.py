@@ -21,9 +21,11 @@ import time
 
 import numpy as np
 
+from flexarm_sim.simulator import DEFAULT_SUBSTEPS
+
 DURATION = 3.0
 DT = 1e-3
-SUBSTEPS = 8
+SUBSTEPS = DEFAULT_SUBSTEPS
 REPEATS = 3
 BATCH_PAYLOADS = tuple(float(m) for m in np.linspace(0.0, 7.0, 8))
 

@@ -2,12 +2,12 @@
 
 ``run()`` returns one dict per figure (see bench/run.py):
 
-* ``plant_rtf_in_process`` — simulated s per wall s of ``Simulator(arm, 1e-3, substeps=8)``
+* ``plant_rtf_in_process`` — simulated s per wall s of ``Simulator(arm, 1e-3).run(torques)`` (compiled)
   (RK4, compiled) on the MLCC Table 1 arm (two modes per link) for 3 s under
   :func:`torque`, the command held per 1 ms period (as the plant node does); baseline: one
   ``scipy.integrate.solve_ivp`` call over the 3 s, RK45, rtol 1e-6, atol 1e-9, on
   ``[q̇, arm.forward_dynamics(q, q̇, τ(t))]`` with the torque *continuous* in t.
-* ``plant_accuracy_tip_mm[_substeps4]`` — max |tip(RK4) − tip(ref)| over the 3001 samples,
+* ``plant_accuracy_tip_mm_substeps{4,8}`` — max |tip(RK4) − tip(ref)| over the 3001 samples,
   ref = DOP853 rtol 1e-11 atol 1e-13 period by period with the same held torques.
 * ``plant_lockstep_rtf_dds`` — the ``flexarm-plant`` process in lockstep driven by an echo
   controller in this process (EventsExecutor, spin_once loop, zero torque answered on
@@ -32,6 +32,8 @@ import traceback
 from pathlib import Path
 
 import numpy as np
+
+from flexarm_sim.simulator import DEFAULT_SUBSTEPS
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", os.environ.get("FLEXARM_BENCH_DOMAIN_ID", "201"))
@@ -67,21 +69,28 @@ def result(name, value, unit, baseline=None, baseline_name=None, higher_is_bette
 
 
 # ------------------------------------------------------------------ in process
-def _run_simulator(arm, substeps):
-    """3 s of the RK4 simulator; returns (wall s, states (3001, 2n), clamped step count)."""
+def _run_simulator(arm, substeps, compiled=True):
+    """3 s of the RK4 simulator; returns (wall s, states (3001, 2n), clamped step count).
+
+    ``compiled``: the whole torque sequence in one ``Simulator.run`` call; else one
+    ``Simulator.step`` Python call per period (the node's path).
+    """
     from flexarm_sim.simulator import Simulator
     sim = Simulator(arm, PERIOD, substeps=substeps)
     n_steps = int(round(DURATION / PERIOD))
-    states = np.empty((n_steps + 1, sim.state.size))
-    states[0] = sim.state
-    clamped = 0
+    taus = np.array([torque(k * PERIOD) for k in range(n_steps)])
     start = time.perf_counter()
-    for k in range(n_steps):
-        tau = torque(k * PERIOD)
-        applied = sim.step(tau)
-        states[k + 1] = sim.state
-        clamped += not np.array_equal(applied, tau)
-    return time.perf_counter() - start, states, clamped
+    if compiled:
+        states, applied = sim.run(taus)
+    else:
+        states = np.empty((n_steps + 1, sim.state.size))
+        states[0] = sim.state
+        applied = np.empty_like(taus)
+        for k in range(n_steps):
+            applied[k] = sim.step(taus[k])
+            states[k + 1] = sim.state
+    wall = time.perf_counter() - start
+    return wall, states, int(np.sum(np.any(applied != taus, axis=1)))
 
 
 def _run_solve_ivp(arm):
@@ -127,28 +136,34 @@ def _max_tip_error_mm(arm, states, ref):
 
 def bench_in_process(repeats: int = 3) -> list[dict]:
     arm = make_arm()
-    _run_simulator(arm, 8)  # load the compiled kernels
+    _run_simulator(arm, DEFAULT_SUBSTEPS)  # load the compiled kernels
+    _run_simulator(arm, DEFAULT_SUBSTEPS, compiled=False)
     arm.forward_dynamics(np.zeros(arm.n_dof), np.zeros(arm.n_dof), np.zeros(arm.n_joints))
-    sim_walls, ivp_walls = [], []
+    sim_walls, step_walls, ivp_walls = [], [], []
     for _ in range(repeats):
-        wall, states8, clamped = _run_simulator(arm, 8)
+        wall, states, clamped = _run_simulator(arm, DEFAULT_SUBSTEPS)
         sim_walls.append(wall)
+        step_walls.append(_run_simulator(arm, DEFAULT_SUBSTEPS, compiled=False)[0])
         ivp_wall, nfev = _run_solve_ivp(arm)
         ivp_walls.append(ivp_wall)
-    out = [result("plant_rtf_in_process", DURATION / min(sim_walls), "x realtime",
-                  DURATION / min(ivp_walls), "solve_ivp RK45 (rtol 1e-6, continuous torque)",
+    baseline = DURATION / min(ivp_walls)
+    out = [result("plant_rtf_in_process", DURATION / min(sim_walls), "x realtime", baseline,
+                  "solve_ivp RK45 (rtol 1e-6, continuous torque)", substeps=DEFAULT_SUBSTEPS,
                   envelope_clamped_steps=clamped, baseline_nfev=nfev,
-                  wall_s=min(sim_walls), baseline_wall_s=min(ivp_walls))]
+                  wall_s=min(sim_walls), baseline_wall_s=min(ivp_walls)),
+           result("plant_rtf_step_api", DURATION / min(step_walls), "x realtime", baseline,
+                  "solve_ivp RK45 (rtol 1e-6, continuous torque)", substeps=DEFAULT_SUBSTEPS,
+                  note="one Simulator.step Python call per period, as the plant node does")]
     start = time.perf_counter()
     ref = _reference(arm)
     ref_wall = time.perf_counter() - start
-    _, states4, _ = _run_simulator(arm, 4)
-    for name, states in (("plant_accuracy_tip_mm", states8), ("plant_accuracy_tip_mm_substeps4", states4)):
+    for substeps in (DEFAULT_SUBSTEPS, 2 * DEFAULT_SUBSTEPS):
+        states = _run_simulator(arm, substeps)[1]
         q_err = float(np.max(np.abs(states[:, :arm.n_dof] - ref[:, :arm.n_dof])))
-        out.append(result(name, _max_tip_error_mm(arm, states, ref), "mm", higher_is_better=False,
-                          note="max tip-position difference over 3 s, RK4 "
-                               f"substeps {8 if states is states8 else 4} vs DOP853 rtol 1e-11 "
-                               "atol 1e-13 (torque held per period)",
+        out.append(result(f"plant_accuracy_tip_mm_substeps{substeps}", _max_tip_error_mm(arm, states, ref),
+                          "mm", higher_is_better=False,
+                          note=f"max tip-position difference over 3 s, RK4 substeps {substeps} vs DOP853 "
+                               "rtol 1e-11 atol 1e-13 (torque held per period)",
                           max_abs_q_error=q_err, reference_wall_s=ref_wall))
     return out
 

@@ -42,17 +42,24 @@ def graph(ros_env_factory, tmp_path_factory, probe):
     with NodeProcess("flexarm-plant", "--ros-args", "-p", "arm:=mlcc_table1", env=env, log_dir=logs) as plant, \
             NodeProcess("flexarm-controller", "--ros-args", "-p", f"run_duration:={DURATION}",
                         env=env, log_dir=logs) as controller:
+        # plant and controller run a first trial by themselves: let it end and drain
+        wait_for_sample(probe, int(round(DURATION * 1e9)))
+        time.sleep(0.2)
         yield plant, controller
+
+
+def wait_for_sample(probe, stamp):
+    probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == stamp for m in probe.messages["/joint_states"]),
+                     timeout=60, what=f"the sample at {stamp} ns")
 
 
 def run_trial(probe):
     for msgs in probe.messages.values():
         msgs.clear()
     assert probe.call(Trigger, "/controller/reset", Trigger.Request()).success
+    time.sleep(0.05)  # commands of a running trial reach the plant before its reset
     assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
-    last = int(round(DURATION * 1e9))
-    probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == last for m in probe.messages["/joint_states"]),
-                     timeout=60, what="the end of the trial")
+    wait_for_sample(probe, int(round(DURATION * 1e9)))
     return {stamp_ns(m.header.stamp): m for m in probe.messages["/joint_states"]}
 
 
@@ -62,11 +69,12 @@ def test_closed_loop_over_dds_equals_the_in_process_loop(graph, probe):
     assert sorted(samples) == [k * 1_000_000 for k in range(n + 1)]  # one command per sample
     assert len(probe.messages["/effort_controller/commands"]) == n
     plant = FlexibleArm(ArmParams.from_yaml("mlcc_table1"))
-    rec = simulate_closed_loop(plant, build_controller({"run_duration": DURATION}), DURATION, 1e-3, substeps=8)
+    rec = simulate_closed_loop(plant, build_controller({"run_duration": DURATION}), DURATION, 1e-3)
     dds_q = np.array([samples[k * 1_000_000].position for k in range(n + 1)])
     assert np.max(np.abs(dds_q - rec["q"][:, :2])) == 0.0  # same trajectory, to the last bit
-    tip_error = np.array([np.hypot(m.point.x - x, m.point.y - y) for m, (x, y)
-                          in zip(probe.messages["/tip_position"][-n - 1:], rec["tip_ref"])])
+    tips = {stamp_ns(m.header.stamp): (m.point.x, m.point.y) for m in probe.messages["/tip_position"]}
+    tip = np.array([tips[k * 1_000_000] for k in range(n + 1)])
+    tip_error = np.hypot(*(tip - rec["tip_ref"]).T)
     print(f"max tip error over DDS: {tip_error.max() * 1e3:.3f} mm")
     assert tip_error.max() < 5e-3
     est = probe.messages["/observer/estimate"][-1]

@@ -234,3 +234,21 @@ def test_strain_needs_thickness_and_follows_curvature():
     assert arm.strain(q, 0, 0.5)[0] == pytest.approx(0.005 * 0.002 * np.pi**2)
     with pytest.raises(ValueError, match="thickness"):
         FlexibleArm(params).strain(q, 0, 0.5)
+
+
+def test_compiled_run_equals_stepping_and_clamps_like_the_motor():
+    arm = FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_payload(2.0))
+    taus = np.random.default_rng(5).uniform(-90, 90, size=(300, 2))
+    stepped = Simulator(arm, 1e-3)
+    states = [stepped.state.copy()]
+    applied = []
+    for tau in taus:
+        applied.append(stepped.step(tau))
+        states.append(stepped.state.copy())
+    run = Simulator(arm, 1e-3)
+    run_states, run_applied = run.run(taus)
+    assert np.array_equal(run_states, np.array(states)) and np.array_equal(run_applied, np.array(applied))
+    assert run.step_count == 300 and np.array_equal(run.state, stepped.state)
+    assert np.any(run_applied != taus)  # the envelope was active
+    with pytest.raises(ValueError, match="finite"):
+        run.run(np.full((2, 2), np.nan))

@@ -80,7 +80,7 @@ def test_lockstep_matches_the_library_bit_for_bit_and_is_reproducible(plant, pro
     second = run_sequence(probe, torques)
     assert [m.position.tolist() for m in first] == [m.position.tolist() for m in second]
     assert [m.velocity.tolist() for m in first] == [m.velocity.tolist() for m in second]
-    sim = Simulator(FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_payload(1.0)), 1e-3, substeps=8)
+    sim = Simulator(FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_payload(1.0)), 1e-3)
     for msg, tau in zip(first, torques):
         sim.step(tau)
         assert msg.position.tolist() == sim.q[:2].tolist()
@@ -131,7 +131,7 @@ def test_payload_change_takes_effect_at_reset(plant, probe):
         (ok,) = probe.set_parameters("plant", payload_mass=3.0)
         assert ok.successful
         samples = run_sequence(probe, [[20.0, 5.0]] * 30)
-        sim = Simulator(FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_payload(3.0)), 1e-3, substeps=8)
+        sim = Simulator(FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_payload(3.0)), 1e-3)
         for _ in range(30):
             sim.step([20.0, 5.0])
         assert samples[-1].position.tolist() == sim.q[:2].tolist()

@@ -16,7 +16,7 @@ from rosgraph import BIN, NodeProcess, run_to_exit
 
 #: a short search: 1 s trials (0.8 s quintic), coarse sweep of 4 over [0, 6] kg, 0.25 kg tolerance
 SHORT = {
-    "plant": {"arm": "mlcc_table1", "mode": "lockstep", "control_period": 0.001, "substeps": 8},
+    "plant": {"arm": "mlcc_table1", "mode": "lockstep", "control_period": 0.001, "substeps": 4},
     "controller": {"run_duration": 1.0, "trajectory": {"type": "quintic", "q0": [0.0, 0.0],
                                                         "qf": [0.3, 0.2], "duration": 0.8}},
     "search": {"accuracy_bound": 0.01, "payload_min": 0.0, "payload_max": 6.0, "coarse_points": 4,
@@ -107,7 +107,7 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
     assert result.returncode == 0, result.stderr
     graph = json.loads((out / "results.json").read_text())
     local = json.loads((in_process[1] / "results.json").read_text())
-    assert graph["mlcc_closed_loop_kg"] == local["mlcc_closed_loop_kg"]
+    assert graph["mlcc_closed_loop_kg"] == local["mlcc_closed_loop_kg"], (graph["trials"], result.stderr[-4000:])
     for g, p in zip(graph["trials"], local["trials"]):  # the same trials, the same figures
         assert g["payload_kg"] == p["payload_kg"] and g["passed"] == p["passed"]
         assert g["max_deviation_m"] == pytest.approx(p["max_deviation_m"], rel=1e-9)

@@ -48,6 +48,7 @@ class ControllerNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.latest_joints = self.latest_strain = None
         self.answered_stamp = None
+        self.origin_ns = None  # stamp of the trial's first sample; None: waiting for it
         self.get_logger().info(
             f"controller ready: {self.values['control_mode']} on a {arm.n_modes}-mode nominal model, "
             f"trajectory {self.values['trajectory.type']}, run_duration {self.values['run_duration']} s")
@@ -69,6 +70,7 @@ class ControllerNode(Node):
         self.controller = build_controller(self.values)
         self.controller.reset()
         self.answered_stamp = None
+        self.origin_ns = None
         self.latest_joints = self.latest_strain = None
         response.success = True
         response.message = (f"controller reset: {self.values['control_mode']}, payload estimate "
@@ -91,16 +93,21 @@ class ControllerNode(Node):
         t_ns = stamp_ns(joints.header.stamp)
         if stamp_ns(strain.header.stamp) != t_ns or t_ns == self.answered_stamp:
             return  # wait for the matching sample; never answer one twice
+        if self.origin_ns is None:
+            if self.values["time_reference"] == "stamp" and t_ns != 0:
+                return  # after a reset a trial starts at stamp 0: an older sample is stale
+            self.origin_ns = t_ns
+        t_ns -= self.origin_ns
         if t_ns * 1e-9 >= self.values["run_duration"] - 1e-12:
             return  # the trial is over
         try:
             q_r, qd_r = self._select(joints, self.joint_names, velocity=True)
             q_f, _ = self._select(strain, self.mode_names, velocity=False)
         except ValueError as exc:
-            self.get_logger().error(f"sample at t={t_ns * 1e-9:.6f} s not used: {exc}",
+            self.get_logger().error(f"sample at t={t_ns * 1e-9:.6f} s (trial time) not used: {exc}",
                                     throttle_duration_sec=1.0)
             return
-        self.answered_stamp = t_ns
+        self.answered_stamp = t_ns + self.origin_ns
         result = self.controller.step(t_ns * 1e-9, q_r, qd_r, q_f)
         self.pub_cmd.publish(Float64MultiArray(data=result.tau.tolist()))
         self._publish_estimate(joints.header.stamp, result)

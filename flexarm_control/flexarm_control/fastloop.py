@@ -54,7 +54,7 @@ import numpy as np
 from numba import njit
 
 from flexarm_sim import FlexibleArm, _kernels
-from flexarm_sim.simulator import SimulationError, Simulator
+from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError, Simulator
 
 from . import smc
 from .smc import ClosedLoopController, OpenLoopController, mode_selection, simulate_closed_loop
@@ -604,7 +604,7 @@ def _run_open_loop(plant_arm, c: OpenLoopController, duration, control_period, s
 
 
 def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period=1e-3,
-                    substeps=8, q0=None) -> dict:
+                    substeps=DEFAULT_SUBSTEPS, q0=None) -> dict:
     """:func:`smc.simulate_closed_loop`, compiled: same arguments, same dict, same bits.
 
     ClosedLoopController and OpenLoopController run as one numba call; any
@@ -622,7 +622,7 @@ def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period
 
 
 def run_closed_loop_batch(plant_arm: FlexibleArm, payloads: Optional[Sequence[float]] = None,
-                          duration=None, control_period=1e-3, substeps=8, q0=None, *,
+                          duration=None, control_period=1e-3, substeps=DEFAULT_SUBSTEPS, q0=None, *,
                           controllers=None, controller_payload="follow", settings=None,
                           workers: Optional[int] = None, errors="raise") -> list:
     """Several closed-loop trials at once; a list of :func:`run_closed_loop` dicts.

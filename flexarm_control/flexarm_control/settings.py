@@ -44,7 +44,10 @@ SETTINGS = (
     Setting("modes_per_link", 1, "Modes per link of the nominal model (MLCC paper: 1).", 0, 20, read_only=True),
     Setting("control_mode", "smc", "Controller.", choices=CONTROL_MODES),
     Setting("control_period", 0.001, "Control period (s); must equal the plant's.", 1e-5, 1.0),
-    Setting("run_duration", DEFAULT_DURATION, "A trial ends at this time (s): no command for later samples.", 0.0, 1e6),
+    Setting("run_duration", DEFAULT_DURATION, "A trial ends at this time (s): no command for later samples.", 0.0, 1e12),
+    Setting("time_reference", "stamp", "stamp: trial time = sample stamp (lockstep plant, trials start at "
+            "stamp 0); first_sample: trial time counts from the first sample after a reset (realtime plant).",
+            choices=("stamp", "first_sample")),
     Setting("payload_estimate", 0.0, "Nominal payload (kg) of the controller's model.", 0.0, 1e4),
     Setting("payload_max", 0.0, "If > payload_estimate: model payload range [payload_estimate, payload_max] "
             "and M̂ = geometric mean of the bounds (MLCC eq. 22–25).", 0.0, 1e4),

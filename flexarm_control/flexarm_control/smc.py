@@ -126,7 +126,7 @@ from numba import njit
 
 from flexarm_sim import FlexibleArm, _kernels
 from flexarm_sim.motor import clamp_torque, torque_envelope
-from flexarm_sim.simulator import Simulator
+from flexarm_sim.simulator import DEFAULT_SUBSTEPS, Simulator
 
 __all__ = [
     "DEFAULT_TRAJECTORY", "DEFAULT_DURATION", "DEFAULT_LAMBDA", "DEFAULT_K", "DEFAULT_PHI",
@@ -854,7 +854,7 @@ class OpenLoopController:
 
 
 def simulate_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period=1e-3,
-                         substeps=8, q0=None) -> dict:
+                         substeps=DEFAULT_SUBSTEPS, q0=None) -> dict:
     """In-process loop: sample the plant → controller.step → plant.step(τ) (deterministic).
 
     ``controller.dt`` must equal ``control_period``. q_f is passed in the plant's

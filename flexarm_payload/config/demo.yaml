@@ -5,7 +5,7 @@ plant:
     arm: mlcc_table1          # MLCC paper Table 1 arm, two modes per link
     mode: lockstep
     control_period: 0.001
-    substeps: 8
+    substeps: 4
 controller:
   ros__parameters:
     arm: mlcc_table1          # nominal model: same arm ...

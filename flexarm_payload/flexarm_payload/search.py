@@ -34,6 +34,7 @@ import numpy as np
 
 from flexarm_control.settings import build_controller, build_trajectory, with_defaults
 from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.simulator import DEFAULT_SUBSTEPS
 
 from .mlcc import TrialVerdict, evaluate_trial, open_loop_mlcc, search_max_payload
 
@@ -56,7 +57,7 @@ class SearchConfig:
     open_loop: bool = True
     open_loop_initial_payload: float = 1.0
     control_period: float = 1e-3
-    substeps: int = 8
+    substeps: int = DEFAULT_SUBSTEPS
     controller: dict = field(default_factory=dict)
 
     def __post_init__(self):

@@ -210,7 +210,8 @@ class SearchNode(Node):
         self.set_remote("plant", "payload_mass", payload)
         if config.controller_follows_payload:
             self.set_remote("controller", "payload_estimate", payload)
-        self.reset("controller")
+        self.reset("controller")  # from now on it answers only a new trial's sample at t = 0 ...
+        time.sleep(0.05)  # ... and the commands it sent before have reached the plant
         n = int(round(config.duration * 1e9 / self.period_ns))
         self.recorder.start(bag_path, {"payload_kg": repr(payload), "trial_index": str(index),
                                        "config_digest": config.digest()})

@@ -243,3 +243,26 @@ def tip_position(q, km, out):
         oy += s * px + c * py
     out[0] = ox
     out[1] = oy
+
+
+@njit(cache=True)
+def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states, applied):
+    """Many control periods in one call: τ_k clipped to the envelope at q̇(t_k) (as
+    motor.clamp_torque), held over the period, RK4; states[0] = x0, states[k+1] after τ_k."""
+    n = x0.shape[0] // 2
+    nj = taus.shape[1]
+    x = x0.copy()
+    states[0] = x
+    tau = np.empty(nj)
+    for k in range(taus.shape[0]):
+        for j in range(nj):
+            t = taus[k, j]
+            if clamp:
+                k2 = stall[j] / no_load[j]
+                lower = -stall[j] - k2 * x[n + j]
+                upper = stall[j] - k2 * x[n + j]
+                t = min(max(t, lower), upper)
+            tau[j] = t
+            applied[k, j] = t
+        x = rk4(x, tau, dt, substeps, km, m_p, i_p)
+        states[k + 1] = x

@@ -205,11 +205,13 @@ def _value(entry):
 
 
 def config_dir() -> Path:
-    """The folder of built-in arm files: in the source tree, or share/flexarm_sim/config."""
+    """The folder of built-in arm files: in the source tree, or <prefix>/share/flexarm_sim/config
+    of the install this module runs from (colcon: install/flexarm_sim/lib/python3.x/site-packages)."""
     here = Path(__file__).resolve().parent.parent / "config"
     if here.is_dir():
         return here
-    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [sys.prefix]
+    install_prefixes = [str(p) for p in Path(__file__).resolve().parents]
+    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + install_prefixes + [sys.prefix]
     for prefix in prefixes:
         candidate = Path(prefix) / "share" / "flexarm_sim" / "config"
         if prefix and candidate.is_dir():

@@ -23,7 +23,7 @@ from std_srvs.srv import Trigger
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
 from .ros_util import RELIABLE, STREAM, descriptor, run_node, stamp
-from .simulator import INTEGRATORS, SimulationError, Simulator, validate_command
+from .simulator import DEFAULT_SUBSTEPS, INTEGRATORS, SimulationError, Simulator, validate_command
 
 MODES = ("lockstep", "realtime")
 
@@ -83,7 +83,7 @@ class PlantNode(Node):
             "Payload rotary inertia (kg m^2); applied at reset.", lo=0.0, hi=1e4))
         self.declare_parameter("control_period", 0.001, d("Control period (s).", lo=1e-5, hi=1.0, read_only=True))
         self.declare_parameter("integrator", "rk4", d("Integrator.", read_only=True, choices=INTEGRATORS))
-        self.declare_parameter("substeps", 8, d("RK4 steps per control period.", lo=1, hi=10000, integer=True, read_only=True))
+        self.declare_parameter("substeps", DEFAULT_SUBSTEPS, d("RK4 steps per control period.", lo=1, hi=10000, integer=True, read_only=True))
         self.declare_parameter("initial_joint_positions", zeros, d("Joint angles at reset (rad); applied at reset."))
         self.declare_parameter("initial_joint_velocities", zeros, d("Joint rates at reset (rad/s); applied at reset."))
         self.declare_parameter("position_noise_std", 0.0, d("Encoder noise std (rad).", lo=0.0, hi=1.0))

@@ -15,6 +15,9 @@ from .model import FlexibleArm
 from .motor import clamp_torque
 
 INTEGRATORS = ("rk4", "dop853")
+#: RK4 steps per 1 ms control period: tip within 1 µm of a DOP853 (rtol 1e-11) reference on the
+#: Table 1 arm (make bench: plant_accuracy_tip_mm), ≥ 100× real time in-process
+DEFAULT_SUBSTEPS = 4
 
 
 class SimulationError(RuntimeError):
@@ -42,7 +45,7 @@ class Simulator:
     ``rtol``/``atol`` (slow; a reference).
     """
 
-    def __init__(self, arm: FlexibleArm, control_period: float, *, substeps: int = 4,
+    def __init__(self, arm: FlexibleArm, control_period: float, *, substeps: int = DEFAULT_SUBSTEPS,
                  integrator: str = "rk4", rtol: float = 1e-9, atol: float = 1e-12,
                  apply_envelope: bool = True):
         if not control_period > 0.0:
@@ -110,6 +113,31 @@ class Simulator:
         self.step_count += 1
         self.applied_torque = applied
         return applied
+
+    def run(self, torques) -> tuple[np.ndarray, np.ndarray]:
+        """Advance len(torques) periods in one compiled call (rk4): (states, applied torques).
+
+        ``states[0]`` is the state before, ``states[k+1]`` after command k; the same numbers
+        as calling :meth:`step` for each row.
+        """
+        if self.integrator != "rk4":
+            raise ValueError("run() needs the rk4 integrator")
+        taus = np.ascontiguousarray(torques, dtype=float)
+        if taus.ndim != 2 or taus.shape[1] != self.arm.n_joints or not np.all(np.isfinite(taus)):
+            raise ValueError(f"torques must be a finite (k, {self.arm.n_joints}) array, got {taus.shape}")
+        states = np.empty((taus.shape[0] + 1, self.state.size))
+        applied = np.empty_like(taus)
+        arm = self.arm
+        _kernels.rollout(self.state, taus, self.control_period, self.substeps, arm.kernel_model,
+                         arm.payload_mass, arm.payload_inertia, self._stall, self._no_load,
+                         self.apply_envelope, states, applied)
+        if not np.all(np.isfinite(states[-1])):
+            raise SimulationError("non-finite state during run(); reduce the control period or raise substeps")
+        self.state = states[-1].copy()
+        self.step_count += taus.shape[0]
+        if taus.shape[0]:
+            self.applied_torque = applied[-1].copy()
+        return states, applied
 
     def _integrate(self, state, tau):
         arm = self.arm
