@@ -107,6 +107,14 @@ class TrialRecorder:
             self._started = set()
             self._writer = writer
 
+    def total(self) -> int:
+        with self._lock:
+            return sum(len(m) for m in self.messages.values())
+
+    def counts(self) -> dict:
+        with self._lock:
+            return {name: len(m) for name, m in self.messages.items()}
+
     def complete(self, n: int) -> bool:
         """All messages of an n-step trial arrived (n + 1 samples, n answers)."""
         with self._lock:
@@ -218,9 +226,14 @@ class SearchNode(Node):
         try:
             self.reset("plant")
             deadline = time.monotonic() + self.value("trial_timeout")
+            seen, last_change = -1, time.monotonic()
             while not self.recorder.complete(n):
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f"trial {index} (payload {payload} kg) timed out")
+                now, total = time.monotonic(), self.recorder.total()
+                if total != seen:
+                    seen, last_change = total, now
+                if now > deadline or now - last_change > 10.0:
+                    raise RuntimeError(f"trial {index} (payload {payload} kg) stalled with "
+                                       f"{self.recorder.counts()} of {n + 1} samples")
                 time.sleep(0.005)
             messages = self.recorder.stop()
         except BaseException:

@@ -14,9 +14,9 @@ from builtin_interfaces.msg import Time
 
 #: commands and services' peers: reliable, depth 10 (the ros2_control convention)
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-#: published state streams: reliable with a 1000-sample history, so that a recorder or
-#: monitor that lags the lockstep loop by up to a second still gets every message
-STREAM = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: published state streams: reliable with a 10000-sample history, so that a recorder or
+#: monitor that lags the lockstep loop by a whole trial (10 s at 1 kHz) still gets every message
+STREAM = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def descriptor(description: str, *, lo=None, hi=None, integer=False, read_only=False,
