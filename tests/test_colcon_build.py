@@ -22,7 +22,7 @@ PY_SITE = f'lib/python{sys.version_info.major}.{sys.version_info.minor}/site-pac
 PACKAGES = {
     'flexarm_sim': ['plant', 'flexarm-plant'],
     'flexarm_control': ['controller', 'flexarm-controller'],
-    'flexarm_payload': ['search', 'flexarm-search', 'replay', 'flexarm-replay',
+    'flexarm_payload': ['search', 'flexarm-search', 'replay', 'flexarm-replay', 'plan', 'flexarm-plan',
                         'flexarm-mlcc'],
 }
 

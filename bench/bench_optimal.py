@@ -1,0 +1,58 @@
+"""Benchmarks of the Robotica 2009 indirect optimal control (flexarm_payload.optimal).
+
+``run()`` returns dicts (name, value, unit, baseline, baseline_name, higher_is_better):
+
+* ``optimal_max_payload_search_rigid_s`` — wall time of the rigid maximum-payload search
+  (paper Fig. 2 two-loop algorithm, m_min = 5 kg, step 0.4 kg, e = 0.1 kg, each accepted payload
+  verified by plant simulation); baseline: the independent trapezoidal direct collocation
+  (N = 30, SLSQP) maximum payload on the same problem.
+* ``optimal_max_payload_rigid_kg`` — the payload found (baseline: the direct reference).
+* ``optimal_solve_flexible_ei50_s`` — ONE flexible TPBVP solve (EI = 50, 2 modes/link, 1 kg,
+  solve_bvp tol 1e-3). A full flexible maximum-payload search takes tens of minutes on 2 cores;
+  set FLEXARM_BENCH_FLEX_SEARCH=1 to time it (``optimal_max_payload_search_ei50_s``).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import warnings
+
+import numpy as np
+
+
+def run() -> list[dict]:
+    warnings.filterwarnings("ignore", category=RuntimeWarning)
+    from flexarm_sim.model import FlexibleArm
+    from flexarm_sim.params import ArmParams
+    from flexarm_payload import optimal as op
+
+    q0, qf = np.radians([60.0, -120.0]), np.radians([90.0, -90.0])
+    rigid = FlexibleArm(ArmParams.from_yaml("robotica2009_rigid"))
+    t = time.perf_counter()
+    m_ref, _ = op.direct_max_payload(rigid, q0, qf, 1.0, N=30, m_guess=5.0)
+    t_ref = time.perf_counter() - t
+    r = op.max_payload(rigid, q0, qf, 1.0, m_min=5.0, step=0.4, e=0.1)
+    out = [
+        dict(name="optimal_max_payload_search_rigid_s", value=r.wall_time, unit="s", baseline=t_ref,
+             baseline_name="direct collocation N=30 (SLSQP)", higher_is_better=False),
+        dict(name="optimal_max_payload_rigid_kg", value=r.m_max, unit="kg", baseline=m_ref,
+             baseline_name="direct collocation N=30 (SLSQP)", higher_is_better=True),
+    ]
+    flex = FlexibleArm(ArmParams.from_yaml("robotica2009_ei50"))
+    kw = dict(tol=1e-3, deltas=(0.1, 0.01), nodes=300, max_nodes=4000)
+    s = op.solve_optimal(flex.with_payload(1.0), q0, qf, 1.0, **kw)
+    s_r = op.solve_optimal(rigid.with_payload(1.0), q0, qf, 1.0)
+    out.append(dict(name="optimal_solve_flexible_ei50_s", value=s.solve_time if s.converged else float("nan"),
+                    unit="s", baseline=s_r.solve_time, baseline_name="same solve, rigid arm",
+                    higher_is_better=False))
+    if os.environ.get("FLEXARM_BENCH_FLEX_SEARCH") == "1":
+        rf = op.max_payload(flex, q0, qf, 1.0, m_min=5.0, step=0.5, e=0.1, solve_kw=kw)
+        out.append(dict(name="optimal_max_payload_search_ei50_s", value=rf.wall_time, unit="s",
+                        baseline=r.wall_time, baseline_name="rigid search", higher_is_better=False))
+    return out
+
+
+if __name__ == "__main__":
+    for row in run():
+        print(row)

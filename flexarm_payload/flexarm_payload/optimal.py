@@ -1,0 +1,703 @@
+"""Indirect optimal control and maximum payload (Korayem, Nikoobin, Azimirad, Robotica 2009).
+
+Pure library (no rclpy). The plant is the project's :class:`flexarm_sim.model.FlexibleArm`.
+
+Formulation (paper eq. 5–17, Section 4)
+---------------------------------------
+State X = [X1, X2] = [q, q̇] (joint angles then modal amplitudes, the project's ordering),
+f(X, U) = [q̇; M(q)⁻¹(B U − h(q, q̇))] (eq. 5, 11), running cost (eq. 7)
+``L = ½(‖X1‖²_W1 + ‖X2‖²_W2 + ‖U‖²_R)``, Hamiltonian H = L + ψᵀ f (eq. 8).
+Boundary conditions are the paper's eq. 16: X(0) and X(t_f) fixed (rest-to-rest, modes at
+rest, joint angles from the tip points by inverse kinematics). The terminal weights Wp, Wv
+of eq. 6 are only the *accuracy matrices* of eq. 17: after the TPBVP solve, the canonical
+system (state + costate, control law substituted) is re-integrated forward from X(0) and the
+solver's ψ(0) and ``½‖X1(t_f)−X1f‖²_Wp + ½‖X2(t_f)−X2f‖²_Wv ≤ ε`` is checked (eq. 17).
+
+Costates (eq. 12): ψ̇ = −∂H/∂X. The partials of f are computed EXACTLY by complex-step
+differentiation (h = 1e-30) of a numpy re-implementation of the project's numba
+``mass_bias`` kernel (:func:`mass_bias_np`, vectorised over mesh points and generic in dtype,
+tested equal to the kernel to 1e-12). Using λ_vᵀ a = μᵀ(B U − h), μ = M⁻¹λ_v, one gets
+``∂(λ_vᵀa)/∂X_k = −μᵀ ∂/∂X_k [M(q) a₀ + h(q, q̇)]`` with a₀ held, so each partial is one
+complex evaluation of the inverse-dynamics residual (no complex solves).
+
+Control law (eq. 13–15): U = clip(−R⁻¹ Bᵀ M⁻¹ ψ2, U⁻(q̇), U⁺(q̇)) with the DC-motor envelope
+U± = ±K1 − K2 q̇. Because the bounds depend on the state (a mixed state–control
+constraint), the costate equation carries the multiplier term
+``ψ̇2,joint += σ ⊙ K2`` with σ = ∂H/∂U = R U + Bᵀ M⁻¹ ψ2 (zero where unsaturated); the paper's
+eq. 12 omits it (it treats U as independent of X). Pass ``mixed_multiplier=False`` for the
+paper's literal form.
+
+Non-smooth clip: solved by *interior-point continuation*: the clip is replaced by the exact
+minimiser of H + barrier ``−δ Σ[log(U⁺−U) + log(U−U⁻)]`` (a smooth, strictly interior control
+law, unique root of a monotone scalar equation per joint); δ is decreased geometrically,
+each solve warm-started from the previous one, and a final solve uses the exact clip
+(piecewise-smooth; solve_bvp's finite-difference Newton Jacobian copes from a close start).
+By the envelope theorem the barrier's q̇-dependence gives the same σ ⊙ K2 costate term.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+from scipy.integrate import solve_bvp, solve_ivp
+
+COMPLEX_STEP = 1e-30
+
+
+class BVPNotConverged(RuntimeError):
+    """The TPBVP solve (or its eq. 17 accuracy check) failed."""
+
+
+# --------------------------------------------------------------------------- dynamics
+def mass_bias_np(km, m_p, i_p, q, qd):
+    """M(q), h(q, q̇) for a batch: q, q̇ of shape (n, *batch), any float/complex dtype.
+
+    Same formulation and arrays as :func:`flexarm_sim._kernels.mass_bias`; returns
+    ``M`` of shape (*batch, n, n) and ``h`` of shape (*batch, n).
+    """
+    q = np.asarray(q)
+    qd = np.asarray(qd)
+    n = q.shape[0]
+    batch = np.broadcast_shapes(q.shape[1:], qd.shape[1:])
+    q = np.broadcast_to(q, (n,) + batch)
+    qd = np.broadcast_to(qd, (n,) + batch)
+    dt = np.result_type(q.dtype, qd.dtype, float)
+    M = np.zeros(batch + (n, n), dt)
+    h = np.zeros(batch + (n,), dt)
+    O = np.zeros((2,) + batch, dt)
+    JO = np.zeros((2, n) + batch, dt)
+    aO = np.zeros((2,) + batch, dt)
+    ex = (slice(None),) + (None,) * len(batch)
+    grav = np.asarray(km.gravity, float)
+    J = a = r = None
+
+    def point(zeta, c, s, om, off, nm, row):
+        px = zeta[1]
+        py = sum(q[off + j] * zeta[2 + j] for j in range(nm)) if nm else 0.0
+        vy = sum(qd[off + j] * zeta[2 + j] for j in range(nm)) if nm else 0.0
+        z0 = zeta[0]
+        rpx = c * px - s * py
+        rpy = s * px + c * py
+        r_ = np.stack([z0 * O[0] + rpx, z0 * O[1] + rpy])
+        J0 = z0 * JO[0] - rpy[None] * row[ex]
+        J1 = z0 * JO[1] + rpx[None] * row[ex]
+        if nm:
+            J0 = J0.copy()
+            J1 = J1.copy()
+            for j in range(nm):
+                J0[off + j] = J0[off + j] - s * zeta[2 + j]
+                J1[off + j] = J1[off + j] + c * zeta[2 + j]
+        a0 = z0 * aO[0] - om * om * rpx - 2.0 * om * c * vy
+        a1 = z0 * aO[1] - om * om * rpy - 2.0 * om * s * vy
+        return np.stack([J0, J1]), np.stack([a0, a1]), r_
+
+    def accumulate(w, J_, a_):
+        nonlocal M, h
+        h = h + w * np.moveaxis(J_[0] * a_[0][None] + J_[1] * a_[1][None], 0, -1)
+        Jm = np.moveaxis(J_, 1, -1)  # (2, *batch, n)
+        M = M + w * (Jm[0][..., :, None] * Jm[0][..., None, :] + Jm[1][..., :, None] * Jm[1][..., None, :])
+
+    for i in range(km.link_off.shape[0]):
+        row = np.asarray(km.angle[i], float)
+        th = np.tensordot(row, q, axes=(0, 0))
+        om = np.tensordot(row, qd, axes=(0, 0))
+        c, s = np.cos(th), np.sin(th)
+        off, nm = int(km.link_off[i]), int(km.link_nm[i])
+        for p in range(km.pt_start[i], km.pt_start[i + 1]):
+            J_, a_, _ = point(km.pt_zeta[p], c, s, om, off, nm, row)
+            accumulate(km.pt_w[p], J_, a_)
+        for p in range(km.gp_start[i], km.gp_start[i + 1]):
+            if grav[0] == 0.0 and grav[1] == 0.0:
+                continue
+            J_, _, _ = point(km.gp_zeta[p], c, s, om, off, nm, row)
+            h = h - km.gp_w[p] * np.moveaxis(J_[0] * grav[0] + J_[1] * grav[1], 0, -1)
+        J, a, r = point(km.tip_zeta[i], c, s, om, off, nm, row)
+        O, JO, aO = r, J, a
+    if m_p > 0.0:
+        accumulate(m_p, J, a)
+        h = h - m_p * np.moveaxis(J[0] * grav[0] + J[1] * grav[1], 0, -1)
+    for ri in range(km.rot_inertia.shape[0]):
+        w_ = km.rot_omega[ri]
+        M = M + km.rot_inertia[ri] * np.outer(w_, w_)
+    if i_p > 0.0:
+        M = M + i_p * np.outer(km.payload_omega, km.payload_omega)
+    h = h + np.moveaxis(np.tensordot(km.stiffness, q, axes=(1, 0))
+                        + np.tensordot(km.damping, qd, axes=(1, 0)), 0, -1)
+    return M, h
+
+
+# --------------------------------------------------------------------------- problem
+@dataclasses.dataclass
+class Weights:
+    """Penalty matrices (diagonals) of eq. 7 and the accuracy matrices of eq. 17."""
+    r: Sequence[float] = (1 / 8, 1 / 8)
+    w1: Optional[Sequence[float]] = None   # length n_dof, default 0
+    w2: Optional[Sequence[float]] = None   # length n_dof, default 0
+    wp: float = 1.0
+    wv: float = 1.0
+
+    @classmethod
+    def robotica(cls, n_dof: int, w2_joint: float = 0.0) -> "Weights":
+        """Paper Sections 5.2/5.3: R = diag(1/8), W1 = 0, W2 = (w2, w2, 0, …), Wp = Wv = 1."""
+        w2 = np.zeros(n_dof)
+        w2[:2] = w2_joint
+        return cls(r=(1 / 8, 1 / 8), w1=np.zeros(n_dof), w2=w2)
+
+
+class OptimalProblem:
+    """The canonical system of the paper's TPBVP for one arm (with its payload)."""
+
+    def __init__(self, arm, q0, qf, tf, weights: Weights = None, mixed_multiplier: bool = True):
+        self.arm = arm
+        self.km = arm.kernel_model
+        self.m_p = float(arm.payload_mass)
+        self.i_p = float(arm.payload_inertia)
+        self.n = arm.n_dof
+        self.nj = arm.n_joints
+        n = self.n
+        self.q0 = np.zeros(n)
+        self.qf = np.zeros(n)
+        q0 = np.asarray(q0, float)
+        qf = np.asarray(qf, float)
+        self.q0[: q0.size] = q0
+        self.qf[: qf.size] = qf
+        self.tf = float(tf)
+        self.weights = weights or Weights.robotica(n)
+        w = self.weights
+        self.R = np.asarray(w.r, float).reshape(self.nj)
+        self.W1 = np.zeros(n) if w.w1 is None else np.asarray(w.w1, float).reshape(n)
+        self.W2 = np.zeros(n) if w.w2 is None else np.asarray(w.w2, float).reshape(n)
+        self.K1 = np.asarray(arm.params.stall_torques(), float)
+        self.K2 = self.K1 / np.asarray(arm.params.no_load_speeds(), float)
+        self.mixed_multiplier = mixed_multiplier
+        self.delta = 0.0   # barrier weight; 0 = exact clip
+
+    # -- dynamics pieces (batched over the last axis) -------------------------------
+    def envelope(self, v):
+        vj = v[: self.nj]
+        lo = -self.K1[:, None] - self.K2[:, None] * vj
+        return lo, lo + 2.0 * self.K1[:, None]
+
+    def mass_bias(self, q, v):
+        return mass_bias_np(self.km, self.m_p, self.i_p, q, v)
+
+    def control(self, b, v):
+        """U from ∂H/∂U = 0 (b = Bᵀ M⁻¹ ψ2): clip, or the barrier minimiser when δ > 0."""
+        lo, hi = self.envelope(v)
+        R = self.R[:, None]
+        u_free = -b / R
+        if self.delta <= 0.0:
+            return np.clip(u_free, lo, hi)
+        d = self.delta
+        # g(u) = R u + b + d/(hi-u) - d/(u-lo), increasing on (lo, hi); bisection then Newton
+        a_, c_ = lo.copy(), hi.copy()
+        for _ in range(60):
+            mid = 0.5 * (a_ + c_)
+            g = R * mid + b + d / (hi - mid) - d / (mid - lo)
+            pos = g > 0
+            c_ = np.where(pos, mid, c_)
+            a_ = np.where(pos, a_, mid)
+        u = 0.5 * (a_ + c_)
+        for _ in range(3):
+            g = R * u + b + d / (hi - u) - d / (u - lo)
+            dg = R + d / (hi - u) ** 2 + d / (u - lo) ** 2
+            un = u - g / dg
+            u = np.where((un > lo) & (un < hi), un, u)
+        return u
+
+    def rhs(self, t, y):
+        """Canonical system [Ẋ; ψ̇] (eq. 11–12) with the control law substituted."""
+        n, nj = self.n, self.nj
+        y = np.asarray(y, float)
+        q, v, lq, lv = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+        M, h = self.mass_bias(q, v)
+        mu = np.linalg.solve(M, np.moveaxis(lv, 0, -1)[..., None])[..., 0]  # (m, n)
+        mu = np.moveaxis(mu, -1, 0)                                          # (n, m)
+        b = mu[:nj]
+        u = self.control(b, v)
+        rhs_f = -h.copy()
+        rhs_f[..., :nj] += np.moveaxis(u, 0, -1)
+        acc = np.linalg.solve(M, rhs_f[..., None])[..., 0]                  # (m, n)
+        # complex step of μᵀ(M(q) a0 + h(q, v)) over the 2n state components
+        m = y.shape[1]
+        eye = np.eye(n)[:, :, None] * (1j * COMPLEX_STEP)                   # (n, n, 1)
+        qc = np.concatenate([q[:, None, :] + eye, np.broadcast_to(q[:, None, :], (n, n, m))], axis=1)
+        vc = np.concatenate([np.broadcast_to(v[:, None, :], (n, n, m)), v[:, None, :] + eye], axis=1)
+        Mc, hc = self.mass_bias(qc, vc)                                     # (2n, m, n, n), (2n, m, n)
+        resid = np.einsum("kmij,mj->kmi", Mc, acc) + hc
+        dS = np.einsum("mi,kmi->km", mu.T, resid).imag / COMPLEX_STEP       # ∂(μᵀ(Ma0+h))/∂X_k
+        dq = -self.W1[:, None] * q + dS[:n]          # ψ̇1 = −W1 q − ∂(ψ2ᵀa)/∂q, ∂(ψ2ᵀa)/∂q = −dS
+        dv = -self.W2[:, None] * v - lq + dS[n:]
+        if self.mixed_multiplier:
+            sigma = self.R[:, None] * u + b
+            dv[:nj] += sigma * self.K2[:, None]
+        return np.concatenate([v, acc.T, dq, dv])
+
+    def bc(self, ya, yb):
+        n = self.n
+        return np.concatenate([ya[:n] - self.q0, ya[n:2 * n], yb[:n] - self.qf, yb[n:2 * n]])
+
+    def control_of(self, y):
+        """U, σ = ∂H/∂U (without the barrier) and the envelope along the columns of y."""
+        n, nj = self.n, self.nj
+        q, v, lv = y[:n], y[n:2 * n], y[3 * n:]
+        M, _ = self.mass_bias(q, v)
+        b = np.moveaxis(np.linalg.solve(M, np.moveaxis(lv, 0, -1)[..., None])[..., 0], -1, 0)[:nj]
+        u = self.control(b, v)
+        lo, hi = self.envelope(v)
+        return u, self.R[:, None] * u + b, lo, hi
+
+    def initial_guess(self, t):
+        """Quintic rest-to-rest joint motion, costates from its inverse-dynamics torque."""
+        n, nj = self.n, self.nj
+        s = t / self.tf
+        p = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+        dp = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / self.tf
+        ddp = (60 * s - 180 * s ** 2 + 120 * s ** 3) / self.tf ** 2
+        dq = (self.qf - self.q0)[:, None]
+        q = self.q0[:, None] + dq * p
+        v = dq * dp
+        a = dq * ddp
+        M, h = self.mass_bias(q, v)
+        tau = (np.einsum("mij,jm->mi", M, a) + h)[:, :nj].T
+        lo, hi = self.envelope(v)
+        tau = np.clip(tau, 0.9 * lo, 0.9 * hi)
+        x = np.zeros((n, t.size))
+        x[:nj] = -self.R[:, None] * tau
+        lv = np.einsum("mij,jm->im", M, x)
+        lq = -np.gradient(lv, t, axis=1)
+        return np.concatenate([q, v, lq, lv])
+
+
+# --------------------------------------------------------------------------- solution
+@dataclasses.dataclass
+class OptimalSolution:
+    arm_name: str
+    payload: float
+    elbows: tuple
+    q0: np.ndarray
+    qf: np.ndarray
+    tf: float
+    t: np.ndarray          # dense output grid
+    x: np.ndarray          # (2n, k) states
+    psi: np.ndarray        # (2n, k) costates
+    u: np.ndarray          # (nj, k) torques
+    sigma: np.ndarray      # (nj, k) ∂H/∂U
+    lo: np.ndarray
+    hi: np.ndarray
+    cost: float
+    bc_error_eq17: float   # from forward re-integration of the canonical system
+    bvp_residual: float
+    n_nodes: int
+    solve_time: float
+    converged: bool
+    message: str
+    sol: object = None     # scipy's BVPResult
+    problem: object = None
+    verification: dict = None
+
+    @property
+    def max_speed(self):
+        nj = self.u.shape[0]
+        n = self.x.shape[0] // 2
+        return float(np.max(np.abs(self.x[n:n + nj])))
+
+    def saturation_fraction(self, tol=1e-3):
+        sat = (self.u <= self.lo + tol) | (self.u >= self.hi - tol)
+        return float(np.mean(sat))
+
+
+def solve_optimal(arm, q0, qf, tf=1.0, weights: Weights = None, *, guess=None,
+                  deltas=(1.0, 0.1, 0.01), final_clip=True, tol=1e-5,
+                  nodes=200, max_nodes=6000, eps=1e-3, mixed_multiplier=True,
+                  progress: Callable[[str], None] = None, elbows=("?", "?"), arm_name="",
+                  raise_on_failure=False) -> OptimalSolution:
+    """Solve the paper's TPBVP for one payload (the arm's ``payload_mass``).
+
+    ``guess``: a previous :class:`OptimalSolution` (warm start, e.g. the next payload step)
+    or None (quintic guess). Continuation over barrier weights ``deltas`` then the exact clip.
+    Returns the solution with ``converged`` = solve_bvp success AND eq. 17 error ≤ ``eps``.
+    """
+    prob = OptimalProblem(arm, q0, qf, tf, weights, mixed_multiplier)
+    t0 = time.perf_counter()
+    say = progress or (lambda s: None)
+    if guess is not None and getattr(guess, "sol", None) is not None:
+        # resample the warm start on a fresh mesh (solve_bvp never removes nodes)
+        tm = np.linspace(0.0, tf, max(nodes, 2))
+        ym = guess.sol.sol(tm * guess.tf / tf)
+        start_deltas = [d for d in deltas if d <= guess_delta(guess)] or [deltas[-1]]
+    else:
+        tm = np.linspace(0.0, tf, nodes)
+        ym = prob.initial_guess(tm)
+        start_deltas = list(deltas)
+    stages = list(start_deltas) + ([0.0] if final_clip else [])
+    res = None
+    ok = True
+    msg = ""
+    last_good = None
+    for d in stages:
+        prob.delta = d
+        with np.errstate(all="ignore"):
+            res = solve_bvp(prob.rhs, prob.bc, tm, ym, tol=tol, max_nodes=max_nodes, bc_tol=1e-8)
+        say(f"  δ={d:g}: status {res.status} ({res.message.strip()}), nodes {res.x.size}, "
+            f"max residual {np.max(res.rms_residuals):.2e}")
+        if res.status != 0:
+            ok = False
+            msg = f"solve_bvp failed at barrier δ={d:g}: {res.message.strip()}"
+            break
+        tm, ym = res.x, res.y
+        last_good = (d, res)
+    elapsed = time.perf_counter() - t0
+    if last_good is None:
+        res_used, d_used = res, stages[0]
+    else:
+        d_used, res_used = last_good
+    prob.delta = d_used
+    sol = _package(prob, res_used, elbows, arm_name, elapsed, ok, msg, eps)
+    sol.delta = d_used
+    if not sol.converged and not sol.message:
+        sol.message = f"eq. 17 boundary error {sol.bc_error_eq17:.3g} > ε = {eps:g}"
+    if raise_on_failure and not sol.converged:
+        raise BVPNotConverged(sol.message)
+    return sol
+
+
+def guess_delta(sol):
+    return getattr(sol, "delta", 1.0)
+
+
+def _package(prob, res, elbows, arm_name, elapsed, ok, msg, eps):
+    n = prob.n
+    t = np.linspace(0.0, prob.tf, 401)
+    y = res.sol(t)
+    u, sigma, lo, hi = prob.control_of(y)
+    L = 0.5 * (np.sum(prob.W1[:, None] * y[:n] ** 2, 0) + np.sum(prob.W2[:, None] * y[n:2 * n] ** 2, 0)
+               + np.sum(prob.R[:, None] * u ** 2, 0))
+    cost = float(np.trapezoid(L, t))
+    with np.errstate(all="ignore"):
+        shoot = bc_error_eq17(prob, res.y[:, 0]) if ok else np.inf
+    out = OptimalSolution(arm_name=arm_name, payload=prob.m_p, elbows=tuple(elbows),
+                           q0=prob.q0, qf=prob.qf, tf=prob.tf, t=t, x=y[:2 * n], psi=y[2 * n:],
+                           u=u, sigma=sigma, lo=lo, hi=hi, cost=cost, bc_error_eq17=float("inf"),
+                           bvp_residual=float(np.max(res.rms_residuals)), n_nodes=int(res.x.size),
+                           solve_time=elapsed, converged=False, message=msg, sol=res,
+                           problem=prob)
+    out.eq17_shooting = float(shoot)
+    if ok:
+        # eq. 17 on the states actually reached: the plant driven open loop by the optimal U(t).
+        # (Re-integrating the canonical system from ψ(0), `eq17_shooting`, is ill-conditioned
+        # once W2 > 0 makes it hyperbolic; it is kept as a diagnostic.)
+        ver = verify(prob.arm, out)
+        out.verification = ver
+        yb = ver["t_final_state"]
+        ep, ev = yb[:n] - prob.qf, yb[n:]
+        out.bc_error_eq17 = float(0.5 * prob.weights.wp * ep @ ep + 0.5 * prob.weights.wv * ev @ ev)
+        out.converged = bool(out.bc_error_eq17 <= eps)
+    return out
+
+
+def bc_error_eq17(prob, y0, rtol=1e-10, atol=1e-12):
+    """Eq. 17: re-integrate the canonical system from X(0), ψ(0) and weigh the final error."""
+    def f(t, y):
+        return prob.rhs(t, y[:, None])[:, 0]
+    out = solve_ivp(f, (0.0, prob.tf), y0, method="DOP853", rtol=rtol, atol=atol)
+    if not out.success:
+        return np.inf
+    yb = out.y[:, -1]
+    n = prob.n
+    ep = yb[:n] - prob.qf
+    ev = yb[n:2 * n]
+    return float(0.5 * prob.weights.wp * ep @ ep + 0.5 * prob.weights.wv * ev @ ev)
+
+
+# --------------------------------------------------------------------------- verification
+def verify(arm, sol: OptimalSolution, tol_pos=2e-3, tol_vel=2e-2, rtol=1e-10, atol=1e-12):
+    """Forward-simulate the plant ``arm`` open loop with the solution's torque history U(t),
+    clipped at every instant into the motor envelope at the plant's own joint speed.
+
+    Passes when the final joint-angle error ≤ ``tol_pos`` rad and joint-speed error ≤ ``tol_vel``
+    rad/s (all coordinates incl. modes: max norm) and the commanded torque never left the
+    envelope by more than 1e-6 N·m.
+    """
+    n, nj = arm.n_dof, arm.n_joints
+    K1 = np.asarray(arm.params.stall_torques(), float)
+    K2 = K1 / np.asarray(arm.params.no_load_speeds(), float)
+    from scipy.interpolate import CubicSpline
+    tau_of_t = CubicSpline(sol.t, sol.u, axis=1)
+    if sol.sol is not None and sol.problem is not None:
+        prob = sol.problem
+
+        def tau_cmd(t):
+            return prob.control_of(sol.sol.sol(np.atleast_1d(t)))[0][:, 0]
+    else:
+        def tau_cmd(t):
+            return tau_of_t(t)
+    def f(t, y):
+        v = y[n:]
+        lo = -K1 - K2 * v[:nj]
+        tau = np.clip(tau_cmd(t), lo, lo + 2 * K1)
+        return np.concatenate([v, arm.forward_dynamics(y[:n], v, tau)])
+
+    y0 = np.concatenate([sol.q0, np.zeros(n)])
+    out = solve_ivp(f, (0.0, sol.tf), y0, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
+    yb = out.y[:, -1]
+    clip = 0.0
+    if out.success:
+        for tk in np.linspace(0.0, sol.tf, 201):
+            vk = out.sol(tk)[n:n + nj]
+            tc = tau_cmd(tk)
+            lo = -K1 - K2 * vk
+            clip = max(clip, float(np.max(np.abs(np.clip(tc, lo, lo + 2 * K1) - tc))))
+    clipped = [clip]
+    e_pos = float(np.max(np.abs(yb[:n] - sol.qf)))
+    e_vel = float(np.max(np.abs(yb[n:])))
+    passed = bool(out.success and e_pos <= tol_pos and e_vel <= tol_vel)
+    return {"passed": passed, "final_pos_error": e_pos, "final_vel_error": e_vel,
+            "max_envelope_clip": clipped[0], "tol_pos": tol_pos, "tol_vel": tol_vel,
+            "payload": float(arm.payload_mass), "t_final_state": yb}
+
+
+# --------------------------------------------------------------------------- IK branches
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def boundary_configs(p0, pf, L1, L2):
+    """Joint angles for every elbow-branch combination {('up'|'down') at p0, at pf}.
+
+    Uses :func:`flexarm_control.trajectories.planar_2link_ik` ('down' → q2 ≥ 0, 'up' → q2 ≤ 0);
+    q1 at the goal is unwrapped to the shortest rotation from the start; q2 stays in
+    (−π, π] (a change of branch moves the elbow through the straight arm, never folds link 2
+    through link 1). Returns {(elbow0, elbowf): (q0, qf)}.
+    """
+    from flexarm_control.trajectories import planar_2link_ik
+    out = {}
+    for e0 in ("up", "down"):
+        a = np.array(planar_2link_ik(p0[0], p0[1], L1, L2, e0))
+        for ef in ("up", "down"):
+            b = np.array(planar_2link_ik(pf[0], pf[1], L1, L2, ef))
+            b[0] = a[0] + _wrap(b[0] - a[0])
+            out[(e0, ef)] = (a, b)
+    return out
+
+
+def link_lengths(arm):
+    return [lp.length for lp in arm.params.links]
+
+
+# --------------------------------------------------------------------------- max payload
+@dataclasses.dataclass
+class PayloadSearch:
+    m_max: float
+    best: Optional[OptimalSolution]
+    trials: list          # (payload, converged, verified, eq17 error, note)
+    wall_time: float
+    e: float
+
+
+def max_payload(arm, q0, qf, tf=1.0, weights: Weights = None, *, m_min=0.0, step=1.0, e=0.05,
+                eps=1e-3, progress: Callable[[str], None] = None, verify_tol=(2e-3, 2e-2),
+                m_cap=200.0, solve_kw=None, elbows=("?", "?"), arm_name="") -> PayloadSearch:
+    """Paper Fig. 2: raise m_p by ``step`` (loop i) while the TPBVP converges to ε (eq. 17);
+    on failure go back to the last good payload and halve the step (loop k) until step < e.
+
+    A payload counts only if its solution also passes :func:`verify` (open-loop plant
+    simulation with the optimal torques clipped to the envelope). Each trial is warm-started
+    from the last accepted solution.
+    """
+    say = progress or (lambda s: None)
+    kw = dict(solve_kw or {})
+    t0 = time.perf_counter()
+    trials = []
+
+    def attempt(m, guess):
+        a = arm.with_payload(m)
+        s = solve_optimal(a, q0, qf, tf, weights, guess=guess, eps=eps, elbows=elbows,
+                          arm_name=arm_name, **kw)
+        ver = None
+        if s.converged:
+            ver = s.verification if tuple(verify_tol) == (2e-3, 2e-2) else verify(a, s, *verify_tol)
+        s.verification = ver
+        good = bool(s.converged and ver["passed"])
+        note = s.message if not s.converged else (
+            "" if ver["passed"] else f"verification failed (pos {ver['final_pos_error']:.2e}, "
+                                     f"vel {ver['final_vel_error']:.2e})")
+        trials.append((m, s.converged, good, s.bc_error_eq17, note))
+        say(f"  m_p = {m:.4g} kg: {'ok' if good else 'FAIL'} (eq.17 {s.bc_error_eq17:.2e}, "
+            f"{s.solve_time:.1f} s, {s.n_nodes} nodes){' — ' + note if note else ''}")
+        return good, s
+
+    good, best = attempt(m_min, None)
+    if not good:
+        return PayloadSearch(np.nan, None, trials, time.perf_counter() - t0, e)
+    m = m_min
+    while step >= e and m + step <= m_cap:
+        ok, s = attempt(m + step, best)
+        if ok:
+            m, best = m + step, s
+        else:
+            step *= 0.5
+    return PayloadSearch(m, best, trials, time.perf_counter() - t0, e)
+
+
+# --------------------------------------------------------------------------- direct reference
+def direct_max_payload(arm, q0, qf, tf=1.0, N=30, m_guess=1.0, maxiter=300):
+    """Independent coarse reference: trapezoidal direct collocation (N intervals) maximising
+    m_p subject to the plant dynamics (numba kernel ``forward_dynamics``), the motor envelope at
+    the nodes and the rest-to-rest boundary conditions (SLSQP). Returns (m_max, success)."""
+    from scipy.optimize import minimize
+    n, nj = arm.n_dof, arm.n_joints
+    K1 = np.asarray(arm.params.stall_torques(), float)
+    K2 = K1 / np.asarray(arm.params.no_load_speeds(), float)
+    q0f = np.zeros(n)
+    qff = np.zeros(n)
+    q0f[:len(q0)] = q0
+    qff[:len(qf)] = qf
+    tt = np.linspace(0, tf, N + 1)
+    hstep = tf / N
+    s = tt / tf
+    p = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    dp = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / tf
+    Q = q0f[:, None] + (qff - q0f)[:, None] * p
+    V = (qff - q0f)[:, None] * dp
+    nx = 2 * n * (N + 1)
+    z0 = np.concatenate([[m_guess], Q.ravel(), V.ravel(), np.zeros(nj * (N + 1))])
+
+    def unpack(z):
+        Q = z[1:1 + n * (N + 1)].reshape(n, N + 1)
+        V = z[1 + n * (N + 1):1 + nx].reshape(n, N + 1)
+        T = z[1 + nx:].reshape(nj, N + 1)
+        return z[0], Q, V, T
+
+    def defects(z):
+        m, Q, V, T = unpack(z)
+        a = arm.with_payload(max(m, 0.0))
+        A = np.stack([a.forward_dynamics(Q[:, k], V[:, k], T[:, k]) for k in range(N + 1)], 1)
+        dq = Q[:, 1:] - Q[:, :-1] - 0.5 * hstep * (V[:, 1:] + V[:, :-1])
+        dv = V[:, 1:] - V[:, :-1] - 0.5 * hstep * (A[:, 1:] + A[:, :-1])
+        bc = np.concatenate([Q[:, 0] - q0f, V[:, 0], Q[:, -1] - qff, V[:, -1]])
+        return np.concatenate([dq.ravel(), dv.ravel(), bc])
+
+    def env(z):
+        _, _, V, T = unpack(z)
+        lo = -K1[:, None] - K2[:, None] * V[:nj]
+        return np.concatenate([(T - lo).ravel(), (lo + 2 * K1[:, None] - T).ravel()])
+
+    obj = lambda z: -z[0]
+    gobj = lambda z: np.r_[-1.0, np.zeros(z.size - 1)]
+    res = minimize(obj, z0, jac=gobj, method="SLSQP",
+                   constraints=[{"type": "eq", "fun": defects}, {"type": "ineq", "fun": env}],
+                   bounds=[(0.0, None)] + [(None, None)] * (z0.size - 1),
+                   options={"maxiter": maxiter, "ftol": 1e-9})
+    return float(res.x[0]), bool(res.success and np.max(np.abs(defects(res.x))) < 1e-6)
+
+
+# --------------------------------------------------------------------------- output
+def to_waypoints(sol: OptimalSolution, n_rows: int = 201):
+    """The optimal joint trajectory and feed-forward torques as a WaypointTrajectory."""
+    from flexarm_control.trajectories import WaypointTrajectory
+    nj = sol.u.shape[0]
+    t = np.linspace(0.0, sol.tf, n_rows)
+    if sol.sol is not None and sol.problem is not None:
+        y = sol.sol.sol(t)
+        u = sol.problem.control_of(y)[0]
+        q = y[:nj]
+    else:
+        q = np.stack([np.interp(t, sol.t, sol.x[j]) for j in range(nj)])
+        u = np.stack([np.interp(t, sol.t, sol.u[j]) for j in range(nj)])
+    return WaypointTrajectory(t, q.T, feedforward=u.T)
+
+
+def write_trajectory(sol: OptimalSolution, path, n_rows: int = 201):
+    """Write t, q1, q2, tau1, tau2 (CSV or YAML by extension) for ``trajectory.type: waypoints``."""
+    to_waypoints(sol, n_rows).to_file(path)
+    return path
+
+
+# --------------------------------------------------------------------------- paper report
+PAPER = {
+    "table2_w2": (0.0, 1.0, 10.0, 1400.0),
+    "table4": {0.0: 5.85, 200.0: 5.5, 700.0: 5.1, 1000.0: 4.6},
+    "table5": {"robotica2009_rigid": 5.85, "robotica2009_ei50": 5.8, "robotica2009_ei5": 5.75},
+}
+
+
+def reproduce_robotica2009(out_dir, *, flexible=False, table4=True, progress=None) -> str:
+    """Robotica 2009 Sections 5.2–5.3 side by side with this implementation; markdown.
+
+    Table II (payload 1 kg, w2 = 0, 1, 10, 1400; paper: |q̇| within ±0.8 rad/s from w2 = 10),
+    Tables III/IV (rigid max payload for w2 = 0, 200, 700, 1000), Table V (rigid / EI = 50 /
+    EI = 5; the flexible searches take tens of minutes each, so only with ``flexible=True``).
+    Writes the trajectories (CSV waypoint files) into ``out_dir``. Start p0 = (0.5, 0) and goal
+    pf = (0.5, 0.5), elbow up at both (q = (60°, −120°) → (90°, −90°); the paper's eq. 28 prints
+    x30 = −60°, which is link 2's *absolute* angle; its goal −90° is relative).
+    """
+    from pathlib import Path
+    from flexarm_sim.model import FlexibleArm
+    from flexarm_sim.params import ArmParams
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    say = progress or (lambda s: None)
+    cfg = boundary_configs((0.5, 0.0), (0.5, 0.5), 0.5, 0.5)
+    q0, qf = cfg[("up", "up")]
+    lines = ["# Robotica 2009 (Korayem, Nikoobin, Azimirad) — indirect optimal control, reproduced", "",
+             "Start/goal q = (60°, −120°) → (90°, −90°) (p0 = (0.5, 0) → pf = (0.5, 0.5), elbow up), "
+             "t_f = 1 s, R = diag(1/8), W1 = 0, ε = 1e-3 (eq. 17), payload step accuracy e = 0.05 kg.",
+             "Accepted = TPBVP converged, eq. 17 ≤ ε, and open-loop plant simulation (torque clipped to "
+             "the envelope) ends within 2e-3 rad / 2e-2 rad/s of the goal.", ""]
+    rigid = FlexibleArm(ArmParams.from_yaml("robotica2009_rigid"))
+    n = rigid.n_dof
+    lines += ["## Table II — minimum effort-speed, m_p = 1 kg (rigid)", "",
+              "| w2 | converged | max abs(q̇) (rad/s) | paper | max abs(τ) (N·m) | cost | solve (s) |",
+              "|---|---|---|---|---|---|---|"]
+    paper_speed = {0.0: "≈1.2", 1.0: "—", 10.0: "≤ 0.8", 1400.0: "≈0.6"}
+    a1 = rigid.with_payload(1.0)
+    for w2 in PAPER["table2_w2"]:
+        s = solve_optimal(a1, q0, qf, 1.0, Weights.robotica(n, w2))
+        say(f"Table II w2={w2}: converged={s.converged} max speed {s.max_speed:.3f}")
+        if s.converged:
+            write_trajectory(s, out / f"table2_w2_{w2:g}.csv")
+        lines.append(f"| {w2:g} | {s.converged} | {s.max_speed:.3f} | {paper_speed[w2]} | "
+                     f"{np.max(np.abs(s.u)):.3f} | {s.cost:.4g} | {s.solve_time:.1f} |")
+    lines.append("")
+    if table4:
+        lines += ["## Tables III/IV — maximum payload (rigid) vs w2", "",
+                  "| w2 | m_max (kg) | paper (kg) | final err (rad) | saturated fraction | search (s) |",
+                  "|---|---|---|---|---|---|"]
+        for w2, paper in PAPER["table4"].items():
+            r = max_payload(rigid, q0, qf, 1.0, Weights.robotica(n, w2), m_min=1.0, step=1.0, e=0.05)
+            say(f"Table IV w2={w2}: m_max={r.m_max}")
+            if r.best is not None:
+                write_trajectory(r.best, out / f"table4_w2_{w2:g}_maxpayload.csv")
+                err = r.best.verification["final_pos_error"]
+                lines.append(f"| {w2:g} | {r.m_max:.3f} | {paper} | {err:.1e} | "
+                             f"{r.best.saturation_fraction():.2f} | {r.wall_time:.0f} |")
+            else:
+                lines.append(f"| {w2:g} | — | {paper} | — | — | {r.wall_time:.0f} |")
+        m_ref, ok = direct_max_payload(rigid, q0, qf, 1.0, N=30, m_guess=5.0)
+        lines += ["", f"Independent direct collocation (trapezoid, N = 30, SLSQP) maximum payload: "
+                  f"{m_ref:.3f} kg (success {ok}). The true feasibility limit does not depend on the cost "
+                  "weights; a w2-dependence of m_max is a property of the TPBVP's convergence.", ""]
+    lines += ["## Table V — maximum payload vs stiffness (w2 = 0)", "",
+              "| arm | m_max (kg) | paper (kg) | search (s) |", "|---|---|---|---|"]
+    names = ["robotica2009_rigid"] + (["robotica2009_ei50", "robotica2009_ei5"] if flexible else [])
+    for name in names:
+        arm = FlexibleArm(ArmParams.from_yaml(name))
+        kw = {} if arm.n_modes == 0 else dict(tol=1e-3, deltas=(0.1, 0.01), nodes=300, max_nodes=4000)
+        r = max_payload(arm, q0, qf, 1.0, m_min=5.0 if arm.n_modes else 1.0, step=0.5 if arm.n_modes else 1.0,
+                        e=0.05, solve_kw=kw)
+        if r.best is not None:
+            write_trajectory(r.best, out / f"table5_{name}_maxpayload.csv")
+        lines.append(f"| {name} | {r.m_max:.3f} | {PAPER['table5'][name]} | {r.wall_time:.0f} |")
+    if not flexible:
+        lines.append("| robotica2009_ei50 / ei5 | not run (flexible=False: tens of minutes each) | 5.8 / 5.75 | |")
+    lines += ["", "Model differences: the project's kinematics rotate link 2 by link 1's tip slope "
+              "(Book 1984 / Yao 1993), which the paper's eq. 18 omits (flexible cases only). EI is taken "
+              "from Table V (Table I's E is garbled in the source). Costates include the mixed-constraint "
+              "multiplier term σ·K2 of the speed-dependent torque bounds, which the paper's eq. 12 omits."]
+    md = "\n".join(lines) + "\n"
+    (out / "robotica2009.md").write_text(md)
+    return md

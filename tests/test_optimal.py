@@ -1,0 +1,119 @@
+"""Indirect optimal control / maximum payload (Robotica 2009) on the project's arm model."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from flexarm_sim import _kernels
+from flexarm_sim.model import FlexibleArm
+from flexarm_sim.params import ArmParams
+from flexarm_payload import optimal as op
+
+Q0 = np.radians([60.0, -120.0])   # p0 = (0.5, 0), elbow up
+QF = np.radians([90.0, -90.0])    # pf = (0.5, 0.5), elbow up
+
+
+@pytest.fixture(scope="module")
+def rigid():
+    return FlexibleArm(ArmParams.from_yaml("robotica2009_rigid"))
+
+
+@pytest.fixture(scope="module")
+def sol1(rigid):
+    a = rigid.with_payload(1.0)
+    return a, op.solve_optimal(a, Q0, QF, 1.0)
+
+
+@pytest.fixture(scope="module")
+def search(rigid):
+    warnings.filterwarnings("ignore", category=RuntimeWarning)
+    return op.max_payload(rigid, Q0, QF, 1.0, m_min=5.6, step=0.2, e=0.15,
+                          solve_kw=dict(max_nodes=1500))
+
+
+@pytest.mark.parametrize("name", ["robotica2009_rigid", "robotica2009_ei5", "mlcc_table1", "yao1993"])
+def test_numpy_dynamics_equal_numba_kernel(name):
+    arm = FlexibleArm(ArmParams.from_yaml(name)).with_payload(1.7, 0.02)
+    n = arm.n_dof
+    rng = np.random.default_rng(3)
+    q, qd = rng.normal(size=(n, 5)), rng.normal(size=(n, 5))
+    M, h = op.mass_bias_np(arm.kernel_model, arm.payload_mass, arm.payload_inertia, q, qd)
+    for k in range(5):
+        Mk, hk, out = np.empty((n, n)), np.empty(n), np.empty(3)
+        _kernels.mass_bias(q[:, k], qd[:, k], arm.kernel_model, 1.7, 0.02, Mk, hk, out)
+        np.testing.assert_allclose(M[k], Mk, rtol=0, atol=1e-12 * max(1, np.abs(Mk).max()))
+        np.testing.assert_allclose(h[k], hk, rtol=0, atol=1e-12 * max(1, np.abs(hk).max()))
+
+
+def test_costate_equation_is_exact_gradient_of_hamiltonian():
+    """ψ̇ = −∂H/∂X (complex step) against central differences of H, flexible arm."""
+    arm = FlexibleArm(ArmParams.from_yaml("robotica2009_ei50")).with_payload(1.0)
+    n = arm.n_dof
+    prob = op.OptimalProblem(arm, Q0, QF, 1.0, op.Weights.robotica(n, 3.0))
+    prob.K1 = prob.K1 * 1e3          # unsaturated: U from ∂H/∂U = 0
+    y = np.random.default_rng(1).normal(size=(4 * n, 2)) * 0.3
+
+    def H(yy):
+        u = prob.control_of(yy)[0]
+        f = prob.rhs(0, yy)[:2 * n]
+        L = 0.5 * (np.sum(prob.W2[:, None] * yy[n:2 * n] ** 2, 0) + np.sum(prob.R[:, None] * u ** 2, 0))
+        return L + np.sum(yy[2 * n:] * f, 0)
+
+    g = np.zeros((2 * n, 2))
+    for k in range(2 * n):
+        e = 1e-6 * max(1.0, abs(y[k]).max())
+        yp, ym = y.copy(), y.copy()
+        yp[k] += e
+        ym[k] -= e
+        g[k] = (H(yp) - H(ym)) / (2 * e)
+    np.testing.assert_allclose(prob.rhs(0, y)[2 * n:], -g, rtol=1e-5, atol=1e-6 * np.abs(g).max())
+
+
+def test_optimality_conditions_on_solution(sol1):
+    arm, s = sol1
+    assert s.converged and s.bc_error_eq17 < 1e-3
+    assert s.max_speed == pytest.approx(1.2, abs=0.1)          # paper Fig. 10 case 1: ~1.2 rad/s
+    inside = (s.u > s.lo + 1e-3) & (s.u < s.hi - 1e-3)
+    assert inside.any()
+    assert np.max(np.abs(s.sigma[inside])) < 1e-8              # ∂H/∂U = 0 where unsaturated
+    assert np.all(s.u >= s.lo - 1e-9) and np.all(s.u <= s.hi + 1e-9)
+    # state + costate equations: derivative of the collocation polynomial vs the canonical RHS
+    t = np.linspace(0.0, 1.0, 157)
+    dy = s.sol.sol.derivative()(t)
+    f = s.problem.rhs(t, s.sol.sol(t))
+    assert np.max(np.abs(dy - f)) < 1e-3 * max(1.0, np.abs(f).max())
+    ver = op.verify(arm, s)
+    assert ver["passed"] and ver["final_pos_error"] < 1e-6
+
+
+def test_branches_and_waypoint_file(rigid, sol1, tmp_path):
+    cfg = op.boundary_configs((0.5, 0.0), (0.5, 0.5), 0.5, 0.5)
+    np.testing.assert_allclose(np.degrees(cfg[("up", "up")][0]), [60, -120], atol=1e-9)
+    np.testing.assert_allclose(np.degrees(cfg[("up", "up")][1]), [90, -90], atol=1e-9)
+    np.testing.assert_allclose(np.degrees(cfg[("down", "down")][1]), [0, 90], atol=1e-9)
+    from flexarm_control.trajectories import WaypointTrajectory
+    path = tmp_path / "plan.csv"
+    op.write_trajectory(sol1[1], path)
+    assert path.read_text().splitlines()[0] == "t,q1,q2,tau1,tau2"
+    wt = WaypointTrajectory.from_file(path)
+    np.testing.assert_allclose(wt.q_start, Q0, atol=1e-9)
+    np.testing.assert_allclose(wt.q_end, QF, atol=1e-6)
+    assert wt.feedforward(0.0) is not None
+
+
+def test_rigid_max_payload_matches_direct_reference(rigid, search):
+    m_ref, ok = op.direct_max_payload(rigid, Q0, QF, 1.0, N=15, m_guess=5.0)
+    assert ok
+    assert search.best is not None and search.best.verification["passed"]
+    # indirect search (resolution e = 0.15) vs coarse trapezoidal collocation (N = 15)
+    assert search.m_max == pytest.approx(m_ref, rel=0.04)
+    assert 5.5 <= search.m_max <= 6.0                       # paper Table III/V: 5.85 kg
+
+
+def test_verification_rejects_infeasible_payload(rigid, search):
+    heavy = rigid.with_payload(3.0 * search.m_max)
+    ver = op.verify(heavy, search.best)
+    assert not ver["passed"] and ver["final_pos_error"] > 1e-2
+    with pytest.raises(op.BVPNotConverged, match="solve_bvp failed|eq. 17"):
+        op.solve_optimal(heavy, Q0, QF, 1.0, max_nodes=1000, deltas=(1.0,), raise_on_failure=True)
