@@ -23,6 +23,7 @@ MODULES = [
     "bench.bench_plant",
     "bench.bench_closed_loop",
     "bench.bench_search",
+    "bench.bench_optimal",
 ]
 
 import datetime  # noqa: E402
