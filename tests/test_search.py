@@ -163,3 +163,24 @@ def test_graph_search_interrupted_keeps_finished_bags_and_resumes(params_file, r
 def test_search_node_refuses_invalid_parameters(ros_env):
     result = run_to_exit("flexarm-search", "--ros-args", "-p", "accuracy_bound:=-1.0", env=ros_env)
     assert result.returncode == 2 and "accuracy_bound" in result.stderr
+
+
+def test_a_diverging_trial_counts_as_failed(short_config, tmp_path, monkeypatch):
+    from flexarm_control import fastloop
+    from flexarm_payload import search
+    from flexarm_sim.simulator import SimulationError
+    real = fastloop.run_closed_loop
+
+    def blow_up_above_3kg(plant, *args, **kwargs):
+        if plant.payload_mass > 3.0:
+            raise SimulationError("non-finite state after step 17")
+        return real(plant, *args, **kwargs)
+
+    monkeypatch.setattr(fastloop, "run_closed_loop", blow_up_above_3kg)
+    verdict, rec = search.in_process_trial(short_config, 4.0)
+    assert not verdict.passed and rec is None and "non-finite" in verdict.extra["diverged"]
+    doc = run_search(short_config, tmp_path, log=lambda _: None)
+    assert doc["status"] == "complete" and doc["mlcc_closed_loop_kg"] <= 3.0
+    assert any(t["diverged"] for t in doc["trials"])
+    json.loads((tmp_path / "results.json").read_text())  # strict JSON: no NaN/Infinity
+    assert "Infinity" not in (tmp_path / "results.json").read_text()

@@ -34,7 +34,7 @@ import numpy as np
 
 from flexarm_control.settings import build_controller, build_trajectory, with_defaults
 from flexarm_sim import ArmParams, FlexibleArm
-from flexarm_sim.simulator import DEFAULT_SUBSTEPS
+from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError
 
 from .mlcc import TrialVerdict, evaluate_trial, open_loop_mlcc, search_max_payload
 
@@ -82,6 +82,7 @@ class SearchConfig:
                 raise ValueError(reason)
         settings = dict(self.controller)
         settings["control_period"] = self.control_period
+        settings.setdefault("arm", self.arm)  # the nominal model is the plant's arm unless given
         if self.controller_follows_payload:  # set per trial: the configured value is irrelevant
             settings["payload_estimate"] = 0.0
         object.__setattr__(self, "controller", with_defaults(settings))
@@ -140,13 +141,29 @@ def in_process_trial(config: SearchConfig, payload: float):
     from flexarm_control import fastloop  # compiled closed loop
     plant = FlexibleArm(config.plant_params(payload))
     controller = build_controller(config.controller_settings(payload), plant.modes_per_link)
-    rec = fastloop.run_closed_loop(plant, controller, config.duration, config.control_period,
-                                   config.substeps)
+    try:
+        rec = fastloop.run_closed_loop(plant, controller, config.duration, config.control_period,
+                                       config.substeps)
+    except SimulationError as exc:  # the loop blew up: the tip certainly left the bound
+        return diverged_verdict(config, payload, str(exc)), None
     n, nj = int(round(config.duration / config.control_period)), plant.n_joints
     q_ref = controller.trajectory.sample(rec["t"][:n])[0]
     verdict = trial_verdict(config, payload, rec["t"][:n], rec["tip"][:n], q_ref,
                             rec["tau"][:n], rec["qd"][:n, :nj])
     return verdict, rec
+
+
+def diverged_verdict(config: SearchConfig, payload: float, reason: str) -> TrialVerdict:
+    """A failed verdict for a trial whose simulation diverged (non-finite state)."""
+    n = config.plant_params().n_joints
+    return TrialVerdict(passed=False, binding_constraint="accuracy", mode="closed_loop",
+                        max_deviation=math.inf, max_torque_ratio=math.nan, saturation_time=math.nan,
+                        first_violation_time=None, violated=("accuracy",),
+                        accuracy_bound=config.accuracy_bound, accuracy_utilisation=math.inf,
+                        time_of_max_deviation=math.nan, first_accuracy_violation=None,
+                        first_actuator_violation=None, joint_max_torque_ratio=(math.nan,) * n,
+                        joint_saturation_time=(math.nan,) * n, joint_time_of_max_ratio=(math.nan,) * n,
+                        payload=float(payload), extra={"diverged": reason})
 
 
 # --------------------------------------------------------------- results
@@ -160,11 +177,15 @@ def _atomic_write(path: Path, text: str) -> None:
 
 
 def verdict_row(index: int, verdict: TrialVerdict, bag: Optional[str]) -> dict:
+    """One trial as a results row (a diverged trial's non-finite figures become None)."""
+    finite = lambda v: v if v is None or math.isfinite(v) else None  # noqa: E731
     return {"index": index, "payload_kg": verdict.payload, "passed": verdict.passed,
             "binding_constraint": verdict.binding_constraint,
-            "max_deviation_m": verdict.max_deviation, "max_torque_ratio": verdict.max_torque_ratio,
-            "saturation_time_s": verdict.saturation_time,
-            "first_violation_s": verdict.first_violation_time, "bag": bag}
+            "max_deviation_m": finite(verdict.max_deviation),
+            "max_torque_ratio": finite(verdict.max_torque_ratio),
+            "saturation_time_s": finite(verdict.saturation_time),
+            "first_violation_s": verdict.first_violation_time, "bag": bag,
+            "diverged": verdict.extra.get("diverged")}
 
 
 class ResultsStore:
@@ -300,9 +321,9 @@ def _closed_loop_binding(result) -> Optional[str]:
     fails = sorted((m, r) for m, r in result.trials if not r.passed)
     if result.mlcc_kg is None or not fails:
         return None
-    return "actuator" if fails[0][1].row["saturation_time_s"] > 0 else "accuracy"
+    return "actuator" if (fails[0][1].row["saturation_time_s"] or 0.0) > 0 else "accuracy"
 
 
 def _saturated_at(rows, mlcc):
     match = [r for r in rows if mlcc is not None and abs(r["payload_kg"] - mlcc) < 1e-12]
-    return bool(match[0]["saturation_time_s"] > 0) if match else None
+    return bool((match[0]["saturation_time_s"] or 0.0) > 0) if match else None

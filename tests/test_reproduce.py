@@ -1,0 +1,109 @@
+"""Fast checks behind docs/reproduction.md (``flexarm_payload.reproduce``).
+
+Only what is physically certain is asserted, with coarse tolerances; the papers'
+figures themselves are *reported* by ``make reproduce``, not asserted here (our model
+does not reproduce them, see the document). In particular "closed loop ≥ open loop"
+is NOT asserted on the flexible arms: with a 1-mode plant our closed-loop MLCC of the
+Table 1 arm is below its open-loop one (the feedback reacts to the vibration and
+saturates earlier), so it is not a law. What is certain and checked:
+
+* a subset of the constraints cannot lower the capacity (actuator only ≥ both);
+* a looser accuracy bound cannot lower the closed-loop MLCC (the same trials pass);
+* with rigid links and an exact nominal model the closed loop reproduces the
+  inverse-dynamics motion, so its MLCC is at least the open-loop one;
+* a step in acceleration from rest at most doubles the quasi-static deflection of
+  an (almost linear) undamped mode, and starting in quasi-static equilibrium removes
+  that transient.
+"""
+
+import numpy as np
+import pytest
+
+from flexarm_control.trajectories import yao1993_trajectory
+from flexarm_payload import reproduce as rp
+from flexarm_payload.mlcc import open_loop_mlcc
+from flexarm_payload.search import run_search
+from flexarm_sim import ArmParams, FlexibleArm
+
+QUICK = rp.Budget.make(quick=True)
+
+
+@pytest.fixture(scope="module")
+def yao():
+    return (ArmParams.from_yaml(rp.YAO["arm"]),
+            yao1993_trajectory(L=rp.YAO["L"], a=rp.YAO["a"], b=rp.YAO["b"], duration=rp.YAO["T"]))
+
+
+def test_yao_actuator_only_dlcc_at_least_both_constraints(yao):
+    params, traj = yao
+    kw = dict(m_init=rp.YAO["m_e"], n_points=rp.YAO["n_points"], dt=2e-3)
+    act = open_loop_mlcc(params, traj, rp.YAO["r_p"], constraints=("actuator",), **kw)
+    both = open_loop_mlcc(params, traj, rp.YAO["r_p"], **kw)
+    assert act.mlcc_kg > 0
+    assert act.mlcc_kg >= both.mlcc_kg
+    # and with a looser bound (the accuracy constraint then binds at a positive load)
+    loose = open_loop_mlcc(params, traj, 0.03, **kw)
+    assert act.mlcc_kg >= loose.mlcc_kg >= both.mlcc_kg
+
+
+def test_step_start_at_most_doubles_the_quasi_static_deflection(yao):
+    params, traj = yao
+    arm = FlexibleArm(params)
+    qs0 = rp.quasi_static_deviation(arm, traj, [0.0])[0]
+    rest = rp.start_state_trial(params, traj, 0.0, 1.0, ("accuracy",), "rest")
+    calm = rp.start_state_trial(params, traj, 0.0, 1.0, ("accuracy",), "quasi_static")
+    assert qs0 > 0
+    assert 1.5 * qs0 < rest.max_deviation <= 2.1 * qs0       # dynamic amplification of a step ≤ 2
+    assert calm.max_deviation < rest.max_deviation            # no step, no (large) transient
+    assert calm.max_deviation == pytest.approx(qs0, rel=0.1)
+
+
+def test_quasi_static_modes_solve_the_flexible_equations(yao):
+    params, traj = yao
+    arm = FlexibleArm(params.with_payload(0.3))
+    q, qd, qdd = (a[0] for a in traj.sample(np.array([1.0])))
+    q_f = rp.quasi_static_modes(arm, q, qd, qdd)
+    M, N = arm.mass_bias(np.r_[q, q_f], np.r_[qd, np.zeros(arm.n_modes)])
+    residual = M[2:, :2] @ qdd + N[2:]                        # eq. 2-II with q̈_f = q̇_f = 0
+    assert np.max(np.abs(residual)) < 1e-10 * max(1.0, np.max(np.abs(N[2:])))
+
+
+def test_smooth_start_keeps_the_path_and_ramps_the_acceleration():
+    L, a, b, tr = rp.YAO["L"], rp.YAO["a"], rp.YAO["b"], 1.0
+    smooth = rp.Yao1993SmoothStart(L, tr, a=a, b=b, duration=3.0)
+    t = np.linspace(0.0, 3.0, 61)
+    p, pd, pdd = smooth.desired_tip(t)
+    np.testing.assert_allclose(pdd[0], 0.0, atol=1e-12)                  # starts without a jump
+    np.testing.assert_allclose(pdd[t >= tr], [[-2 * a, 2 * b]] * int(np.sum(t >= tr)), atol=1e-12)
+    np.testing.assert_allclose((p[:, 1] - L) * a, -(p[:, 0] - L) * b, atol=1e-12)   # same straight path
+    np.testing.assert_allclose(np.gradient(p[:, 0], t)[1:-1], pd[1:-1, 0], atol=2e-4)
+
+
+def test_looser_accuracy_bound_never_lowers_the_closed_loop_mlcc(tmp_path):
+    cfg = dict(budget=QUICK, T=2.0, hold=0.5, payload_max=8.0, open_loop=False)
+    tight = run_search(rp.mlcc_config("mlcc_table1", r_p=0.003, **cfg), tmp_path / "tight",
+                       log=lambda _m: None)
+    loose = run_search(rp.mlcc_config("mlcc_table1", r_p=0.02, **cfg), tmp_path / "loose",
+                       log=lambda _m: None)
+    assert tight["closed_loop"]["monotonic"] and loose["closed_loop"]["monotonic"]
+    assert tight["mlcc_closed_loop_kg"] is not None          # the case is not degenerate
+    assert loose["mlcc_closed_loop_kg"] >= tight["mlcc_closed_loop_kg"]
+
+
+def test_rigid_arm_with_exact_model_closed_loop_at_least_open_loop(tmp_path):
+    rigid = rp.arm_variant_file("mlcc_table1", tmp_path, 0)     # same arm, 0 modes: rigid links
+    config = rp.mlcc_config(rigid, QUICK, controller_arm=rigid, modes_per_link=0)
+    doc = run_search(config, tmp_path / "search", log=lambda _m: None)
+    open_kg, closed_kg = doc["mlcc_open_loop_kg"], doc["mlcc_closed_loop_kg"]
+    assert open_kg > 0 and closed_kg is not None
+    assert closed_kg >= open_kg - config.tolerance
+    # the closed loop tracks the rigid arm essentially exactly below the open-loop MLCC
+    passed = [t for t in doc["trials"] if t["passed"]]
+    assert passed and max(t["max_deviation_m"] for t in passed) < 1e-3
+
+
+def test_mlcc_config_uses_the_same_arm_for_plant_and_nominal_model():
+    config = rp.mlcc_config("mlcc_table2", QUICK)
+    assert config.arm == "mlcc_table2" and config.controller["arm"] == "mlcc_table2"
+    assert config.controller["modes_per_link"] == 1
+    assert config.duration == pytest.approx(rp.MLCC_T + rp.MLCC_HOLD)
