@@ -1221,8 +1221,16 @@ def main(argv=None) -> int:
     mlcc = run_mlcc(budget, scratch, plots)
     obs = run_observer(budget, mlcc, scratch)
     ros = None if args.no_ros else run_ros(budget, scratch)
+    robotica = doc_path.with_name(f"{doc_path.stem}_robotica2009.md")
+    _log("Robotica 2009: optimal control, rigid arm (Tables II-IV) ...")
+    from .optimal import reproduce_robotica2009
+    robotica.write_text(reproduce_robotica2009(plots / "robotica2009", flexible=False,
+                                               table4=not args.quick, progress=_log) + "\n")
     seconds = time.perf_counter() - t0
     write_document(doc_path, budget, yao, mlcc, obs, ros, seconds)
+    with doc_path.open("a") as doc:
+        doc.write(f"\n## Robotica 2009\n\nOptimal maximum-payload trajectories: [{robotica.name}]({robotica.name}) "
+                  "(rigid arm; the flexible Table V searches are not run by this command).\n")
     _log(f"wrote {doc_path} and {len(list(plots.glob('*.png')))} plots in {plots} ({seconds / 60:.1f} min)")
     return 0 if (ros is None or "error" not in ros) else 1
 
