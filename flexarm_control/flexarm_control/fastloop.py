@@ -21,20 +21,11 @@ mass-matrix points ≈ 0.3, Cholesky ≈ 0.13, sin/cos ≈ 0.015 — controller 
 the rest 0.7 µs). What is left is the arithmetic itself: halving ``substeps``
 halves the time (4 substeps: ≈ 92x, tip within 2e-7 m of 16 substeps).
 
-Here the loop is one compiled function, and the plant integrator is an exact,
-allocation-free replica of ``_kernels.rk4``: the same floating-point operations
-in the same order, minus work whose result is not used or is exactly zero:
-
-* only the lower triangle of M is formed (the Cholesky solve of
-  ``_kernels._solve_spd`` reads nothing else);
-* the potential energy is not accumulated;
-* a point on link i only touches the columns of q that can move it (the angle
-  rows and modes of links ≤ i): the skipped Jacobian entries are ±0, so their
-  products add ±0 to sums that start at +0 and are unchanged by it (finite
-  values; a sum started at +0 never becomes −0 under round-to-nearest);
-* gravity points are skipped when gravity is zero (they subtract w·(J·0) = ±0);
-* the tip position is computed from the tip chain only (it depends on no
-  Jacobian).
+Here the loop is one compiled function. The plant integrator is the plant's own:
+``flexarm_sim._kernels.rk4_ws`` (what ``Simulator.step`` / ``Simulator.run`` call;
+allocation-free, lower-triangle M, see ``_kernels._dynamics``) with one workspace
+per trial, and the recorded tip is ``_kernels.tip_position``. This module holds no
+dynamics.
 
 The controller is ``smc._closed_loop_step`` itself (no copy), called with the
 same arguments as ``ClosedLoopController.step`` passes it. numba compiles with
@@ -48,7 +39,7 @@ from __future__ import annotations
 import hashlib
 import os
 from concurrent.futures import ThreadPoolExecutor
-from typing import NamedTuple, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 from numba import njit
@@ -59,266 +50,18 @@ from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError, Simulator
 from . import smc
 from .smc import ClosedLoopController, OpenLoopController, mode_selection, simulate_closed_loop
 
-__all__ = ["run_closed_loop", "run_closed_loop_batch", "is_compiled", "PlantModel", "plant_model"]
+__all__ = ["run_closed_loop", "run_closed_loop_batch", "is_compiled"]
 
 _OK, _BAD_COMMAND, _BAD_STATE = 0, 1, 2
 
 
-# ------------------------------------------------------------ plant kernels
-class PlantModel(NamedTuple):
-    """The plant's KernelModel re-laid for the integrator below (one point list per link)."""
-    angle: np.ndarray        # (L, n)
-    link_off: np.ndarray     # (L,)
-    link_nm: np.ndarray      # (L,)
-    cols: np.ndarray         # (L,): points of link i only move q[:cols[i]]
-    pt_start: np.ndarray     # (L+1,): link i's points are pt_start[i]:pt_start[i+1]
-    pt_zeta: np.ndarray      # (P, Z): inertia points, then gravity points, then the tip
-    pt_w: np.ndarray         # (P,)
-    pt_kind: np.ndarray      # (P,): 0 inertia point, 1 gravity point, 2 link tip
-    rot_omega: np.ndarray
-    rot_inertia: np.ndarray
-    payload_omega: np.ndarray
-    stiffness: np.ndarray
-    damping: np.ndarray
-    gravity: np.ndarray
-
-
-def plant_columns(km: _kernels.KernelModel, n_dof: int) -> np.ndarray:
-    """Per link i: 1 + the last column of q that can move a point of links ≤ i."""
-    n_links = km.link_off.shape[0]
-    cols = np.empty(n_links, dtype=np.int64)
-    m = 0
-    for i in range(n_links):
-        nz = np.nonzero(km.angle[i])[0]
-        if nz.size:
-            m = max(m, int(nz[-1]) + 1)
-        if km.link_nm[i] > 0:
-            m = max(m, int(km.link_off[i] + km.link_nm[i]))
-        cols[i] = min(m, n_dof)
-    if n_links:
-        cols[-1] = n_dof  # the payload uses the last tip's full Jacobian
-    return cols
-
-
-def plant_model(km: _kernels.KernelModel, n_dof: int) -> PlantModel:
-    """:class:`PlantModel` of a KernelModel (gravity points dropped when gravity is 0:
-    they would subtract w·(J·0) = ±0 from h)."""
-    with_gravity = bool(np.any(km.gravity != 0.0))
-    starts, zetas, ws, kinds = [0], [], [], []
-    for i in range(km.link_off.shape[0]):
-        for p in range(km.pt_start[i], km.pt_start[i + 1]):
-            zetas.append(km.pt_zeta[p]); ws.append(km.pt_w[p]); kinds.append(0)
-        if with_gravity:
-            for p in range(km.gp_start[i], km.gp_start[i + 1]):
-                zetas.append(km.gp_zeta[p]); ws.append(km.gp_w[p]); kinds.append(1)
-        zetas.append(km.tip_zeta[i]); ws.append(0.0); kinds.append(2)
-        starts.append(len(kinds))
-    c = np.ascontiguousarray
-    return PlantModel(c(km.angle, dtype=float), c(km.link_off, dtype=np.int64),
-                      c(km.link_nm, dtype=np.int64), plant_columns(km, n_dof),
-                      np.array(starts, dtype=np.int64),
-                      c(np.array(zetas, dtype=float).reshape(len(kinds), km.tip_zeta.shape[1])),
-                      np.array(ws, dtype=float), np.array(kinds, dtype=np.int64),
-                      c(km.rot_omega, dtype=float), c(km.rot_inertia, dtype=float),
-                      c(km.payload_omega, dtype=float), c(km.stiffness, dtype=float),
-                      c(km.damping, dtype=float), c(km.gravity, dtype=float))
+# ------------------------------------------------------------ plant step
+# The plant's integrator is flexarm_sim._kernels.rk4_ws (the one Simulator.step /
+# Simulator.run use): allocation-free, so it is called here with one workspace.
 
 
 @njit(cache=True, nogil=True)
-def _rk4_ws(y, tau, dt, substeps, pm, m_p, i_p, ws):
-    """``_kernels.rk4`` advancing y in place: the same floating-point operations in the
-    same order (``accel`` → ``mass_bias`` lower triangle → ``_solve_spd``, all inlined
-    by hand, so that no call with dozens of array arguments sits in the inner loop)."""
-    M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3 = ws
-    n = y.shape[0] // 2
-    nt = tau.shape[0]
-    n_links = pm.link_off.shape[0]
-    angle = pm.angle
-    hs = dt / substeps
-    for _ in range(substeps):
-        for i in range(n):
-            q[i] = y[i]
-            qd[i] = y[n + i]
-        for st in range(4):
-            # ---- _kernels.mass_bias (M lower triangle and h only)
-            for i in range(n):
-                h[i] = 0.0
-                for k in range(i + 1):
-                    M[i, k] = 0.0
-                JO[0, i] = 0.0
-                JO[1, i] = 0.0
-            O[0] = 0.0
-            O[1] = 0.0
-            aO[0] = 0.0
-            aO[1] = 0.0
-            nc = n
-            for li in range(n_links):
-                th = 0.0
-                om = 0.0
-                for k in range(n):
-                    th += angle[li, k] * q[k]
-                    om += angle[li, k] * qd[k]
-                c = np.cos(th)
-                s = np.sin(th)
-                off = pm.link_off[li]
-                nm = pm.link_nm[li]
-                nc = pm.cols[li]
-                for p in range(pm.pt_start[li], pm.pt_start[li + 1]):
-                    # -- _kernels._point on the columns < nc
-                    zeta = pm.pt_zeta[p]
-                    px = zeta[1]
-                    py = 0.0
-                    vy = 0.0
-                    for j in range(nm):
-                        py += q[off + j] * zeta[2 + j]
-                        vy += qd[off + j] * zeta[2 + j]
-                    z0 = zeta[0]
-                    rpx = c * px - s * py
-                    rpy = s * px + c * py
-                    r[0] = z0 * O[0] + rpx
-                    r[1] = z0 * O[1] + rpy
-                    for k in range(nc):
-                        J[0, k] = z0 * JO[0, k] - rpy * angle[li, k]
-                        J[1, k] = z0 * JO[1, k] + rpx * angle[li, k]
-                    for j in range(nm):
-                        J[0, off + j] += -s * zeta[2 + j]
-                        J[1, off + j] += c * zeta[2 + j]
-                    a[0] = z0 * aO[0] - om * om * rpx - 2.0 * om * c * vy
-                    a[1] = z0 * aO[1] - om * om * rpy - 2.0 * om * s * vy
-                    kind = pm.pt_kind[p]
-                    if kind == 0:
-                        # -- _kernels._accumulate, lower triangle
-                        w = pm.pt_w[p]
-                        for i in range(nc):
-                            ji0 = w * J[0, i]
-                            ji1 = w * J[1, i]
-                            h[i] += ji0 * a[0] + ji1 * a[1]
-                            for k in range(i + 1):
-                                M[i, k] += ji0 * J[0, k] + ji1 * J[1, k]
-                    elif kind == 1:
-                        w = pm.pt_w[p]
-                        for k in range(nc):
-                            h[k] -= w * (J[0, k] * pm.gravity[0] + J[1, k] * pm.gravity[1])
-                    else:
-                        O[0] = r[0]
-                        O[1] = r[1]
-                        for k in range(nc):
-                            JO[0, k] = J[0, k]
-                            JO[1, k] = J[1, k]
-                        aO[0] = a[0]
-                        aO[1] = a[1]
-            if m_p > 0.0:
-                for i in range(nc):
-                    ji0 = m_p * J[0, i]
-                    ji1 = m_p * J[1, i]
-                    h[i] += ji0 * a[0] + ji1 * a[1]
-                    for k in range(i + 1):
-                        M[i, k] += ji0 * J[0, k] + ji1 * J[1, k]
-                for k in range(nc):
-                    h[k] -= m_p * (J[0, k] * pm.gravity[0] + J[1, k] * pm.gravity[1])
-            for ri in range(pm.rot_inertia.shape[0]):
-                for i in range(n):
-                    for k in range(i + 1):
-                        M[i, k] += pm.rot_inertia[ri] * pm.rot_omega[ri, i] * pm.rot_omega[ri, k]
-            if i_p > 0.0:
-                for i in range(n):
-                    for k in range(i + 1):
-                        M[i, k] += i_p * pm.payload_omega[i] * pm.payload_omega[k]
-            for i in range(n):
-                acc = 0.0
-                for k in range(n):
-                    acc += pm.stiffness[i, k] * q[k] + pm.damping[i, k] * qd[k]
-                h[i] += acc
-            # ---- _kernels.accel: b = τ − h, then _kernels._solve_spd(M, b, kk[st])
-            for i in range(n):
-                h[i] = -h[i]
-            for i in range(nt):
-                h[i] += tau[i]
-            for j in range(n):
-                d = M[j, j]
-                for k in range(j):
-                    d -= M[j, k] * M[j, k]
-                d = np.sqrt(d)
-                M[j, j] = d
-                for i in range(j + 1, n):
-                    v = M[i, j]
-                    for k in range(j):
-                        v -= M[i, k] * M[j, k]
-                    M[i, j] = v / d
-            for i in range(n):
-                v = h[i]
-                for k in range(i):
-                    v -= M[i, k] * kk[st, k]
-                kk[st, i] = v / M[i, i]
-            for i in range(n - 1, -1, -1):
-                v = kk[st, i]
-                for k in range(i + 1, n):
-                    v -= M[k, i] * kk[st, k]
-                kk[st, i] = v / M[i, i]
-            # ---- the RK4 stage update of _kernels.rk4
-            if st == 0:
-                for i in range(n):
-                    q[i] = y[i] + 0.5 * hs * y[n + i]
-                    qd[i] = y[n + i] + 0.5 * hs * kk[0, i]
-            elif st == 1:
-                for i in range(n):
-                    v2[i] = qd[i]
-                for i in range(n):
-                    q[i] = y[i] + 0.5 * hs * v2[i]
-                    qd[i] = y[n + i] + 0.5 * hs * kk[1, i]
-            elif st == 2:
-                for i in range(n):
-                    v3[i] = qd[i]
-                for i in range(n):
-                    q[i] = y[i] + hs * v3[i]
-                    qd[i] = y[n + i] + hs * kk[2, i]
-            else:
-                for i in range(n):
-                    v1 = y[n + i]
-                    y[i] += hs / 6.0 * (v1 + 2.0 * v2[i] + 2.0 * v3[i] + qd[i])
-                    y[n + i] += hs / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
-
-
-@njit(cache=True, nogil=True)
-def _tip(q, pm, out):
-    """out[0:2] = the tip position of ``_kernels.mass_bias`` (the tip chain only)."""
-    n = q.shape[0]
-    o0 = 0.0
-    o1 = 0.0
-    r0 = 0.0
-    r1 = 0.0
-    for li in range(pm.link_off.shape[0]):
-        th = 0.0
-        for k in range(n):
-            th += pm.angle[li, k] * q[k]
-        c = np.cos(th)
-        s = np.sin(th)
-        off = pm.link_off[li]
-        zeta = pm.pt_zeta[pm.pt_start[li + 1] - 1]
-        px = zeta[1]
-        py = 0.0
-        for j in range(pm.link_nm[li]):
-            py += q[off + j] * zeta[2 + j]
-        z0 = zeta[0]
-        rpx = c * px - s * py
-        rpy = s * px + c * py
-        r0 = z0 * o0 + rpx
-        r1 = z0 * o1 + rpy
-        o0 = r0
-        o1 = r1
-    out[0] = r0
-    out[1] = r1
-
-
-@njit(cache=True, nogil=True)
-def _workspace(n):
-    return (np.empty((n, n)), np.empty(n), np.empty(2), np.empty((2, n)), np.empty(2),
-            np.empty((2, n)), np.empty(2), np.empty(2), np.empty((4, n)), np.empty(n),
-            np.empty(n), np.empty(n), np.empty(n))
-
-
-@njit(cache=True, nogil=True)
-def _plant_step(x, y, u, applied, dt, substeps, pmod, m_p, i_p, stall, no_load, ws):
+def _plant_step(x, y, u, applied, dt, substeps, km, m_p, i_p, stall, no_load, ws):
     """``Simulator.step``: finite command → envelope clamp → RK4 → finite state; x ← new state."""
     n = x.shape[0] // 2
     nj = u.shape[0]
@@ -338,7 +81,7 @@ def _plant_step(x, y, u, applied, dt, substeps, pmod, m_p, i_p, stall, no_load, 
         applied[i] = v
     for i in range(2 * n):
         y[i] = x[i]
-    _rk4_ws(y, applied, dt, substeps, pmod, m_p, i_p, ws)
+    _kernels.rk4_ws(y, applied, dt, substeps, km, m_p, i_p, ws)
     for i in range(2 * n):
         if not np.isfinite(y[i]):
             return _BAD_STATE
@@ -348,19 +91,19 @@ def _plant_step(x, y, u, applied, dt, substeps, pmod, m_p, i_p, stall, no_load, 
 
 
 @njit(cache=True, nogil=True)
-def _record_state(k, x, pmod, Q, QD, TIP, tip2):
+def _record_state(k, x, km, Q, QD, TIP, tip2):
     n = x.shape[0] // 2
     for i in range(n):
         Q[k, i] = x[i]
         QD[k, i] = x[n + i]
-    _tip(x[:n], pmod, tip2)
+    _kernels.tip_position(x[:n], km, tip2)
     TIP[k, 0] = tip2[0]
     TIP[k, 1] = tip2[1]
 
 
 # ------------------------------------------------------------- trial kernels
 @njit(cache=True, nogil=True)
-def _smc_trial(x, nsteps, dt, substeps, pmod, m_p, i_p, stall, no_load, sel,
+def _smc_trial(x, nsteps, dt, substeps, km, m_p, i_p, stall, no_load, sel,
                ckm, m_lo, m_hi, ci_p, use_range, QR, QDR, QDDR, lam, lamp, K, phi, swi,
                vary_phi, phi0, k_phi, cdt, obs_on, xh1, xh2, fhat, gains, cstall, cnl,
                Q, QD, TAU, TAURAW, S, SAT, QFH, QDFH, TIP, last_u):
@@ -368,7 +111,7 @@ def _smc_trial(x, nsteps, dt, substeps, pmod, m_p, i_p, stall, no_load, sel,
     n = x.shape[0] // 2
     nj = QR.shape[1]
     nfc = sel.shape[0]
-    ws = _workspace(n)
+    ws = _kernels.workspace(n)
     y = np.empty(2 * n)
     tip2 = np.empty(2)
     q_r = np.empty(nj)
@@ -380,7 +123,7 @@ def _smc_trial(x, nsteps, dt, substeps, pmod, m_p, i_p, stall, no_load, sel,
     s = np.empty(nj)
     applied = np.empty(nj)
     for k in range(nsteps + 1):
-        _record_state(k, x, pmod, Q, QD, TIP, tip2)
+        _record_state(k, x, km, Q, QD, TIP, tip2)
         for i in range(nj):
             q_r[i] = x[i]
             qd_r[i] = x[n + i]
@@ -399,7 +142,7 @@ def _smc_trial(x, nsteps, dt, substeps, pmod, m_p, i_p, stall, no_load, sel,
             QFH[k, j] = xh1[j]
             QDFH[k, j] = xh2[j]
         if k < nsteps:
-            status = _plant_step(x, y, u, applied, dt, substeps, pmod, m_p, i_p, stall,
+            status = _plant_step(x, y, u, applied, dt, substeps, km, m_p, i_p, stall,
                                  no_load, ws)
             if status != _OK:
                 return status, k
@@ -412,26 +155,26 @@ def _smc_trial(x, nsteps, dt, substeps, pmod, m_p, i_p, stall, no_load, sel,
 
 
 @njit(cache=True, nogil=True)
-def _open_loop_trial(x, nsteps, dt, substeps, pmod, m_p, i_p, stall, no_load,
+def _open_loop_trial(x, nsteps, dt, substeps, km, m_p, i_p, stall, no_load,
                      UTAB, cstall, cnl, Q, QD, TAU, TAURAW, SAT, TIP, last_u):
     """The loop of ``simulate_closed_loop`` for an OpenLoopController (UTAB: τ per sample)."""
     n = x.shape[0] // 2
     nj = UTAB.shape[1]
-    ws = _workspace(n)
+    ws = _kernels.workspace(n)
     y = np.empty(2 * n)
     tip2 = np.empty(2)
     u = np.empty(nj)
     sat = np.empty(nj, np.bool_)
     applied = np.empty(nj)
     for k in range(nsteps + 1):
-        _record_state(k, x, pmod, Q, QD, TIP, tip2)
+        _record_state(k, x, km, Q, QD, TIP, tip2)
         smc._motor_clamp(UTAB[k], x[n:n + nj], cstall, cnl, u, sat)
         for i in range(nj):
             TAURAW[k, i] = UTAB[k, i]
             SAT[k, i] = sat[i]
             last_u[i] = u[i]
         if k < nsteps:
-            status = _plant_step(x, y, u, applied, dt, substeps, pmod, m_p, i_p, stall,
+            status = _plant_step(x, y, u, applied, dt, substeps, km, m_p, i_p, stall,
                                  no_load, ws)
             if status != _OK:
                 return status, k
@@ -443,14 +186,14 @@ def _open_loop_trial(x, nsteps, dt, substeps, pmod, m_p, i_p, stall, no_load,
     return _OK, nsteps
 
 
-_JITTED = (_rk4_ws, _tip, _workspace, _plant_step, _record_state, _smc_trial, _open_loop_trial)
+_JITTED = (_plant_step, _record_state, _smc_trial, _open_loop_trial)
 
 
 def _guard_cache() -> None:
     """Drop this module's numba cache when a module it compiles in has changed.
 
     numba's cache is keyed on this file only; the trial kernels embed
-    ``smc._closed_loop_step`` and ``_kernels._solve_spd``, so an edit there must
+    ``smc._closed_loop_step`` and ``_kernels.rk4_ws``, so an edit there must
     invalidate them too (a stamp of those sources is kept beside the cache).
     """
     try:
@@ -523,7 +266,7 @@ def _prepare(plant_arm: FlexibleArm, controller, duration, control_period, subst
            "tau_raw": np.empty((nsteps + 1, nj)), "s": np.empty((nsteps + 1, nj)),
            "saturated": np.empty((nsteps + 1, nj), bool)}
     plant = (np.ascontiguousarray(sim.state, dtype=float).copy(), nsteps, dt, int(sim.substeps),
-             plant_model(plant_arm.kernel_model, n), float(plant_arm.payload_mass), float(plant_arm.payload_inertia),
+             plant_arm.kernel_model, float(plant_arm.payload_mass), float(plant_arm.payload_inertia),
              np.array(plant_arm.params.stall_torques(), float),
              np.array(plant_arm.params.no_load_speeds(), float))
     return dt, nsteps, rec, plant

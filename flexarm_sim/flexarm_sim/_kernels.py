@@ -44,188 +44,294 @@ class KernelModel(NamedTuple):
     damping: np.ndarray      # (n, n)
     gravity: np.ndarray      # (2,)
     payload_omega: np.ndarray  # (n,): angular velocity row of the payload
+    cols: np.ndarray         # (L,) int: points of links <= i only move q[:cols[i]] (plant_columns)
+    with_gravity: np.ndarray  # (1,) int: any(gravity != 0) (else no gravity points in seq_*)
+    seq_start: np.ndarray    # (L+1,) int: link i's points in mass_bias order, seq_start[i]:seq_start[i+1]
+    seq_zeta: np.ndarray     # (S, Z): its inertia points, gravity points, then its tip
+    seq_w: np.ndarray        # (S,)
+    seq_kind: np.ndarray     # (S,) int: 0 inertia point, 1 gravity point, 2 link tip, 3 payload
 
 
-@njit(cache=True, fastmath=False)
-def _point(zeta, c, s, om, off, nm, q, qd, O, JO, aO, angle_row, J, a, r):
-    """Position r, Jacobian J and J̇q̇ = a of the point ζ on a link."""
-    px = zeta[1]
-    py = 0.0
-    vy = 0.0
-    for j in range(nm):
-        py += q[off + j] * zeta[2 + j]
-        vy += qd[off + j] * zeta[2 + j]
-    z0 = zeta[0]
-    rpx = c * px - s * py
-    rpy = s * px + c * py
-    r[0] = z0 * O[0] + rpx
-    r[1] = z0 * O[1] + rpy
+def plant_columns(angle, link_off, link_nm, n_dof: int) -> np.ndarray:
+    """Per link i: 1 + the last column of q that can move a point of links ≤ i
+    (the last link: n_dof, the payload uses the last tip's full Jacobian)."""
+    link_off, link_nm = np.asarray(link_off), np.asarray(link_nm)
+    n_links = link_off.shape[0]
+    cols = np.empty(n_links, dtype=np.int64)
+    m = 0
+    for i in range(n_links):
+        nz = np.nonzero(angle[i])[0]
+        if nz.size:
+            m = max(m, int(nz[-1]) + 1)
+        if link_nm[i] > 0:
+            m = max(m, int(link_off[i] + link_nm[i]))
+        cols[i] = min(m, n_dof)
+    if n_links:
+        cols[-1] = n_dof
+    return cols
+
+
+def point_sequence(pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, with_gravity=True):
+    """(seq_start, seq_zeta, seq_w, seq_kind) of KernelModel: per link its inertia points,
+    gravity points (none when gravity is 0: they would add only ±0 to h and to the
+    potential energy) and tip, then the payload slot, in the order _dynamics visits them."""
+    starts, zetas, ws, kinds = [0], [], [], []
+    for i in range(tip_zeta.shape[0]):
+        for lo, hi, zz, ww, kind in ((pt_start[i], pt_start[i + 1], pt_zeta, pt_w, 0),
+                                     (gp_start[i], gp_start[i + 1] if with_gravity else gp_start[i],
+                                      gp_zeta, gp_w, 1)):
+            for p in range(lo, hi):
+                zetas.append(zz[p]); ws.append(ww[p]); kinds.append(kind)
+        zetas.append(tip_zeta[i]); ws.append(0.0); kinds.append(2)
+        if i == tip_zeta.shape[0] - 1:  # the payload (mass m_p at run time) at the last tip
+            zetas.append(tip_zeta[i]); ws.append(0.0); kinds.append(3)
+        starts.append(len(kinds))
+    return (np.array(starts, dtype=np.int64),
+            np.ascontiguousarray(np.array(zetas, dtype=float).reshape(len(kinds), tip_zeta.shape[1])),
+            np.array(ws, dtype=float), np.array(kinds, dtype=np.int64))
+
+
+# The integrator's path (full=False) computes only what the RK4 step reads, with the
+# same floating-point operations in the same order as the full path (full=True, the
+# public mass_bias), so both give the same q̈ bit for bit:
+#
+# * only the lower triangle of M is formed (the Cholesky solve reads nothing else);
+# * the potential energy is not accumulated;
+# * a point on link i only touches the columns q[:cols[i]] that can move it: the
+#   skipped Jacobian entries are ±0, so their products add ±0 to sums that start at
+#   +0 and are unchanged by it (a sum started at +0 never becomes −0 under
+#   round-to-nearest);
+# * gravity points are left out when gravity is zero (they subtract w·(J·0) = ±0; in
+#   both paths).
+# numba compiles with fastmath off (no reassociation, no FMA contraction).
+
+
+@njit(cache=True, nogil=True)
+def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
+    """The one implementation of the dynamics; ws = (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3).
+
+    full: M(q) (symmetric), h(q, q̇) of q = ws[9], q̇ = ws[10] into ws[0], ws[1];
+    out[0:2] = tip position, out[2] = potential energy (the public mass_bias).
+    accel_only: q̈ of q = ws[9], q̇ = ws[10] into kk[0] (forward dynamics).
+    Else: advance y = [q, q̇] in place by dt, ``substeps`` classical RK4 steps, τ held
+    (no allocation; the integrator's path described above).
+
+    Per link the points (km.seq_*) are visited in order: inertia points (kind 0:
+    M += w JᵀJ, h += w Jᵀa), gravity points (kind 1: h −= w Jᵀg), the link tip (kind 2:
+    the next link's origin); after the last tip the payload (kind 3: kinds 0 and 1 with
+    w = m_p at the tip).
+    """
+    M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3 = ws
     n = q.shape[0]
-    for k in range(n):  # ∂(R p)/∂θ = R S p = [−(R p)_y, (R p)_x]
-        J[0, k] = z0 * JO[0, k] - rpy * angle_row[k]
-        J[1, k] = z0 * JO[1, k] + rpx * angle_row[k]
-    for j in range(nm):  # ∂(R p)/∂q_ij = R e_y φ_j
-        J[0, off + j] += -s * zeta[2 + j]
-        J[1, off + j] += c * zeta[2 + j]
-    # a = ζ0 a_O − ω² R p + 2 ω R S ṗ, with ṗ = [0, ẇ]
-    a[0] = z0 * aO[0] - om * om * rpx - 2.0 * om * c * vy
-    a[1] = z0 * aO[1] - om * om * rpy - 2.0 * om * s * vy
+    n_links = km.link_off.shape[0]
+    hs = dt / substeps
+    once = full or accel_only
+    for _ in range(1 if once else substeps):
+        if not once:
+            for i in range(n):
+                q[i] = y[i]
+                qd[i] = y[n + i]
+        for st in range(1 if once else 4):
+            # ---- M(q) (full, else its lower triangle) and h(q, q̇)
+            for i in range(n):
+                h[i] = 0.0
+                for k in range(n if full else i + 1):
+                    M[i, k] = 0.0
+                JO[0, i] = 0.0
+                JO[1, i] = 0.0
+            O[0] = 0.0
+            O[1] = 0.0
+            aO[0] = 0.0
+            aO[1] = 0.0
+            g = km.gravity
+            gravity = full or km.with_gravity[0] != 0
+            potential = 0.0
+            nc = n
+            for li in range(n_links):
+                th = 0.0
+                om = 0.0
+                for k in range(n):
+                    th += km.angle[li, k] * q[k]
+                    om += km.angle[li, k] * qd[k]
+                c = np.cos(th)
+                s = np.sin(th)
+                off = km.link_off[li]
+                nm = km.link_nm[li]
+                nc = n if full else km.cols[li]
+                for p in range(km.seq_start[li], km.seq_start[li + 1]):
+                    kind = km.seq_kind[p]
+                    zeta = km.seq_zeta[p]
+                    w = km.seq_w[p]
+                    if kind == 1 and not gravity:
+                        continue
+                    if kind == 3:  # the payload: J, a, r still hold the last tip
+                        if not m_p > 0.0:
+                            continue
+                        w = m_p
+                    else:
+                        # position r, Jacobian J (columns < nc) and J̇q̇ = a of the point ζ
+                        px = zeta[1]
+                        py = 0.0
+                        vy = 0.0
+                        for j in range(nm):
+                            py += q[off + j] * zeta[2 + j]
+                            vy += qd[off + j] * zeta[2 + j]
+                        z0 = zeta[0]
+                        rpx = c * px - s * py
+                        rpy = s * px + c * py
+                        r[0] = z0 * O[0] + rpx
+                        r[1] = z0 * O[1] + rpy
+                        for k in range(nc):  # ∂(R p)/∂θ = R S p = [−(R p)_y, (R p)_x]
+                            J[0, k] = z0 * JO[0, k] - rpy * km.angle[li, k]
+                            J[1, k] = z0 * JO[1, k] + rpx * km.angle[li, k]
+                        for j in range(nm):  # ∂(R p)/∂q_ij = R e_y φ_j
+                            J[0, off + j] += -s * zeta[2 + j]
+                            J[1, off + j] += c * zeta[2 + j]
+                        # a = ζ0 a_O − ω² R p + 2 ω R S ṗ, with ṗ = [0, ẇ]
+                        a[0] = z0 * aO[0] - om * om * rpx - 2.0 * om * c * vy
+                        a[1] = z0 * aO[1] - om * om * rpy - 2.0 * om * s * vy
+                    if kind == 0 or kind == 3:  # h += w Jᵀ a, M += w Jᵀ J
+                        for i in range(nc):
+                            ji0 = w * J[0, i]
+                            ji1 = w * J[1, i]
+                            h[i] += ji0 * a[0] + ji1 * a[1]
+                            for k in range(nc if full else i + 1):
+                                M[i, k] += ji0 * J[0, k] + ji1 * J[1, k]
+                    if kind == 1 or kind == 3:  # V −= w g·r, h −= w Jᵀ g
+                        if full:
+                            potential -= w * (g[0] * r[0] + g[1] * r[1])
+                        if gravity:
+                            for k in range(nc):
+                                h[k] -= w * (J[0, k] * g[0] + J[1, k] * g[1])
+                    elif kind == 2:
+                        O[0] = r[0]
+                        O[1] = r[1]
+                        for k in range(nc):
+                            JO[0, k] = J[0, k]
+                            JO[1, k] = J[1, k]
+                        aO[0] = a[0]
+                        aO[1] = a[1]
+            for ri in range(km.rot_inertia.shape[0]):
+                for i in range(n):
+                    for k in range(n if full else i + 1):
+                        M[i, k] += km.rot_inertia[ri] * km.rot_omega[ri, i] * km.rot_omega[ri, k]
+            if i_p > 0.0:
+                for i in range(n):
+                    for k in range(n if full else i + 1):
+                        M[i, k] += i_p * km.payload_omega[i] * km.payload_omega[k]
+            for i in range(n):
+                acc = 0.0
+                for k in range(n):
+                    acc += km.stiffness[i, k] * q[k] + km.damping[i, k] * qd[k]
+                    if full:
+                        potential += 0.5 * q[i] * km.stiffness[i, k] * q[k]
+                h[i] += acc
+            if full:
+                out[0] = r[0]
+                out[1] = r[1]
+                out[2] = potential
+                return
+            # ---- q̈ = M⁻¹ (τ − h): Cholesky of the lower triangle of M (in place), kk[st] = q̈
+            for i in range(n):
+                h[i] = -h[i]
+            for i in range(tau.shape[0]):
+                h[i] += tau[i]
+            for j in range(n):
+                d = M[j, j]
+                for k in range(j):
+                    d -= M[j, k] * M[j, k]
+                d = np.sqrt(d)
+                M[j, j] = d
+                for i in range(j + 1, n):
+                    v = M[i, j]
+                    for k in range(j):
+                        v -= M[i, k] * M[j, k]
+                    M[i, j] = v / d
+            for i in range(n):
+                v = h[i]
+                for k in range(i):
+                    v -= M[i, k] * kk[st, k]
+                kk[st, i] = v / M[i, i]
+            for i in range(n - 1, -1, -1):
+                v = kk[st, i]
+                for k in range(i + 1, n):
+                    v -= M[k, i] * kk[st, k]
+                kk[st, i] = v / M[i, i]
+            if accel_only:
+                return
+            # ---- the RK4 stage update
+            if st == 0:
+                for i in range(n):
+                    q[i] = y[i] + 0.5 * hs * y[n + i]
+                    qd[i] = y[n + i] + 0.5 * hs * kk[0, i]
+            elif st == 1:
+                for i in range(n):
+                    v2[i] = qd[i]
+                for i in range(n):
+                    q[i] = y[i] + 0.5 * hs * v2[i]
+                    qd[i] = y[n + i] + 0.5 * hs * kk[1, i]
+            elif st == 2:
+                for i in range(n):
+                    v3[i] = qd[i]
+                for i in range(n):
+                    q[i] = y[i] + hs * v3[i]
+                    qd[i] = y[n + i] + hs * kk[2, i]
+            else:
+                for i in range(n):
+                    v1 = y[n + i]
+                    y[i] += hs / 6.0 * (v1 + 2.0 * v2[i] + 2.0 * v3[i] + qd[i])
+                    y[n + i] += hs / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
 
 
-@njit(cache=True)
-def _accumulate(w, J, a, M, h):
-    n = M.shape[0]
-    for i in range(n):
-        ji0 = w * J[0, i]
-        ji1 = w * J[1, i]
-        h[i] += ji0 * a[0] + ji1 * a[1]
-        for k in range(n):
-            M[i, k] += ji0 * J[0, k] + ji1 * J[1, k]
-
-
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def mass_bias(q, qd, km, m_p, i_p, M, h, out):
     """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy."""
     n = q.shape[0]
-    n_links = km.link_off.shape[0]
-    M[:, :] = 0.0
-    h[:] = 0.0
-    O = np.zeros(2)
-    JO = np.zeros((2, n))
-    aO = np.zeros(2)
-    J = np.zeros((2, n))
-    a = np.zeros(2)
-    r = np.zeros(2)
-    potential = 0.0
-    for i in range(n_links):
-        th = 0.0
-        om = 0.0
-        for k in range(n):
-            th += km.angle[i, k] * q[k]
-            om += km.angle[i, k] * qd[k]
-        c = np.cos(th)
-        s = np.sin(th)
-        off = km.link_off[i]
-        nm = km.link_nm[i]
-        row = km.angle[i]
-        for p in range(km.pt_start[i], km.pt_start[i + 1]):
-            _point(km.pt_zeta[p], c, s, om, off, nm, q, qd, O, JO, aO, row, J, a, r)
-            _accumulate(km.pt_w[p], J, a, M, h)
-        for p in range(km.gp_start[i], km.gp_start[i + 1]):
-            _point(km.gp_zeta[p], c, s, om, off, nm, q, qd, O, JO, aO, row, J, a, r)
-            w = km.gp_w[p]
-            potential -= w * (km.gravity[0] * r[0] + km.gravity[1] * r[1])
-            for k in range(n):
-                h[k] -= w * (J[0, k] * km.gravity[0] + J[1, k] * km.gravity[1])
-        _point(km.tip_zeta[i], c, s, om, off, nm, q, qd, O, JO, aO, row, J, a, r)
-        O[:] = r
-        JO[:, :] = J
-        aO[:] = a
-    # payload point mass at the last tip (J, a, r still hold it)
-    if m_p > 0.0:
-        _accumulate(m_p, J, a, M, h)
-        potential -= m_p * (km.gravity[0] * r[0] + km.gravity[1] * r[1])
-        for k in range(n):
-            h[k] -= m_p * (J[0, k] * km.gravity[0] + J[1, k] * km.gravity[1])
-    out[0] = r[0]
-    out[1] = r[1]
-    for ri in range(km.rot_inertia.shape[0]):
-        for i in range(n):
-            for k in range(n):
-                M[i, k] += km.rot_inertia[ri] * km.rot_omega[ri, i] * km.rot_omega[ri, k]
-    if i_p > 0.0:
-        for i in range(n):
-            for k in range(n):
-                M[i, k] += i_p * km.payload_omega[i] * km.payload_omega[k]
-    for i in range(n):
-        acc = 0.0
-        for k in range(n):
-            acc += km.stiffness[i, k] * q[k] + km.damping[i, k] * qd[k]
-            potential += 0.5 * q[i] * km.stiffness[i, k] * q[k]
-        h[i] += acc
-    out[2] = potential
+    J = np.empty((2, n))
+    a = np.empty(2)
+    _dynamics(q, q, 1.0, 1, km, m_p, i_p,
+              (M, h, np.empty(2), np.empty((2, n)), np.empty(2), J, a, np.empty(2), J, q, qd, a, a),
+              out, True, False)
 
 
-@njit(cache=True)
-def _solve_spd(M, b, x):
-    """Solve M x = b for symmetric positive definite M (Cholesky, in place)."""
-    n = M.shape[0]
-    for j in range(n):
-        d = M[j, j]
-        for k in range(j):
-            d -= M[j, k] * M[j, k]
-        d = np.sqrt(d)
-        M[j, j] = d
-        for i in range(j + 1, n):
-            v = M[i, j]
-            for k in range(j):
-                v -= M[i, k] * M[j, k]
-            M[i, j] = v / d
-    for i in range(n):
-        v = b[i]
-        for k in range(i):
-            v -= M[i, k] * x[k]
-        x[i] = v / M[i, i]
-    for i in range(n - 1, -1, -1):
-        v = x[i]
-        for k in range(i + 1, n):
-            v -= M[k, i] * x[k]
-        x[i] = v / M[i, i]
+@njit(cache=True, nogil=True)
+def workspace(n):
+    """Work arrays (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3) of rk4_ws for n coordinates."""
+    return (np.empty((n, n)), np.empty(n), np.empty(2), np.empty((2, n)), np.empty(2),
+            np.empty((2, n)), np.empty(2), np.empty(2), np.empty((4, n)), np.empty(n),
+            np.empty(n), np.empty(n), np.empty(n))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def accel(q, qd, tau, km, m_p, i_p, qdd):
     """Forward dynamics: q̈ = M⁻¹ (B τ − h), τ acting on the joint coordinates."""
     n = q.shape[0]
-    M = np.empty((n, n))
-    h = np.empty(n)
-    out = np.empty(3)
-    mass_bias(q, qd, km, m_p, i_p, M, h, out)
-    for i in range(n):
-        h[i] = -h[i]
-    for i in range(tau.shape[0]):
-        h[i] += tau[i]
-    _solve_spd(M, h, qdd)
+    ws = workspace(n)
+    ws[9][:] = q
+    ws[10][:] = qd
+    _dynamics(q, tau, 1.0, 1, km, m_p, i_p, ws, ws[2], False, True)
+    qdd[:] = ws[8][0]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def rk4_ws(y, tau, dt, substeps, km, m_p, i_p, ws):
+    """Advance the state y = [q, q̇] in place by dt with ``substeps`` classical RK4
+    steps, τ held (ws = workspace(n); no allocation)."""
+    _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, ws[2], False, False)
+
+
+@njit(cache=True, nogil=True)
 def rk4(x, tau, dt, substeps, km, m_p, i_p):
     """Advance the state x = [q, q̇] by dt with ``substeps`` classical RK4 steps, τ held."""
-    n = x.shape[0] // 2
-    h = dt / substeps
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    q = np.empty(n)
-    qd = np.empty(n)
     y = x.copy()
-    for _ in range(substeps):
-        accel(y[:n], y[n:], tau, km, m_p, i_p, k1)
-        for i in range(n):
-            q[i] = y[i] + 0.5 * h * y[n + i]
-            qd[i] = y[n + i] + 0.5 * h * k1[i]
-        accel(q, qd, tau, km, m_p, i_p, k2)
-        v2 = qd.copy()
-        for i in range(n):
-            q[i] = y[i] + 0.5 * h * v2[i]
-            qd[i] = y[n + i] + 0.5 * h * k2[i]
-        accel(q, qd, tau, km, m_p, i_p, k3)
-        v3 = qd.copy()
-        for i in range(n):
-            q[i] = y[i] + h * v3[i]
-            qd[i] = y[n + i] + h * k3[i]
-        accel(q, qd, tau, km, m_p, i_p, k4)
-        for i in range(n):
-            v1 = y[n + i]
-            y[i] += h / 6.0 * (v1 + 2.0 * v2[i] + 2.0 * v3[i] + qd[i])
-            y[n + i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    rk4_ws(y, tau, dt, substeps, km, m_p, i_p, workspace(x.shape[0] // 2))
     return y
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def tip_position(q, km, out):
-    """End-effector position (kinematics only): out[0:2] = r of the last link's tip."""
+    """End-effector position (kinematics only): out[0:2] = r of the last link's tip, as
+    ``mass_bias`` computes it (the tip chain r = ζ0 O + R p only)."""
     n = q.shape[0]
     ox = 0.0
     oy = 0.0
@@ -239,18 +345,20 @@ def tip_position(q, km, out):
         py = 0.0
         for j in range(km.link_nm[i]):
             py += q[km.link_off[i] + j] * km.tip_zeta[i, 2 + j]
-        ox += c * px - s * py
-        oy += s * px + c * py
+        z0 = km.tip_zeta[i, 0]
+        ox = z0 * ox + (c * px - s * py)
+        oy = z0 * oy + (s * px + c * py)
     out[0] = ox
     out[1] = oy
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states, applied):
     """Many control periods in one call: τ_k clipped to the envelope at q̇(t_k) (as
     motor.clamp_torque), held over the period, RK4; states[0] = x0, states[k+1] after τ_k."""
     n = x0.shape[0] // 2
     nj = taus.shape[1]
+    ws = workspace(n)
     x = x0.copy()
     states[0] = x
     tau = np.empty(nj)
@@ -264,5 +372,5 @@ def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states,
                 t = min(max(t, lower), upper)
             tau[j] = t
             applied[k, j] = t
-        x = rk4(x, tau, dt, substeps, km, m_p, i_p)
+        rk4_ws(x, tau, dt, substeps, km, m_p, i_p, ws)
         states[k + 1] = x

@@ -120,6 +120,7 @@ class FlexibleArm:
             damping[sl, sl] = np.diag(2.0 * lp.modal_damping *
                                       np.sqrt(np.diag(link.stiffness) * np.diag(link.modal_mass)))
             damping[i, i] = jp.viscous_friction
+        with_gravity = bool(np.any(np.asarray(p.gravity, dtype=float) != 0.0))
         return _kernels.KernelModel(
             link_off=np.array(offsets, dtype=np.int64),
             link_nm=np.array(self.modes_per_link, dtype=np.int64),
@@ -129,7 +130,11 @@ class FlexibleArm:
             rot_omega=rot_omega.reshape(-1, n), rot_inertia=rot_inertia.reshape(-1),
             stiffness=stiffness, damping=damping,
             gravity=np.array(p.gravity, dtype=float),
-            payload_omega=angle[-1] + slope[-1])
+            payload_omega=angle[-1] + slope[-1],
+            cols=_kernels.plant_columns(angle, offsets, self.modes_per_link, n),
+            with_gravity=np.array([with_gravity], dtype=np.int64),
+            **dict(zip(("seq_start", "seq_zeta", "seq_w", "seq_kind"), _kernels.point_sequence(
+                pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, with_gravity))))
 
     @property
     def kernel_model(self) -> _kernels.KernelModel:
