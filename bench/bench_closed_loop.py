@@ -3,13 +3,13 @@
     .venv/bin/python -m bench.bench_closed_loop
 
 MLCC Table 1 plant (2 + 2 modes), controller ``build_controller({"payload_estimate": m})``
-(SMC + observer, 1 + 1 modes), default trajectory, 3 s at 1 kHz, 8 RK4 substeps.
+(SMC + observer, 1 + 1 modes), default trajectory, 3 s at 1 kHz, DEFAULT_SUBSTEPS RK4 substeps.
 Everything is compiled (warmed up) before timing; each figure is the best of 3 repeats.
 
 * closed_loop_rtf_in_process: simulated s per wall s of ``fastloop.run_closed_loop``;
   baseline: ``smc.simulate_closed_loop`` (the Python loop; same result bit for bit).
 * controller_step_us: µs per ``ClosedLoopController.step`` call (the Python API, along
-  a recorded trajectory); baseline: µs per plant ``Simulator.step`` (rk4, 8 substeps).
+  a recorded trajectory); baseline: µs per plant ``Simulator.step`` (rk4, default substeps).
 * batch_closed_loop_rtf: aggregate real-time factor of ``fastloop.run_closed_loop_batch``
   over 8 payloads (threads, one per core); baseline: the 8 ``run_closed_loop`` calls in sequence.
 """
@@ -94,7 +94,7 @@ def bench_controller_step() -> list:
     ctrl_us = best_of(controller_steps) / n * 1e6
     plant_us = best_of(plant_steps) / (n - 1) * 1e6
     return [result("controller_step_us", ctrl_us, "us/call", plant_us,
-                   "plant Simulator.step (rk4, 8 substeps)", False, calls=n)]
+                   f"plant Simulator.step (rk4, {SUBSTEPS} substeps)", False, calls=n)]
 
 
 def bench_batch() -> list:
