@@ -119,13 +119,13 @@ Defaults (chosen, documented)
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Optional, Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from numba import njit
 
 from flexarm_sim import FlexibleArm, _kernels
-from flexarm_sim.motor import clamp_torque, torque_envelope
+from flexarm_sim.motor import clamp_torque
 from flexarm_sim.simulator import DEFAULT_SUBSTEPS, Simulator
 
 __all__ = [
@@ -870,13 +870,10 @@ def simulate_closed_loop(plant_arm: FlexibleArm, controller, duration, control_p
     if q0 is None:
         q0 = np.asarray(traj.sample(0.0)[0], float)
     sim.reset(q0)
+    sel = None  # plant modes → controller modes, unless the controller selects them itself
     if isinstance(controller, ClosedLoopController) and controller._sel is None \
             and plant_arm.modes_per_link != controller.arm.modes_per_link:
         sel = mode_selection(plant_arm.modes_per_link, controller.arm.modes_per_link)
-    else:
-        sel = None
-    if not isinstance(controller, ClosedLoopController):
-        sel = None
     controller.reset()
     nsteps = int(round(duration / dt))
     nj, n = plant_arm.n_joints, plant_arm.n_dof

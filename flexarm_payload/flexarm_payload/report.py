@@ -316,7 +316,7 @@ def _plot_tip(ctx: _Context, runs: dict, path: Path) -> Path:
     for sign in (1, -1):
         band = ref + sign * gain * r_p * nrm
         ax_p.plot(band[:, 0], band[:, 1], color=C_BOUND, lw=0.8, ls=":",
-                  label=f"$R_p$ band" if sign == 1 else None)
+                  label="$R_p$ band" if sign == 1 else None)
     for key, color in (("open_mlcc", C_OPEN), ("closed_mlcc", C_CLOSED)):
         run = runs.get(key)
         if run is None:

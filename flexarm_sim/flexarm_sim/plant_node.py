@@ -11,7 +11,6 @@ command, and a watchdog applies zero torque when commands stop.
 from __future__ import annotations
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
