@@ -25,37 +25,58 @@ def _params_file() -> Path:
     return share
 
 
-def main() -> int:
-    os.environ.setdefault("ROS_DOMAIN_ID", "42")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never leave this machine
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+def graph_env(domain_id: str) -> dict:
+    """Environment for node processes: this machine only, the given DDS domain."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1", ROS_DOMAIN_ID=str(domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    out = Path(os.environ.get("FLEXARM_DEMO_OUT", "out/demo"))
-    params = _params_file()
+    return env
+
+
+def run_graph_search(params: Path, out: Path, logs: Path, env: dict, search_log=None,
+                     timeout: float | None = None) -> int:
+    """Plant and controller processes, then the search process until it ends; its exit status.
+
+    Node logs go to ``logs``; the search's output to ``search_log`` (a file object) or the
+    terminal. The nodes are stopped with SIGINT (then killed) whatever happens.
+    """
     bin_dir = Path(sys.executable).parent
-    logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    print(f"flexarm demo: plant + controller + search on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
-          f"(localhost only), parameters {params}, output {out}", flush=True)
-    nodes = []
+    args = ["--ros-args", "--params-file", str(params)]
+    nodes, handles = [], []
     try:
         for name in ("plant", "controller"):
-            log = open(logs / f"{name}.log", "w")
-            nodes.append(subprocess.Popen([str(bin_dir / f"flexarm-{name}"), "--ros-args", "--params-file",
-                                           str(params)], env=env, stdout=log, stderr=subprocess.STDOUT))
-        search = subprocess.run([str(bin_dir / "flexarm-search"), "--ros-args", "--params-file", str(params),
-                                 "-p", f"output_dir:={out}"], env=env)
-        if search.returncode != 0:
-            print(f"search failed (status {search.returncode}); node logs in {logs}", file=sys.stderr)
-            return search.returncode
+            handles.append(open(logs / f"{name}.log", "w"))
+            nodes.append(subprocess.Popen([str(bin_dir / f"flexarm-{name}"), *args], env=env,
+                                          stdout=handles[-1], stderr=subprocess.STDOUT))
+        search = subprocess.run([str(bin_dir / "flexarm-search"), *args, "-p", f"output_dir:={out}"],
+                                env=env, stdout=search_log, stderr=subprocess.STDOUT if search_log else None,
+                                timeout=timeout)
+        return search.returncode
     finally:
         for proc in nodes:
             proc.send_signal(signal.SIGINT)
         for proc in nodes:
             try:
-                proc.wait(timeout=10)
+                proc.wait(timeout=15)
             except subprocess.TimeoutExpired:
                 proc.kill()
+                proc.wait()
+        for fh in handles:
+            fh.close()
+
+
+def main() -> int:
+    env = graph_env(os.environ.get("ROS_DOMAIN_ID", "42"))
+    out = Path(os.environ.get("FLEXARM_DEMO_OUT", "out/demo"))
+    params = _params_file()
+    logs = out / "logs"
+    print(f"flexarm demo: plant + controller + search on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
+          f"(localhost only), parameters {params}, output {out}", flush=True)
+    status = run_graph_search(params, out, logs, env)
+    if status != 0:
+        print(f"search failed (status {status}); node logs in {logs}", file=sys.stderr)
+        return status
     from .cli import config_from_sections, load_params_file
     from .report import write_report
     summary = json.loads((out / "results.json").read_text())

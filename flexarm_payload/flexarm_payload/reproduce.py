@@ -36,9 +36,7 @@ import json
 import math
 import os
 import shutil
-import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -674,47 +672,22 @@ def ros_params_file(path: Path, budget: Budget, out_dir: Path) -> Path:
 
 def run_ros(budget: Budget, scratch: Path, timeout: float = 900.0) -> dict:
     from .cli import config_from_sections, load_params_file
+    from .demo import graph_env, run_graph_search
     folder = scratch / "ros_graph"
     if folder.exists():
         shutil.rmtree(folder)
     graph_out = folder / "graph"
     params = ros_params_file(folder / "params.yaml", budget, graph_out)
-    env = dict(os.environ, PYTHONUNBUFFERED="1", ROS_DOMAIN_ID=ROS_DOMAIN_ID,
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    bin_dir = Path(sys.executable).parent
+    env = graph_env(ROS_DOMAIN_ID)
     logs = folder / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     _log(f"ROS graph: plant + controller + search on ROS_DOMAIN_ID={ROS_DOMAIN_ID} (localhost)")
-    nodes, handles = [], []
     t0 = time.perf_counter()
-    status = None
     try:
-        for name in ("plant", "controller"):
-            fh = open(logs / f"{name}.log", "w")
-            handles.append(fh)
-            nodes.append(subprocess.Popen([str(bin_dir / f"flexarm-{name}"), "--ros-args", "--params-file",
-                                           str(params)], env=env, stdout=fh, stderr=subprocess.STDOUT))
-        fh = open(logs / "search.log", "w")
-        handles.append(fh)
-        proc = subprocess.run([str(bin_dir / "flexarm-search"), "--ros-args", "--params-file", str(params),
-                               "-p", f"output_dir:={graph_out}"], env=env, stdout=fh,
-                              stderr=subprocess.STDOUT, timeout=timeout)
-        status = proc.returncode
+        with open(logs / "search.log", "w") as search_log:
+            status = run_graph_search(params, graph_out, logs, env, search_log, timeout)
     except subprocess.TimeoutExpired:
         status = "timeout"
-    finally:
-        for p in nodes:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in nodes:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-        for fh in handles:
-            fh.close()
     graph_seconds = time.perf_counter() - t0
     res = {"status": status, "graph_seconds": graph_seconds, "params": str(params)}
     if status != 0 or not (graph_out / "results.json").exists():
