@@ -173,8 +173,10 @@ def test_lockstep_replay_into_a_fresh_controller_reproduces_the_commands(trial, 
     assert diff <= 1e-9
     assert f"{N} answers (0 missed, 0 beyond the recording)" in log, log
     assert "max |diff| = 0" in log, log
-    # every recorded sample was republished (no recorded command: the probe saw exactly N)
-    assert sorted(set(rec.stamps("/joint_states"))) == [k * 1_000_000 for k in range(N + 1)]
+    # every recorded sample was republished, in order (read from the answers bag: the probe may
+    # match the replay process's publishers only after its short burst)
+    replayed = [m.t_ns for m in read_bag(answers) if m.topic == "/joint_states"]
+    assert replayed == [k * 1_000_000 for k in range(N + 1)]
     # the answers bag: the replayed samples and the fresh commands at the stamps they answer
     info = bag_info(answers)
     assert {t: v["count"] for t, v in info["topics"].items()} == {**{t: N + 1 for t in PLANT_TOPICS}, CMD: N}

@@ -40,7 +40,7 @@ class ControllerNode(Node):
         self.mode_names = arm.mode_names()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.pub_cmd = self.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
+        self.pub_cmd = self.create_publisher(Float64MultiArray, "/effort_controller/commands", STREAM)
         self.pub_est = self.create_publisher(JointState, "/observer/estimate", STREAM)
         self.pub_diag = self.create_publisher(Float64MultiArray, "/controller/diagnostics", STREAM)
         self.create_subscription(JointState, "/joint_states", self._on_joints, RELIABLE)
