@@ -9,14 +9,21 @@ import yaml
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from flexarm_payload.bag import bag_info, is_finished
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
+from flexarm_payload.bag import bag_info, is_finished, read_bag
 from flexarm_payload.cli import config_from_sections, load_params_file, mlcc_main
 from flexarm_payload.search import SearchConfig, run_search
-from rosgraph import BIN, NodeProcess, run_to_exit
+from flexarm_payload.search_node import TrialRecorder
+from flexarm_sim.ros_util import STREAM, stamp
+from rosgraph import BIN, NodeProcess, Probe, run_to_exit
 
-#: a short search: 1 s trials (0.8 s quintic), coarse sweep of 4 over [0, 6] kg, 0.25 kg tolerance
+#: a short search: 1 s trials (0.8 s quintic), coarse sweep of 4 over [0, 6] kg, 0.25 kg tolerance;
+#: a 20 ms heartbeat makes the plant republish samples mid-trial, which a bag must hold once
 SHORT = {
-    "plant": {"arm": "mlcc_table1", "mode": "lockstep", "control_period": 0.001, "substeps": 4},
+    "plant": {"arm": "mlcc_table1", "mode": "lockstep", "control_period": 0.001, "substeps": 4,
+              "heartbeat_period": 0.02},
     "controller": {"run_duration": 1.0, "trajectory": {"type": "quintic", "q0": [0.0, 0.0],
                                                         "qf": [0.3, 0.2], "duration": 0.8}},
     "search": {"accuracy_bound": 0.01, "payload_min": 0.0, "payload_max": 6.0, "coarse_points": 4,
@@ -56,6 +63,27 @@ def test_cli_refuses_bad_settings_with_status_2(params_file, tmp_path, capsys):
     assert mlcc_main(["--params-file", str(params_file), "--output", str(tmp_path),
                       "--set", "search.accuracy_bound=-0.01"]) == 2
     assert "accuracy_bound" in capsys.readouterr().err
+
+
+@pytest.mark.ros
+def test_recorder_keeps_each_sample_once_from_t0(tmp_path):
+    """A previous trial's sample and heartbeat republishes (same stamp again) stay out of the bag."""
+    probe = Probe("recorder_probe")
+    try:
+        recorder = TrialRecorder(probe.node)
+        publisher = probe.node.create_publisher(JointState, "/joint_states", STREAM)
+        probe.wait_for_subscribers(publisher)
+        recorder.start(tmp_path / "bag", {})
+        sent_ms = (900, 0, 0, 1, 1, 1, 2, 3)
+        for t_ms in sent_ms:
+            publisher.publish(JointState(header=Header(stamp=stamp(t_ms * 1_000_000)), position=[float(t_ms)]))
+        probe.wait_until(lambda: recorder.counts()["/joint_states"] == 4, what="four distinct samples")
+        messages = recorder.stop()
+    finally:
+        probe.close()
+    expected = [t * 1_000_000 for t in (0, 1, 2, 3)]
+    assert [t for t, _ in messages["/joint_states"]] == expected
+    assert [m.t_ns for m in read_bag(tmp_path / "bag") if m.topic == "/joint_states"] == expected
 
 
 def test_in_process_search_finds_a_bracketed_mlcc(in_process, short_config):

@@ -69,15 +69,16 @@ class TrialRecorder:
     Log time: the header stamp (simulated time) of stamped messages; the
     latest /clock for commands and diagnostics (the sample they answer, at
     most one control period later). A stamped topic is recorded from its
-    sample at t = 0 on, so a republished sample of the previous trial never
-    enters the bag.
+    sample at t = 0 on and each stamp once, so neither a sample of the
+    previous trial nor a heartbeat republish of an unanswered sample (the
+    plant's ``heartbeat_period``, when the controller lags) enters the bag.
     """
 
     def __init__(self, node: Node):
         self._lock = threading.Lock()
         self._writer = None
         self.messages = {name: [] for name, _, _ in TOPICS}
-        self._started = set()
+        self._last_stamp = {}
         self.clock_ns = 0
         for name, _, cls in TOPICS:
             node.create_subscription(cls, name, lambda data, name=name: self._on_message(name, data),
@@ -91,10 +92,10 @@ class TrialRecorder:
         with self._lock:
             if self._writer is None:
                 return
-            if stamped and topic not in self._started:
-                if t_ns != 0:
+            if stamped:
+                if t_ns <= self._last_stamp.get(topic, -1) or (topic not in self._last_stamp and t_ns != 0):
                     return
-                self._started.add(topic)
+                self._last_stamp[topic] = t_ns
             self.messages[topic].append((t_ns, data))
             self._writer.write_serialized(topic, data, t_ns)
 
@@ -104,7 +105,7 @@ class TrialRecorder:
             writer.add_topic(name, msg_type, "reliable")
         with self._lock:
             self.messages = {name: [] for name, _, _ in TOPICS}
-            self._started = set()
+            self._last_stamp = {}
             self._writer = writer
 
     def total(self) -> int:
