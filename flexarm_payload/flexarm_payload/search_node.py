@@ -80,11 +80,14 @@ class TrialRecorder:
         self.messages = {name: [] for name, _, _ in TOPICS}
         self._last_stamp = {}
         self.clock_ns = 0
+        self.last_command = time.monotonic()  # arrival of the latest command, recording or not
         for name, _, cls in TOPICS:
             node.create_subscription(cls, name, lambda data, name=name: self._on_message(name, data),
                                      STREAM, raw=True)
 
     def _on_message(self, topic: str, data: bytes):
+        if topic == "/effort_controller/commands":
+            self.last_command = time.monotonic()
         stamped = topic in _STAMPED
         t_ns = cdr_stamp_ns(data) if stamped else self.clock_ns
         if topic == "/clock":
@@ -200,12 +203,14 @@ class SearchNode(Node):
     # ------------------------------------------------------------ search
     def configure(self) -> SearchConfig:
         """SearchConfig from this node's parameters and the running plant's and controller's."""
-        plant = self.remote_parameters("plant", ["arm", "control_period", "substeps", "mode"])
+        plant = self.remote_parameters("plant", ["arm", "control_period", "substeps", "mode",
+                                                 "heartbeat_period"])
         if plant.get("mode") != "lockstep":
             raise ValueError("the search needs the plant in lockstep mode")
         controller = self.remote_parameters("controller", [s.name for s in CONTROLLER_SETTINGS])
         controller.pop("control_period", None)
         self.period_ns = int(round(plant["control_period"] * 1e9))
+        self.heartbeat_period = plant["heartbeat_period"]
         return SearchConfig(
             arm=plant["arm"], control_period=plant["control_period"], substeps=plant["substeps"],
             controller=controller, **{name: self.value(name) for name in (
@@ -261,8 +266,21 @@ class SearchNode(Node):
         qd = np.array([joints[s].velocity for s in stamps[:n]])
         return trial_verdict(config, payload, t, tip, q_ref, tau, qd)
 
+    def wait_until_idle(self, timeout: float = 60.0):
+        """Wait until plant and controller have finished the trial they run by themselves
+        at start-up: no command for two plant heartbeats (an unanswered sample at t = 0 is
+        republished, and answered, within one)."""
+        quiet = 2.0 * self.heartbeat_period + 0.1
+        deadline = time.monotonic() + timeout
+        while time.monotonic() - self.recorder.last_command < quiet:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"plant and controller are still exchanging samples after {timeout} s "
+                                   "(is another search or controller driving the plant?)")
+            time.sleep(0.01)
+
     def run(self) -> dict:
         config = self.configure()
+        self.wait_until_idle()
         out = self.value("output_dir")
         self.get_logger().info(f"search ready: arm {config.arm!r}, R_p {config.accuracy_bound} m, "
                                f"payloads [{config.payload_min}, {config.payload_max}] kg, output {out}")
