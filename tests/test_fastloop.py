@@ -101,3 +101,28 @@ def test_same_errors_as_python_loop():
     with pytest.raises(ValueError):
         c = build_controller({})
         fastloop.run_closed_loop_batch(arm, [0.0, 1.0], 0.1, controllers=[c, c])
+
+
+@pytest.mark.parametrize("m", [1.0, 6.0])
+def test_feedforward_equals_simulate_closed_loop(tmp_path, m):
+    # a waypoints table with the nominal model's prescribed-motion torques (0.8 s), run for
+    # 1 s: the feed-forward law while the table lasts, eq. 27 after it; 6 kg saturates
+    from flexarm_control.trajectories import WaypointTrajectory
+    traj = make_trajectory({"type": "quintic", "q0": [0.0, 0.0], "qf": [0.25, 0.12], "duration": 0.8})
+    ctrl_arm = FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_modes(1).with_payload(m))
+    motion = smc.prescribed_motion(ctrl_arm, traj, 0.01)
+    path = tmp_path / "planned.csv"
+    WaypointTrajectory(motion["t"], motion["q"][:, :2], feedforward=motion["tau"]).to_file(path)
+    arm = plant(m)
+    c = build_controller({"payload_estimate": m, "trajectory.type": "waypoints",
+                          "trajectory.file": str(path), "feedforward": True})
+    ref = smc.simulate_closed_loop(arm, c, T, DT, substeps=8)
+    ref_state = controller_state(c)
+    got = fastloop.run_closed_loop(arm, c, T, DT, substeps=8)
+    assert_same(ref, got)
+    for a, b in zip(ref_state, controller_state(c)):
+        assert np.array_equal(a, b)
+    plain = fastloop.run_closed_loop(arm, build_controller({"payload_estimate": m, "trajectory.type": "waypoints",
+                                                            "trajectory.file": str(path)}), T, DT, substeps=8)
+    assert not np.array_equal(plain["tau_raw"][:800], got["tau_raw"][:800])   # the feed-forward acts
+    assert got["saturated"].any() == (m == 6.0)

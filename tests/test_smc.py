@@ -235,3 +235,89 @@ def test_step_cost(ctrl_arm, traj):
     us = (time.perf_counter() - t0) / n * 1e6
     print(f"\ncontroller + observer: {us:.1f} µs per step")
     assert us < 100.0       # target ≤ 20 µs; loose bound for loaded CI machines
+
+
+# ------------------------------------------------------------ feed-forward (planned torques)
+def inverse_dynamics_table(arm, traj_fn, t):
+    """WaypointTrajectory on the knots t with τ_ff = the inverse-dynamics torque of its own spline.
+
+    Rigid arm: τ = M q̈ + N at the reference; flexible arm: the torque of the prescribed
+    joint motion with the modes from eq. 2-II (smc.prescribed_motion), modes at rest at t = 0.
+    """
+    from flexarm_control.trajectories import WaypointTrajectory
+    bare = WaypointTrajectory(t, traj_fn(t))
+    if arm.n_modes == 0:
+        q, qd, qdd = bare.sample(t)
+        tau = np.array([arm.mass_bias(q[k], qd[k])[0] @ qdd[k] + arm.mass_bias(q[k], qd[k])[1]
+                        for k in range(t.size)])
+    else:
+        tau = smc.prescribed_motion(arm, bare, DT, duration=bare.duration)["tau"]
+    return WaypointTrajectory(t, bare.positions, feedforward=tau)
+
+
+def test_feedforward_law_is_eq27_with_planned_model_terms(ctrl_arm):
+    rng = np.random.default_rng(3)
+    c = smc.SlidingModeController(ctrl_arm, lambda_prime=0.05)
+    for _ in range(20):
+        q_r, qd_r = rng.normal(size=2) * 0.5, rng.normal(size=2)
+        q_f, qd_f = rng.normal(size=2) * 1e-3, rng.normal(size=2) * 1e-2
+        q_ref, qd_ref, qdd_ref = q_r + rng.normal(size=2) * 1e-2, qd_r + rng.normal(size=2) * 0.1, rng.normal(size=2)
+        u_plain, s_plain = c.control(q_r, qd_r, q_f, qd_f, q_ref, qd_ref, qdd_ref)
+        Mhat, Nhat, _, _ = c.model.evaluate(np.r_[q_r, q_f], np.r_[qd_r, qd_f])
+        u_ff, s_ff = c.control(q_r, qd_r, q_f, qd_f, q_ref, qd_ref, qdd_ref, tau_ff=Mhat @ qdd_ref + Nhat)
+        np.testing.assert_allclose(u_ff, u_plain, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(s_ff, s_plain)
+    # on the reference (e = 0, modes at rest): s = 0 and u is exactly the planned torque
+    c0 = smc.SlidingModeController(ctrl_arm)
+    tau_ff = np.array([3.25, -1.5])
+    z = np.zeros(2)
+    u, s = c0.control(q_r, qd_r, z, z, q_r, qd_r, rng.normal(size=2), tau_ff=tau_ff)
+    np.testing.assert_array_equal(s, 0.0)
+    np.testing.assert_array_equal(u, tau_ff)
+
+
+@pytest.mark.parametrize("modes", [0, 1])
+def test_feedforward_of_the_exact_inverse_dynamics_tracks_from_t0(P, traj, modes):
+    arm = FlexibleArm(P.with_modes(modes).with_payload(1.0))      # plant = nominal model
+    t = np.arange(0, int(round(traj.duration / DT)) + 1) * DT
+    table = inverse_dynamics_table(arm, lambda tt: traj.sample(tt)[0], t)
+    dur = traj.duration + 0.5
+    runs = {}
+    for name, tr in (("planned", table), ("zero", type(table)(t, table.positions, feedforward=0 * table.feedforward_table))):
+        c = smc.ClosedLoopController(arm, tr, control_period=DT, duration=dur, payload=1.0,
+                                     feedforward=True)
+        runs[name] = smc.simulate_closed_loop(arm, c, dur, DT, substeps=8)
+    r, z = runs["planned"], runs["zero"]
+    q_ref = table.sample(r["t"])[0]
+    err = np.abs(r["q"][:, :2] - q_ref).max(axis=1)
+    n = t.size
+    tau_ff = table.feedforward(r["t"][:n])
+    du = np.abs(r["tau"][:n - 1] - tau_ff[:n - 1]).max()
+    err_zero = np.abs(z["q"][:, :2] - q_ref).max()
+    print(f"\n{modes} mode(s): joint error max {err.max():.2e} rad (first 50 ms {err[:50].max():.2e}), "
+          f"|tau - tau_ff| max {du:.2e} N m of {np.abs(tau_ff).max():.1f}; zero feed-forward: {err_zero:.2e} rad")
+    # measured: rigid 4.9e-7 (first 50 ms) / 1.1e-6 rad, 1 mode 6.6e-6 / 6.4e-5 rad
+    assert err[:50].max() < 2e-5 and err.max() < 2e-4                # tiny from t = 0
+    # the loop adds almost nothing: what it adds makes up for the zero-order hold (the torque
+    # of t_k held over [t_k, t_k+1) lags the continuous one by ≈ τ̇·dt/2, 0.07 N m here)
+    assert du < 5e-3 * np.abs(tau_ff).max()
+    assert err_zero > 100 * err.max()                                # the feed-forward is used
+    assert not r["saturated"].any()
+
+
+def test_feedforward_refused_without_torques(tmp_path):
+    from flexarm_control.settings import build_controller
+    with pytest.raises(ValueError, match="feed-forward torques"):
+        build_controller({"feedforward": True})                      # the default quintic has none
+    path = tmp_path / "q_only.csv"
+    path.write_text("t,q1,q2\n0,0,0\n1,0.5,0.2\n")
+    with pytest.raises(ValueError, match="feed-forward torques"):
+        build_controller({"feedforward": True, "trajectory.type": "waypoints", "trajectory.file": str(path)})
+    build_controller({"feedforward": False, "trajectory.type": "waypoints", "trajectory.file": str(path)})
+    path.write_text("t,q1,q2,tau1,tau2\n0,0,0,1,2\n1,0.5,0.2,3,4\n")
+    c = build_controller({"feedforward": True, "trajectory.type": "waypoints", "trajectory.file": str(path)})
+    assert c.feedforward and c.reference.feedforward(0.5)[1]
+    assert not c.reference.feedforward(1.5)[1]                       # after the table: eq. 27
+    with pytest.raises(ValueError, match="control_mode smc"):
+        build_controller({"feedforward": True, "control_mode": "open_loop",
+                          "trajectory.type": "waypoints", "trajectory.file": str(path)})

@@ -287,6 +287,27 @@ def test_waypoint_feedforward():
         WaypointTrajectory(TIMES, QTAB, feedforward=[[0, 0]] * 4)
 
 
+def test_waypoint_rates_hermite():
+    # positions and rates of q = sin(t): the Hermite interpolant matches both at every
+    # waypoint and is O(h^4) close in between (the clamped spline would force qd = 0 at the ends)
+    t = np.linspace(0.0, 3.0, 31)
+    Q = np.stack([np.sin(t), 0.5 * np.cos(t)], axis=1)
+    QD = np.stack([np.cos(t), -0.5 * np.sin(t)], axis=1)
+    traj = WaypointTrajectory(t, Q, velocities=QD)
+    q, qd, _ = traj.sample(t)
+    np.testing.assert_allclose(q, Q, atol=1e-14)
+    np.testing.assert_allclose(qd, QD, atol=1e-14)
+    tm = 0.5 * (t[1:] + t[:-1])
+    q, qd, _ = traj.sample(tm)
+    np.testing.assert_allclose(q[:, 0], np.sin(tm), atol=1e-6)
+    np.testing.assert_allclose(qd[:, 0], np.cos(tm), atol=1e-4)
+    fd_check(traj, np.linspace(0.013, 2.987, 40))
+    with pytest.raises(ValueError, match='velocities'):
+        WaypointTrajectory(t, Q, velocities=QD[:-1])
+    with pytest.raises(ValueError, match='NaN'):
+        WaypointTrajectory(t, Q, velocities=np.where(t[:, None] > 1, np.nan, QD))
+
+
 def test_waypoints_bad_tables():
     with pytest.raises(ValueError, match='at least 2'):
         WaypointTrajectory([0.0], [[0.0, 0.0]])
@@ -298,15 +319,22 @@ def test_waypoints_bad_tables():
 
 @pytest.mark.parametrize('ext', ['.csv', '.yaml'])
 @pytest.mark.parametrize('with_tau', [False, True])
-def test_waypoint_file_round_trip(tmp_path, ext, with_tau):
+@pytest.mark.parametrize('with_qd', [False, True])
+def test_waypoint_file_round_trip(tmp_path, ext, with_tau, with_qd):
     tau = np.arange(10.0).reshape(5, 2) if with_tau else None
-    traj = WaypointTrajectory(TIMES, QTAB, feedforward=tau, joint_names=['shoulder', 'elbow'])
+    qd = np.linspace(-1.0, 1.0, 10).reshape(5, 2) if with_qd else None
+    traj = WaypointTrajectory(TIMES, QTAB, feedforward=tau, joint_names=['shoulder', 'elbow'],
+                              velocities=qd)
     path = tmp_path / ('wp' + ext)
     traj.to_file(path)
     back = WaypointTrajectory.from_file(path)
     np.testing.assert_array_equal(back.times, traj.times)
     np.testing.assert_array_equal(back.positions, traj.positions)
     assert back.joint_names == ('shoulder', 'elbow')
+    if with_qd:
+        np.testing.assert_array_equal(back.velocities_table, qd)
+    else:
+        assert back.velocities_table is None
     ts = np.linspace(-0.5, 3.5, 33)
     for a, b in zip(back.sample(ts), traj.sample(ts)):
         np.testing.assert_array_equal(a, b)
@@ -327,6 +355,16 @@ def test_csv_handwritten(tmp_path):
     p2.write_text('0,0,1\n1,1,2\n')  # no header: all columns after t are joints
     traj2 = WaypointTrajectory.from_file(p2)
     assert traj2.n_joints == 2 and traj2.joint_names is None
+    p3 = tmp_path / 'c.csv'   # rates in any column order, recognised by their qd* names
+    p3.write_text('t,q1,q2,tau1,tau2,qd1,qd2\n0,0,1.5,0.1,0.2,0,0\n1,0.5,1.0,0.3,0.4,0.6,-0.5\n'
+                  '2,1.0,0.5,0.5,0.6,0,0\n')
+    traj3 = WaypointTrajectory.from_file(p3)
+    assert traj3.n_joints == 2
+    np.testing.assert_allclose(traj3.sample(1.0)[1], [0.6, -0.5])
+    np.testing.assert_allclose(traj3.feedforward(0.5), [0.2, 0.3])
+    p3.write_text('t,q1,q2,qd1\n0,0,1.5,0\n1,0.5,1.0,0\n')
+    with pytest.raises(ValueError, match=r'1 joint-rate \(qd\*\) columns for 2'):
+        WaypointTrajectory.from_file(p3)
 
 
 def test_yaml_handwritten(tmp_path):

@@ -104,7 +104,7 @@ def _record_state(k, x, km, Q, QD, TIP, tip2):
 # ------------------------------------------------------------- trial kernels
 @njit(cache=True, nogil=True)
 def _smc_trial(x, nsteps, dt, substeps, km, m_p, i_p, stall, no_load, sel,
-               ckm, m_lo, m_hi, ci_p, use_range, QR, QDR, QDDR, lam, lamp, K, phi, swi,
+               ckm, m_lo, m_hi, ci_p, use_range, QR, QDR, QDDR, FF, FFON, lam, lamp, K, phi, swi,
                vary_phi, phi0, k_phi, cdt, obs_on, xh1, xh2, fhat, gains, cstall, cnl,
                Q, QD, TAU, TAURAW, S, SAT, QFH, QDFH, TIP, last_u):
     """The loop of ``simulate_closed_loop`` for a ClosedLoopController; returns (status, k)."""
@@ -130,7 +130,7 @@ def _smc_trial(x, nsteps, dt, substeps, km, m_p, i_p, stall, no_load, sel,
         for j in range(nfc):
             q_f[j] = x[nj + sel[j]]
         smc._closed_loop_step(ckm, m_lo, m_hi, ci_p, use_range, q_r, qd_r, q_f,
-                              QR[k], QDR[k], QDDR[k], lam, lamp, K, phi, swi,
+                              QR[k], QDR[k], QDDR[k], FF[k], FFON[k], lam, lamp, K, phi, swi,
                               vary_phi, phi0, k_phi, cdt, obs_on, k == 0,
                               xh1, xh2, fhat, gains, cstall, cnl, u_raw, u, sat, s)
         for i in range(nj):
@@ -228,7 +228,8 @@ def is_compiled(controller) -> bool:
 
 # ------------------------------------------------------------------- driver
 def _grid_reference(controller, t):
-    """controller.reference(t_k) for every sample, as ClosedLoopController.step sees it."""
+    """controller.reference(t_k) and .feedforward(t_k) for every sample, as
+    ClosedLoopController.step sees them: q, q̇, q̈ references, τ_ff and its on flag."""
     ref = controller.reference
     nj = controller.arm.n_joints
     if type(ref) is smc._Reference:
@@ -236,15 +237,19 @@ def _grid_reference(controller, t):
         ok = (kk >= 0) & (kk < ref.q.shape[0])
         kk_c = np.where(ok, kk, 0)
         ok &= np.abs(t - kk_c * ref.dt) <= 1e-9 * np.maximum(1.0, np.abs(t))
-        out = [np.ascontiguousarray(a[kk_c], dtype=float) for a in (ref.q, ref.qd, ref.qdd)]
+        out = [np.ascontiguousarray(a[kk_c], dtype=float) for a in (ref.q, ref.qd, ref.qdd, ref.ff)]
+        on = np.ascontiguousarray(ref.ff_on[kk_c])
         rest = np.nonzero(~ok)[0]
     else:
-        out = [np.empty((t.size, nj)) for _ in range(3)]
+        out = [np.empty((t.size, nj)) for _ in range(4)]
+        on = np.empty(t.size, np.bool_)
         rest = np.arange(t.size)
     for k in rest:
-        for dst, val in zip(out, ref(float(t[k]))):
+        tk = float(t[k])
+        tau_ff, on[k] = ref.feedforward(tk)
+        for dst, val in zip(out, (*ref(tk), tau_ff)):
             dst[k] = val
-    return out
+    return (*out, on)
 
 
 def _prepare(plant_arm: FlexibleArm, controller, duration, control_period, substeps, q0):
@@ -305,13 +310,13 @@ def _run_smc(plant_arm, c: ClosedLoopController, duration, control_period, subst
     sel = _selection(plant_arm, c)
     dt, nsteps, rec, plant = _prepare(plant_arm, c, duration, control_period, substeps, q0)
     nj, nfc = plant_arm.n_joints, c.arm.n_modes
-    QR, QDR, QDDR = _grid_reference(c, rec["t"])
+    QR, QDR, QDDR, FF, FFON = _grid_reference(c, rec["t"])
     m, o, s = c.smc.model, c.observer, c.smc
     qfh, qdfh = np.empty((nsteps + 1, nfc)), np.empty((nsteps + 1, nfc))
     tip = np.empty((nsteps + 1, 2))
     last_u = np.zeros(nj)
     status, k = _smc_trial(*plant, sel, m.km, m.m_lo, m.m_hi, m.i_p, m.use_range,
-                           QR, QDR, QDDR, s.lam, s.lambda_prime, s.K, s.phi, c._swi,
+                           QR, QDR, QDDR, FF, FFON, s.lam, s.lambda_prime, s.K, s.phi, c._swi,
                            s.varying_phi, s.phi0, s.k_phi, c.dt, c.observer_on,
                            o.x1, o.x2, o.fhat, o.gains, c._stall, c._no_load,
                            rec["q"], rec["qd"], rec["tau"], rec["tau_raw"], rec["s"],

@@ -58,6 +58,9 @@ SETTINGS = (
     Setting("switching", "sat", "sat: boundary layer (eq. 27); sign: pure sign() (eq. 15).", choices=("sat", "sign")),
     Setting("varying_phi", False, "Time-varying boundary layer (eq. 31)."),
     Setting("k_phi", 0.01, "Gain of the time-varying boundary layer.", 0.0, 1e3),
+    Setting("feedforward", False, "smc: u = tau_ff(t) + M̂[-λ ė - K sat(s/Φ)], the trajectory's feed-forward "
+            "torques (waypoints tau columns) in place of eq. 27's M̂ q̈_ref + N̂ while 0 <= t <= duration; "
+            "eq. 27 after it. Refused for a trajectory without torques."),
     Setting("observer.enabled", True, "Estimate q̇_f with the sliding-mode observer (else q̇_f = 0)."),
     *(Setting(f"observer.{k}", v, f"Observer gain {k} (MLCC eq. 35).", 0.0, 1e12)
       for k, v in DEFAULT_OBSERVER_GAINS.items()),
@@ -72,7 +75,8 @@ SETTINGS = (
     Setting("trajectory.elbow", "down", "IK branch: down (q2 >= 0) or up (q2 <= 0).", choices=("down", "up")),
     Setting("trajectory.a", 0.1, "yao1993: x = L - a t^2 (m/s^2), Yao 1993 eq. 28.", -1e3, 1e3),
     Setting("trajectory.b", 0.01, "yao1993: y = L + b t^2 (m/s^2).", -1e3, 1e3),
-    Setting("trajectory.file", "", "waypoints: CSV/YAML table (t, q..., optional tau...)."),
+    Setting("trajectory.file", "", "waypoints: CSV/YAML table (t, q..., optional qd... rates, tau... "
+            "feed-forward torques)."),
 )
 DEFAULTS = {s.name: s.default for s in SETTINGS}
 
@@ -125,6 +129,8 @@ def build_controller(values: dict, plant_modes_per_link=None):
     if values["payload_max"] > payload:
         payload = (payload, values["payload_max"])
     mode = values["control_mode"]
+    if values["feedforward"] and mode != "smc":
+        raise ValueError(f"feedforward applies to control_mode smc, not {mode!r}")
     if mode == "open_loop":
         return OpenLoopController(arm, traj, control_period=dt, duration=duration)
     if mode == "computed_torque":
@@ -136,4 +142,4 @@ def build_controller(values: dict, plant_modes_per_link=None):
         lambda_prime=values["lambda_prime"], payload=payload, switching=values["switching"],
         varying_phi=values["varying_phi"], k_phi=values["k_phi"], observer_gains=gains,
         observer=values["observer.enabled"], measured_modes_per_link=plant_modes_per_link,
-        duration=duration)
+        duration=duration, feedforward=values["feedforward"])

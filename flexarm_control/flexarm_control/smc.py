@@ -29,6 +29,17 @@ boundary layer of eq. 27) and eliminating q̈_r with eq. 4 gives::
 
     u = M̂ [q̈_ref − λ (ė_r + Λ' ė_f) − K sat(s/Φ)] + N̂            (eq. 15/27; eq. 14's q̇_ref is q̈_ref)
 
+Feed-forward of planned torques (``feedforward=True``): a reference that carries
+torques τ_ff(t) (a waypoints table with tau columns, e.g. the Robotica 2009
+optimal torques of flexarm_payload.optimal) can supply the model terms::
+
+    u = τ_ff + M̂ [−λ (ė_r + Λ' ė_f) − K sat(s/Φ)]                   (eq. 27 with τ_ff for M̂ q̈_ref + N̂)
+
+If τ_ff is the inverse-dynamics torque of the reference, M̄(q_ref) q̈_ref + N̄(q_ref, q̇_ref),
+and the model is exact, this is eq. 27 on the reference (e = 0): ṡ = −K sat(s/Φ);
+off it the difference τ_ff − (M̂ q̈_ref + N̂) is O(e), a smooth disturbance. The motor
+clamp and the observer are unchanged (the observer sees the applied torque).
+
 With the exact model, ṡ = −K sat(s/Φ) + Λ' q̈_f: outside the layer |s| falls
 at ≥ K − |Λ' q̈_f|; inside, ṡ + (K/Φ) s = Λ' q̈_f (eq. 30, a first-order
 low-pass of bandwidth K/Φ). λ, K, Φ are per joint (diagonal).
@@ -382,7 +393,13 @@ def _model_eval(km, m_lo, m_hi, i_p, use_range, q, qd, nj, M, h, Mhat, Nhat, out
 
 
 @njit(cache=True)
-def _smc_law(Mhat, Nhat, e_r, ed_r, q_f, qd_f, qddref, lam, lamp, K, phi, switching, s, u):
+def _smc_law(Mhat, Nhat, e_r, ed_r, q_f, qd_f, qddref, tau_ff, use_ff, lam, lamp, K, phi,
+             switching, s, u):
+    """Eq. 8 and 27: u = M̂[q̈_ref − λ(ė_r + Λ'ė_f) − K sat(s/Φ)] + N̂.
+
+    ``use_ff``: the feed-forward form u = τ_ff + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)], where
+    the planned torque τ_ff replaces the model terms M̂ q̈_ref + N̂ of eq. 27.
+    """
     nj = e_r.shape[0]
     nf = q_f.shape[0]
     v = np.empty(nj)
@@ -397,9 +414,12 @@ def _smc_law(Mhat, Nhat, e_r, ed_r, q_f, qd_f, qddref, lam, lamp, K, phi, switch
             sw = 1.0 if s[i] > 0.0 else (-1.0 if s[i] < 0.0 else 0.0)
         else:
             sw = min(max(s[i] / phi[i], -1.0), 1.0)
-        v[i] = qddref[i] - lam[i] * yd - K[i] * sw
+        if use_ff:
+            v[i] = -lam[i] * yd - K[i] * sw
+        else:
+            v[i] = qddref[i] - lam[i] * yd - K[i] * sw
     for i in range(nj):
-        acc = Nhat[i]
+        acc = tau_ff[i] if use_ff else Nhat[i]
         for k in range(nj):
             acc += Mhat[i, k] * v[k]
         u[i] = acc
@@ -440,7 +460,7 @@ def _observer_update(y, xh1, xh2, fhat, dt, k11, k12, k21, k22):
 
 @njit(cache=True)
 def _closed_loop_step(km, m_lo, m_hi, i_p, use_range, q_r, qd_r, q_f, qref, qdref, qddref,
-                      lam, lamp, K, phi, switching, vary_phi, phi_min, k_phi, dt,
+                      tau_ff, use_ff, lam, lamp, K, phi, switching, vary_phi, phi_min, k_phi, dt,
                       obs_on, first, xh1, xh2, fhat, gains,
                       stall, no_load, u_raw, u, sat, s):
     """Observer update → SMC law → motor clamp → f̂ for the next observer step."""
@@ -471,7 +491,8 @@ def _closed_loop_step(km, m_lo, m_hi, i_p, use_range, q_r, qd_r, q_f, qref, qdre
     for i in range(nj):
         e_r[i] = q_r[i] - qref[i]
         ed_r[i] = qd_r[i] - qdref[i]
-    _smc_law(Mhat, Nhat, e_r, ed_r, q_f, xh2, qddref, lam, lamp, K, phi, switching, s, u_raw)
+    _smc_law(Mhat, Nhat, e_r, ed_r, q_f, xh2, qddref, tau_ff, use_ff, lam, lamp, K, phi,
+             switching, s, u_raw)
     _motor_clamp(u_raw, qd_r, stall, no_load, u, sat)
     if nf > 0 and obs_on:
         _flex_accel(M, h, u, nj, fhat)
@@ -566,22 +587,63 @@ def _per_joint(value, nj, name):
 
 
 class _Reference:
-    """A trajectory sampled once on the control grid, with an off-grid fallback."""
+    """A trajectory sampled once on the control grid, with an off-grid fallback.
 
-    def __init__(self, trajectory, control_period, duration=None):
+    ``feedforward=True``: the trajectory's feed-forward torques τ_ff(t)
+    (``trajectory.feedforward``) are sampled too; they apply while the table
+    defines them, 0 ≤ t ≤ duration (:meth:`feedforward`).
+    """
+
+    def __init__(self, trajectory, control_period, duration=None, feedforward=False):
         self.trajectory = trajectory
         self.dt = float(control_period)
         T = trajectory.duration if duration is None else float(duration)
         n = int(round(T / self.dt)) + 2
-        self.q, self.qd, self.qdd = (np.ascontiguousarray(a) for a in
-                                     trajectory.sample(np.arange(n) * self.dt))
+        t = np.arange(n) * self.dt
+        self.q, self.qd, self.qdd = (np.ascontiguousarray(a) for a in trajectory.sample(t))
+        self.has_ff = bool(feedforward)
+        if self.has_ff:
+            tau = trajectory.feedforward(t)
+            if tau is None:
+                raise ValueError("feedforward needs a trajectory with feed-forward torques "
+                                 "(a waypoints table with tau columns)")
+            self.ff = np.ascontiguousarray(tau, dtype=float)
+            self.ff_on = np.ascontiguousarray(t <= trajectory.duration)
+        else:
+            self.ff = np.zeros_like(self.q)
+            self.ff_on = np.zeros(n, dtype=np.bool_)
 
-    def __call__(self, t):
+    def _index(self, t):
         k = int(round(t / self.dt))
         if 0 <= k < self.q.shape[0] and abs(t - k * self.dt) <= 1e-9 * max(1.0, abs(t)):
+            return k
+        return None
+
+    def __call__(self, t):
+        k = self._index(t)
+        if k is not None:
             return self.q[k], self.qd[k], self.qdd[k]
         q, qd, qdd = self.trajectory.sample(float(t))
         return np.ascontiguousarray(q), np.ascontiguousarray(qd), np.ascontiguousarray(qdd)
+
+    def feedforward(self, t):
+        """(τ_ff(t), on): on while feed-forward is enabled and 0 ≤ t ≤ duration."""
+        return self._feedforward(t, self._index(t))
+
+    def _feedforward(self, t, k):
+        if k is not None:
+            return self.ff[k], bool(self.ff_on[k])
+        if not self.has_ff:
+            return self.ff[0], False
+        on = 0.0 <= t <= self.trajectory.duration
+        return np.ascontiguousarray(self.trajectory.feedforward(float(t)), dtype=float), on
+
+    def with_feedforward(self, t):
+        """(q, q̇, q̈, τ_ff, on) at t: ``self(t)`` and :meth:`feedforward` with one grid lookup."""
+        k = self._index(t)
+        if k is not None:
+            return self.q[k], self.qd[k], self.qdd[k], self.ff[k], bool(self.ff_on[k])
+        return (*self(t), *self._feedforward(t, None))
 
 
 class _NominalModel:
@@ -619,7 +681,8 @@ class _NominalModel:
 
 
 class SlidingModeController:
-    """MLCC eq. 8 + 27: u = M̂[q̈_ref − λ(ė_r + Λ'ė_f) − K sat(s/Φ)] + N̂ (see module doc).
+    """MLCC eq. 8 + 27: u = M̂[q̈_ref − λ(ė_r + Λ'ė_f) − K sat(s/Φ)] + N̂ (see module doc);
+    with feed-forward torques, u = τ_ff + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)] (:meth:`control`).
 
     ``arm``: the nominal model (e.g. 1 mode per link); ``payload``: a mass, or
     ``(m_min, m_max)`` for the geometric-mean M̂ of eq. 23 (None: the arm's own).
@@ -651,17 +714,23 @@ class SlidingModeController:
     def reset(self):
         self.phi = self.phi0.copy()
 
-    def control(self, q_r, qd_r, q_f, qd_f, q_ref, qd_ref, qdd_ref):
-        """(u, s) at one instant (no clamp, no observer; Φ not advanced)."""
+    def control(self, q_r, qd_r, q_f, qd_f, q_ref, qd_ref, qdd_ref, tau_ff=None):
+        """(u, s) at one instant (no clamp, no observer; Φ not advanced).
+
+        ``tau_ff``: feed-forward torques; then u = τ_ff + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)]
+        (τ_ff in place of eq. 27's M̂ q̈_ref + N̂).
+        """
         m = self.model
         q = np.concatenate([q_r, q_f])
         qd = np.concatenate([qd_r, qd_f])
         Mhat, Nhat, _, _ = m.evaluate(q, qd)
         s, u = np.empty(m.nj), np.empty(m.nj)
+        use_ff = tau_ff is not None
+        ff = np.ascontiguousarray(tau_ff if use_ff else np.zeros(m.nj), dtype=float)
         _smc_law(Mhat, Nhat, np.asarray(q_r, float) - q_ref, np.asarray(qd_r, float) - qd_ref,
                  np.ascontiguousarray(q_f, float), np.ascontiguousarray(qd_f, float),
-                 np.ascontiguousarray(qdd_ref, float), self.lam, self.lambda_prime, self.K,
-                 self.phi, _SWITCHING[self.switching], s, u)
+                 np.ascontiguousarray(qdd_ref, float), ff, use_ff, self.lam, self.lambda_prime,
+                 self.K, self.phi, _SWITCHING[self.switching], s, u)
         return u, s
 
 
@@ -709,13 +778,19 @@ class ClosedLoopController:
     the ``measured_modes_per_link`` layout (then the first modes of each link
     are selected, :func:`mode_selection`). The observer is driven by the
     clamped torque this object commanded at the previous sample.
+
+    ``feedforward=True`` (needs a trajectory with feed-forward torques, e.g. a
+    waypoints table with tau columns; ValueError otherwise): while
+    0 ≤ t ≤ trajectory.duration the law is u = τ_ff(t) + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)]
+    (the planned torque replaces eq. 27's M̂ q̈_ref + N̂); after the motion, where
+    the table defines no torque, eq. 27 as usual.
     """
 
     def __init__(self, arm_ctrl: FlexibleArm, trajectory, *, control_period=1e-3,
                  lam=DEFAULT_LAMBDA, K=DEFAULT_K, phi=DEFAULT_PHI, lambda_prime=DEFAULT_LAMBDA_P,
                  payload=None, switching="sat", varying_phi=False, k_phi=0.01,
                  observer_gains=None, observer=True, measured_modes_per_link=None,
-                 duration=None):
+                 duration=None, feedforward=False):
         self.arm = arm_ctrl
         self.dt = float(control_period)
         self.smc = SlidingModeController(arm_ctrl, lam=lam, K=K, phi=phi,
@@ -725,7 +800,8 @@ class ClosedLoopController:
         self.observer = SlidingModeObserver(arm_ctrl, self.dt, payload=payload, **gains)
         self.observer_on = bool(observer)
         self.trajectory = trajectory
-        self.reference = _Reference(trajectory, self.dt, duration)
+        self.feedforward = bool(feedforward)
+        self.reference = _Reference(trajectory, self.dt, duration, feedforward=self.feedforward)
         self._stall = np.array(arm_ctrl.params.stall_torques(), float)
         self._no_load = np.array(arm_ctrl.params.no_load_speeds(), float)
         self._sel = (None if measured_modes_per_link is None else
@@ -748,12 +824,13 @@ class ClosedLoopController:
         q_r = np.ascontiguousarray(q_r, dtype=float)
         qd_r = np.ascontiguousarray(qd_r, dtype=float)
         q_f = np.ascontiguousarray(q_f)
-        qref, qdref, qddref = self.reference(t)
+        qref, qdref, qddref, tau_ff, use_ff = self.reference.with_feedforward(t)
         nj = q_r.shape[0]
         u_raw, u, sat, s = np.empty(nj), np.empty(nj), np.empty(nj, np.bool_), np.empty(nj)
         m, o, c = self.smc.model, self.observer, self.smc
         _closed_loop_step(m.km, m.m_lo, m.m_hi, m.i_p, m.use_range, q_r, qd_r, q_f,
-                          qref, qdref, qddref, c.lam, c.lambda_prime, c.K, c.phi, self._swi,
+                          qref, qdref, qddref, tau_ff, use_ff, c.lam, c.lambda_prime, c.K, c.phi,
+                          self._swi,
                           c.varying_phi, c.phi0, c.k_phi, self.dt, self.observer_on, self._first,
                           o.x1, o.x2, o.fhat, o.gains, self._stall, self._no_load, u_raw, u, sat, s)
         self._first = False

@@ -617,6 +617,10 @@ class WaypointTrajectory(JointTrajectory):
     through every waypoint, velocity and acceleration are continuous, and the
     velocity is zero at the first and last waypoint (the end accelerations
     are generally not zero; the spline may overshoot between waypoints).
+    With joint rates (``velocities``, one per joint and row) it is the
+    piecewise-cubic Hermite interpolant (``scipy.interpolate.CubicHermiteSpline``)
+    through the positions and rates of every waypoint: C1, the acceleration
+    is linear between waypoints and may jump at them.
 
     Time is measured from the first row: ``duration = t[-1] - t[0]`` and
     ``sample(t)`` evaluates the table at ``t + t[0]`` (``t0`` attribute).
@@ -626,7 +630,7 @@ class WaypointTrajectory(JointTrajectory):
     :meth:`feedforward` returns None when the table has none.
     """
 
-    def __init__(self, times, positions, feedforward=None, joint_names=None):
+    def __init__(self, times, positions, feedforward=None, joint_names=None, velocities=None):
         t = np.array(times, dtype=float).reshape(-1)
         Q = np.array(positions, dtype=float)
         if Q.ndim == 1:
@@ -650,31 +654,26 @@ class WaypointTrajectory(JointTrajectory):
                 f'time must be strictly increasing: row {i + 1} has t={t[i + 1]:g} '
                 f'after t={t[i]:g} in row {i}')
         n = Q.shape[1]
-        tau = None
-        if feedforward is not None:
-            tau = np.array(feedforward, dtype=float)
-            if tau.ndim == 1 and n == 1:
-                tau = tau[:, None]
-            if tau.shape != Q.shape:
-                raise ValueError(
-                    f'feedforward table must have shape {Q.shape} (one torque per '
-                    f'joint and row), got {tau.shape}')
-            if not np.all(np.isfinite(tau)):
-                raise ValueError(f'feedforward torques contain NaN/inf at row {_first_bad(tau)}')
+        tau = _joint_table(feedforward, Q.shape, 'feedforward', 'torque')
+        QD = _joint_table(velocities, Q.shape, 'velocities', 'joint rate')
         if joint_names is not None:
             joint_names = tuple(str(s) for s in joint_names)
             if len(joint_names) != n:
                 raise ValueError(f'{len(joint_names)} joint names for {n} joint columns')
-        from scipy.interpolate import CubicSpline  # lazy: keep import light
+        from scipy.interpolate import CubicHermiteSpline, CubicSpline  # lazy: keep import light
 
         self.t0 = float(t[0])
         self.times = _readonly(t - t[0])
         self.positions = _readonly(Q)
         self.feedforward_table = None if tau is None else _readonly(tau)
+        self.velocities_table = None if QD is None else _readonly(QD)
         self.joint_names = joint_names
         self._n = n
         self._duration = float(self.times[-1])
-        self._spline = CubicSpline(self.times, Q, axis=0, bc_type='clamped')
+        if QD is None:
+            self._spline = CubicSpline(self.times, Q, axis=0, bc_type='clamped')
+        else:
+            self._spline = CubicHermiteSpline(self.times, Q, QD, axis=0)
         self._finish()
 
     def _eval(self, t):
@@ -697,14 +696,15 @@ class WaypointTrajectory(JointTrajectory):
         """Load a waypoint table from ``.csv`` or ``.yaml``/``.yml``.
 
         CSV: optional header row; first column is time, then one column per
-        joint; header columns whose name starts with ``tau`` (e.g.
-        ``tau1, tau2``) are feed-forward torques (one per joint).  Without a
-        header all columns after time are joints.  ``#`` comment lines and
-        blank lines are ignored.  Example::
+        joint; header columns whose name starts with ``qd`` (e.g. ``qd1, qd2``)
+        are joint rates (rad/s), those starting with ``tau`` (e.g.
+        ``tau1, tau2``) feed-forward torques (N m), one per joint each, both
+        optional.  Without a header all columns after time are joints.  ``#``
+        comment lines and blank lines are ignored.  Example::
 
-            t,q1,q2,tau1,tau2
-            0.0,0.0,1.5708,0.0,0.0
-            1.0,0.2,1.2,0.1,-0.05
+            t,q1,q2,qd1,qd2,tau1,tau2
+            0.0,0.0,1.5708,0.0,0.0,0.0,0.0
+            1.0,0.2,1.2,0.0,0.0,0.1,-0.05
 
         YAML schema::
 
@@ -712,6 +712,9 @@ class WaypointTrajectory(JointTrajectory):
             points:                      # rows [t, q1, ..., qn]
               - [0.0, 0.0, 1.5708]
               - [1.0, 0.2, 1.2]
+            qd:                          # optional; rows [qd1, ..., qdn]
+              - [0.0, 0.0]
+              - [0.0, 0.0]
             tau:                         # optional; rows [tau1, ..., taun]
               - [0.0, 0.0]
               - [0.1, -0.05]
@@ -765,25 +768,29 @@ class WaypointTrajectory(JointTrajectory):
             raise ValueError(f'{path}: need at least 2 waypoint rows, got {len(data)}')
         A = np.array(data)
         if header is None:
-            q_idx, tau_idx, names = list(range(1, ncol)), [], None
+            q_idx, qd_idx, tau_idx, names = list(range(1, ncol)), [], [], None
         else:
             names_all = header[1:]
             if len(set(header)) != len(header):
                 raise ValueError(f'{path}: duplicate column names in header {header}')
-            q_idx = [i + 1 for i, h in enumerate(names_all) if not h.lower().startswith('tau')]
-            tau_idx = [i + 1 for i, h in enumerate(names_all) if h.lower().startswith('tau')]
+            kind = ['tau' if h.lower().startswith('tau') else 'qd' if h.lower().startswith('qd')
+                    else 'q' for h in names_all]
+            q_idx, qd_idx, tau_idx = ([i + 1 for i, k in enumerate(kind) if k == want]
+                                      for want in ('q', 'qd', 'tau'))
             if not q_idx:
                 raise ValueError(f'{path}: no joint columns in header {header}')
-            if tau_idx and len(tau_idx) != len(q_idx):
-                raise ValueError(
-                    f'{path}: {len(tau_idx)} torque (tau*) columns for {len(q_idx)} joint columns')
+            for idx, what in ((tau_idx, 'torque (tau*)'), (qd_idx, 'joint-rate (qd*)')):
+                if idx and len(idx) != len(q_idx):
+                    raise ValueError(
+                        f'{path}: {len(idx)} {what} columns for {len(q_idx)} joint columns')
             names = [header[i] for i in q_idx]
         try:
-            return cls(A[:, 0], A[:, q_idx], A[:, tau_idx] if tau_idx else None, names)
+            return cls(A[:, 0], A[:, q_idx], A[:, tau_idx] if tau_idx else None, names,
+                       velocities=A[:, qd_idx] if qd_idx else None)
         except ValueError as exc:
             raise ValueError(f'{path}: {exc}') from None
 
-    _YAML_KEYS = ('joint_names', 'points', 'tau', 'description')
+    _YAML_KEYS = ('joint_names', 'points', 'qd', 'tau', 'description')
 
     @classmethod
     def _from_yaml(cls, path):
@@ -814,15 +821,17 @@ class WaypointTrajectory(JointTrajectory):
             if n < 1:
                 raise ValueError(f'{path}: points row 0 must be [t, q1, ..., qn]')
         P = _yaml_table(path, 'points', points, n + 1)
-        tau = doc.get('tau')
-        T = None
-        if tau is not None:
-            if not isinstance(tau, list) or len(tau) != len(points):
-                raise ValueError(
-                    f'{path}: "tau" must be a list with one row per point ({len(points)})')
-            T = _yaml_table(path, 'tau', tau, n)
+        tables = {}
+        for key in ('qd', 'tau'):
+            rows = doc.get(key)
+            tables[key] = None
+            if rows is not None:
+                if not isinstance(rows, list) or len(rows) != len(points):
+                    raise ValueError(
+                        f'{path}: "{key}" must be a list with one row per point ({len(points)})')
+                tables[key] = _yaml_table(path, key, rows, n)
         try:
-            return cls(P[:, 0], P[:, 1:], T, names)
+            return cls(P[:, 0], P[:, 1:], tables['tau'], names, velocities=tables['qd'])
         except ValueError as exc:
             raise ValueError(f'{path}: {exc}') from None
 
@@ -836,6 +845,9 @@ class WaypointTrajectory(JointTrajectory):
         if ext == '.csv':
             header = ['t'] + names
             cols = [t[:, None], self.positions]
+            if self.velocities_table is not None:
+                header += [f'qd{i + 1}' for i in range(self._n)]
+                cols.append(self.velocities_table)
             if self.feedforward_table is not None:
                 header += [f'tau{i + 1}' for i in range(self._n)]
                 cols.append(self.feedforward_table)
@@ -849,12 +861,29 @@ class WaypointTrajectory(JointTrajectory):
 
             doc = {'joint_names': names,
                    'points': np.hstack([t[:, None], self.positions]).tolist()}
+            if self.velocities_table is not None:
+                doc['qd'] = self.velocities_table.tolist()
             if self.feedforward_table is not None:
                 doc['tau'] = self.feedforward_table.tolist()
             with open(path, 'w') as fh:
                 yaml.safe_dump(doc, fh, default_flow_style=None, sort_keys=False)
         else:
             raise ValueError(f'{path}: unknown waypoint file type {ext!r} (use .csv, .yaml or .yml)')
+
+
+def _joint_table(values, shape, name, what):
+    """A (rows, joints) table of ``shape`` (a 1-joint table may be 1-D), finite; None stays None."""
+    if values is None:
+        return None
+    A = np.array(values, dtype=float)
+    if A.ndim == 1 and shape[1] == 1:
+        A = A[:, None]
+    if A.shape != shape:
+        raise ValueError(f'{name} table must have shape {shape} (one {what} per joint and row), '
+                         f'got {A.shape}')
+    if not np.all(np.isfinite(A)):
+        raise ValueError(f'{name} ({what}s) contain NaN/inf at row {_first_bad(A)}')
+    return A
 
 
 def _first_bad(a) -> int:

@@ -86,7 +86,10 @@ class SearchConfig:
         if self.controller_follows_payload:  # set per trial: the configured value is irrelevant
             settings["payload_estimate"] = 0.0
         object.__setattr__(self, "controller", with_defaults(settings))
-        ArmParams.from_yaml(self.arm)  # refuse an unknown or invalid arm now
+        params = ArmParams.from_yaml(self.arm)  # refuse an unknown or invalid arm now
+        # and invalid controller settings (a missing trajectory file, feed-forward without
+        # torques, ...) now, not as failed trials
+        build_controller(self.controller_settings(self.payload_min), tuple(link.n_modes for link in params.links))
 
     @classmethod
     def from_dict(cls, values: dict) -> "SearchConfig":
@@ -100,7 +103,12 @@ class SearchConfig:
         return dataclasses.asdict(self)
 
     def digest(self) -> str:
-        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+        """Hash of the configuration; with a waypoints trajectory also of the file's content
+        (a re-planned file in the same place is another search, never resumed)."""
+        h = hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode())
+        if self.controller["trajectory.type"] == "waypoints":
+            h.update(Path(self.controller["trajectory.file"]).read_bytes())
+        return h.hexdigest()[:16]
 
     @property
     def duration(self) -> float:
