@@ -18,6 +18,11 @@ open_loop_mlcc_bisection`, :func:`~flexarm_payload.mlcc.search_max_payload`,
 4. **The ROS graph** (plant + controller + search processes, one parameters file,
    ROS_DOMAIN_ID 57, localhost only): the same search as case 2 (Table 1), compared trial by
    trial with the in-process search.
+5. **The planned trajectory in the closed loop** (Robotica 2009 motion): the rigid arm's
+   maximum-payload optimal trajectory (``optimal.max_payload``, written as a waypoints file
+   with its torques) tracked by the SMC on the flexible EI = 50 arm and on the rigid arm, with
+   and without the planned torques as feed-forward, vs a quintic of the same duration:
+   closed-loop MLCC of each.
 
 and writes ``docs/reproduction.md`` plus plots under ``docs/reproduction/``. Scratch output
 (search folders, parameter files, node logs) goes to ``out/reproduce/`` and is replaced on
@@ -714,7 +719,142 @@ def run_ros(budget: Budget, scratch: Path, timeout: float = 900.0) -> dict:
     return res
 
 
-# ============================================================== 5. the document
+# ============================================================== 5. planned trajectory vs quintic
+#: Robotica 2009's motion (Section 5): p0 = (0.5, 0) → pf = (0.5, 0.5), elbow up at both, t_f = 1 s;
+#: planned on the rigid arm at its maximum payload, tracked on the flexible EI = 50 arm
+OPT = dict(planner="robotica2009_rigid", plant="robotica2009_ei50", p0=(0.5, 0.0), pf=(0.5, 0.5),
+           elbows=("up", "up"), tf=1.0, hold=0.5, r_p=0.01)
+#: the three references of the comparison (labels of the document's table)
+OPT_CASES = ("optimal + feed-forward", "optimal", "quintic")
+
+
+def plan_max_payload(folder: Path, *, planner=OPT["planner"], tf=OPT["tf"], m_min=1.0, step=1.0,
+                     e=0.05) -> dict:
+    """The planner arm's maximum payload (Robotica 2009 Fig. 2 search, ``optimal.max_payload`` from
+    ``m_min`` by ``step`` to the accuracy ``e``) along OPT's motion, and its trajectory file
+    (t, q1, q2, tau1, tau2: ``optimal.write_trajectory``)."""
+    from . import optimal as op
+    arm = FlexibleArm(ArmParams.from_yaml(planner))
+    L1, L2 = (link.length for link in arm.params.links)
+    q0, qf = op.boundary_configs(OPT["p0"], OPT["pf"], L1, L2)[OPT["elbows"]]
+    with np.errstate(divide="ignore", invalid="ignore"):   # the barrier's trial steps (as flexarm-plan)
+        res = op.max_payload(arm, q0, qf, tf, m_min=m_min, step=step, e=e)
+    if res.best is None:
+        raise RuntimeError(f"no optimal trajectory for {planner} even at {m_min} kg")
+    folder.mkdir(parents=True, exist_ok=True)
+    path = op.write_trajectory(res.best, folder / f"{planner}_maxpayload.csv")
+    return dict(file=str(path), planner=planner, m_plan=float(res.m_max), q0=[float(v) for v in q0],
+                qf=[float(v) for v in qf], tf=float(tf), seconds=res.wall_time,
+                saturation=res.best.saturation_fraction(), e=float(e))
+
+
+def feedforward_configs(plan: dict, budget: Budget, *, plant=OPT["plant"], modes_per_link=1,
+                        r_p=OPT["r_p"], hold=OPT["hold"], payload_max=None) -> dict:
+    """One closed-loop search per reference (OPT_CASES): the planned waypoints file with and
+    without its torques as feed-forward (``feedforward``), and a joint-space quintic with the
+    same q0, qf and duration. Plant ``plant``; nominal model the same arm with
+    ``modes_per_link``; the controller's payload follows the trial payload, the feed-forward
+    torques are the planned ones (for ``plan['m_plan']`` on the planner arm)."""
+    waypoints = {"trajectory.type": "waypoints", "trajectory.file": str(plan["file"])}
+    quintic = {"trajectory.type": "quintic", "trajectory.q0": list(plan["q0"]),
+               "trajectory.qf": list(plan["qf"]), "trajectory.duration": float(plan["tf"])}
+    refs = {OPT_CASES[0]: {**waypoints, "feedforward": True}, OPT_CASES[1]: waypoints, OPT_CASES[2]: quintic}
+    top = payload_max if payload_max is not None else 2.0 * max(plan["m_plan"], 1.0)
+    return {label: SearchConfig(
+        arm=str(plant), accuracy_bound=float(r_p), payload_min=0.0, payload_max=float(top),
+        coarse_points=budget.coarse_points, tolerance=budget.tolerance, open_loop=False,
+        controller={"arm": str(plant), "modes_per_link": int(modes_per_link), "control_mode": "smc",
+                    "run_duration": float(plan["tf"]) + float(hold), **ref})
+        for label, ref in refs.items()}
+
+
+#: plants of the comparison: (arm, nominal-model modes per link); the rigid planner arm with
+#: its exact model is the check that the planned trajectory carries its payload closed loop
+OPT_PLANTS = ((OPT["plant"], 1), (OPT["planner"], 0))
+
+
+def run_feedforward(budget: Budget, scratch: Path, plan: Optional[dict] = None, plants=OPT_PLANTS,
+                    **config_kw) -> dict:
+    """Closed-loop MLCC along the planned trajectory (with / without feed-forward) vs the quintic,
+    for each (plant arm, nominal modes per link) of ``plants``."""
+    if plan is None:
+        _log(f"planned trajectory: maximum payload of {OPT['planner']} (optimal.max_payload) ...")
+        plan = plan_max_payload(scratch / "optimal")
+        _log(f"planned trajectory: {plan['m_plan']:.4f} kg in {plan['seconds']:.0f} s")
+    out = {"plan": plan, "rows": {}}
+    for plant, modes in plants:
+        for label, cfg in feedforward_configs(plan, budget, plant=plant, modes_per_link=modes,
+                                              **config_kw).items():
+            _log(f"closed-loop MLCC on {plant} along the {label} reference")
+            tag = label.replace(" + ", "_").replace(" ", "_")
+            doc = search(cfg, scratch / f"ff_{Path(plant).stem}_{tag}")
+            s = _summ(doc)
+            at = _closed_at(doc, s["closed"])
+            planned = in_process_trial(cfg, plan["m_plan"])[0]
+            cl = doc.get("closed_loop") or {}
+            s.update(dev_at_mlcc=None if at is None else at["max_deviation_m"],
+                     planned_passed=planned.passed, planned_dev=planned.max_deviation,
+                     planned_saturation=planned.saturation_time, config=cfg,
+                     sweep=list(zip(cl.get("sweep_payloads_kg", []), cl.get("pattern", []))))
+            out["rows"][plant, label] = s
+    return out
+
+
+def feedforward_section(res: dict) -> list:
+    """Section 5 of the document (markdown lines)."""
+    plan, rows = res["plan"], res["rows"]
+    cfg = next(iter(rows.values()))["config"]
+    q0, qf = np.degrees(plan["q0"]), np.degrees(plan["qf"])
+    L = ["## 5. Closed-loop MLCC along the planned (optimal) trajectory vs a quintic", ""]
+    L.append(f"Planner: `optimal.max_payload` on `{plan['planner']}` (Robotica 2009 Fig. 2 search, w2 = 0, "
+             f"e = {plan['e']:g} kg), q = ({q0[0]:.0f}°, {q0[1]:.0f}°) → ({qf[0]:.0f}°, {qf[1]:.0f}°) in "
+             f"{plan['tf']:g} s: maximum payload **{plan['m_plan']:.3f} kg** "
+             f"({plan['seconds']:.0f} s; the optimal torques sit on the motor envelope "
+             f"{100 * plan['saturation']:.0f} % of the time), written with `optimal.write_trajectory` "
+             "(t, q1, q2, tau1, tau2).")
+    L.append("")
+    L.append("Closed loop: SMC with default gains and observer, nominal model = the plant's arm at the "
+             "modes per link given in the table (the flexible plant has 2); payload estimate = trial payload; "
+             f"R_p = {1e3 * cfg.accuracy_bound:g} mm; trial {cfg.duration:g} s (motion {plan['tf']:g} s + hold); "
+             f"sweep {cfg.payload_min:g}–{cfg.payload_max:g} kg in {cfg.coarse_points} points, bisection to "
+             f"{cfg.tolerance:g} kg. References: the waypoints file with `feedforward: true` "
+             "(u = τ_ff + M̂[−λė − K sat(s/Φ)] while the table lasts: the planned torques, for the planned "
+             "payload on the rigid arm, whatever the trial payload), the same file without feed-forward (eq. 27), "
+             "and `trajectory.type: quintic` with the same q0, qf and duration.")
+    L.append("")
+    L.append("| plant (nominal modes/link) | reference | closed-loop MLCC [kg] | binding | max deviation at the MLCC "
+             f"[mm] | at the planned {plan['m_plan']:.3f} kg: passes / max deviation [mm] / saturated [s] | "
+             "sweep (✓ pass, ✗ fail) | trials |")
+    L.append("|---|---|---|---|---|---|---|---|")
+    for (plant, label), s in rows.items():
+        sweep = " ".join(f"{m:.2f}{'✓' if ok else '✗'}" for m, ok in s["sweep"])
+        L.append(f"| `{plant}` ({s['config'].controller['modes_per_link']}) | {label} | {_closed_text(s)} | "
+                 f"{s['closed_binding']} | {_mm(s['dev_at_mlcc'])} | {'yes' if s['planned_passed'] else 'no'} / "
+                 f"{_mm(s['planned_dev'])} / {s['planned_saturation']:.3f} | {sweep} | {s['n_trials']} |")
+    L.append("")
+    for plant in dict.fromkeys(p for p, _ in rows):
+        ff, opt, qu = (rows[plant, c] for c in OPT_CASES)
+        txt = (f"* `{plant}`: along the optimal trajectory the closed loop (eq. 27) carries {_closed_text(opt)} kg, "
+               f"along the quintic {_closed_text(qu)} kg; at the planned payload the optimal trajectory "
+               f"{'passes' if opt['planned_passed'] else 'fails'} ({_mm(opt['planned_dev'])} mm) with eq. 27 and "
+               f"{'passes' if ff['planned_passed'] else 'fails'} ({_mm(ff['planned_dev'])} mm) with feed-forward, "
+               f"the quintic {'passes' if qu['planned_passed'] else 'fails'} ({_mm(qu['planned_dev'])} mm).")
+        if not all(ok for _, ok in ff["sweep"]) and any(ok for _, ok in ff["sweep"]):
+            txt += (" With feed-forward, pass/fail is not monotonic in the payload: the planned torques belong to "
+                    "the planned payload, so lighter payloads are over-driven (the sweep's first fail, not the "
+                    "planned payload, sets the MLCC).")
+        flexible = FlexibleArm(ArmParams.from_yaml(plant)).n_modes > 0
+        if flexible and (opt["closed"] or 0.0) < (qu["closed"] or 0.0):
+            txt += (" **Most likely explanation**: the optimal torques are planned on the rigid model and sit on the "
+                    "envelope most of the time; their switching excites the flexible modes (more deviation than the "
+                    "quintic even at light payloads) and, on the envelope, the feedback has no torque left to "
+                    "correct the difference between the rigid plan and the flexible arm.")
+        L.append(txt)
+    L.append("")
+    return L
+
+
+# ============================================================== 6. the document
 def _kg(v, digits=3) -> str:
     if v is None:
         return "none"
@@ -1194,6 +1334,7 @@ def main(argv=None) -> int:
     mlcc = run_mlcc(budget, scratch, plots)
     obs = run_observer(budget, mlcc, scratch)
     ros = None if args.no_ros else run_ros(budget, scratch)
+    ff = run_feedforward(budget, scratch)
     robotica = doc_path.with_name(f"{doc_path.stem}_robotica2009.md")
     _log("Robotica 2009: optimal control, rigid arm (Tables II-IV) ...")
     from .optimal import reproduce_robotica2009
@@ -1202,6 +1343,7 @@ def main(argv=None) -> int:
     seconds = time.perf_counter() - t0
     write_document(doc_path, budget, yao, mlcc, obs, ros, seconds)
     with doc_path.open("a") as doc:
+        doc.write("\n".join(feedforward_section(ff)) + "\n")
         doc.write(f"\n## Robotica 2009\n\nOptimal maximum-payload trajectories: [{robotica.name}]({robotica.name}) "
                   "(rigid arm; the flexible Table V searches are not run by this command).\n")
     _log(f"wrote {doc_path} and {len(list(plots.glob('*.png')))} plots in {plots} ({seconds / 60:.1f} min)")
