@@ -20,6 +20,7 @@
   <exec_depend>flexarm_sim</exec_depend>
   <exec_depend>flexarm_control</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- also casadi (the planner's exact derivatives): no rosdep key; pip install casadi (requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -46,9 +46,15 @@ def test_numpy_dynamics_equal_numba_kernel(name):
         np.testing.assert_allclose(h[k], hk, rtol=0, atol=1e-12 * max(1, np.abs(hk).max()))
 
 
-def test_costate_equation_is_exact_gradient_of_hamiltonian():
-    """ψ̇ = −∂H/∂X (complex step) against central differences of H, flexible arm."""
-    arm = FlexibleArm(ArmParams.from_yaml("robotica2009_ei50")).with_payload(1.0)
+@pytest.fixture(scope="module")
+def flexible():
+    """The EI = 50 arm with one mode per link (a small compiled canonical system)."""
+    return FlexibleArm(ArmParams.from_yaml("robotica2009_ei50").with_modes(1)).with_payload(1.0)
+
+
+def test_costate_equation_is_exact_gradient_of_hamiltonian(flexible):
+    """ψ̇ = −∂H/∂X (CasADi AD of the model) against central differences of H, flexible arm."""
+    arm = flexible
     n = arm.n_dof
     prob = op.OptimalProblem(arm, Q0, QF, 1.0, op.Weights.robotica(n, 3.0))
     prob.K1 = prob.K1 * 1e3          # unsaturated: U from ∂H/∂U = 0
@@ -68,6 +74,25 @@ def test_costate_equation_is_exact_gradient_of_hamiltonian():
         ym[k] -= e
         g[k] = (H(yp) - H(ym)) / (2 * e)
     np.testing.assert_allclose(prob.rhs(0, y)[2 * n:], -g, rtol=1e-5, atol=1e-6 * np.abs(g).max())
+
+
+@pytest.mark.parametrize("delta", [0.1, 0.0])
+def test_newton_jacobian_equals_finite_differences(flexible, delta):
+    """solve_bvp's fun_jac (exact partials + the control law's dU/dy) against central differences,
+    with the barrier control (δ > 0) and with the exact clip (δ = 0, saturated and free points)."""
+    n = flexible.n_dof
+    prob = op.OptimalProblem(flexible, Q0, QF, 1.0, op.Weights.robotica(n, 3.0))
+    prob.delta = delta
+    y = prob.initial_guess(np.linspace(0.0, 1.0, 9))
+    y += np.random.default_rng(2).normal(size=y.shape) * 0.05
+    u, sigma, lo, hi = prob.control_of(y)
+    if delta == 0.0:
+        assert np.any((u == lo) | (u == hi)) and np.any((u > lo) & (u < hi))
+    h = 1e-6
+    fd = np.stack([(prob.rhs(0, y + h * e[:, None]) - prob.rhs(0, y - h * e[:, None])) / (2 * h)
+                   for e in np.eye(4 * n)], axis=1)
+    J = prob.rhs_jac(0, y)
+    assert np.max(np.abs(J - fd)) < 1e-6 * np.max(np.abs(fd))
 
 
 def test_optimality_conditions_on_solution(sol1):

@@ -13,12 +13,13 @@ of eq. 6 are only the *accuracy matrices* of eq. 17: after the TPBVP solve, the 
 system (state + costate, control law substituted) is re-integrated forward from X(0) and the
 solver's ψ(0) and ``½‖X1(t_f)−X1f‖²_Wp + ½‖X2(t_f)−X2f‖²_Wv ≤ ε`` is checked (eq. 17).
 
-Costates (eq. 12): ψ̇ = −∂H/∂X. The partials of f are computed EXACTLY by complex-step
-differentiation (h = 1e-30) of a numpy re-implementation of the project's numba
-``mass_bias`` kernel (:func:`mass_bias_np`, vectorised over mesh points and generic in dtype,
-tested equal to the kernel to 1e-12). Using λ_vᵀ a = μᵀ(B U − h), μ = M⁻¹λ_v, one gets
-``∂(λ_vᵀa)/∂X_k = −μᵀ ∂/∂X_k [M(q) a₀ + h(q, q̇)]`` with a₀ held, so each partial is one
-complex evaluation of the inverse-dynamics residual (no complex solves).
+Costates (eq. 12): ψ̇ = −∂H/∂X, and the Newton Jacobian of the whole canonical system, are
+EXACT derivatives of the project's dynamics: :func:`mass_bias_np` (a numpy re-implementation
+of the numba ``mass_bias`` kernel, generic in dtype, tested equal to the kernel to 1e-12) is
+evaluated once on CasADi symbols (M and h are affine in the payload mass, which stays a
+parameter), and CasADi's algorithmic differentiation gives ∂H/∂X and ∂[Ẋ; ψ̇]/∂(X, ψ, U)
+(:class:`CanonicalSystem`). ``solve_bvp`` gets that Jacobian (``fun_jac``) with the control
+law's own derivative dU/dy chained in, instead of finite differences.
 
 Control law (eq. 13–15): U = clip(−R⁻¹ Bᵀ M⁻¹ ψ2, U⁻(q̇), U⁺(q̇)) with the DC-motor envelope
 U± = ±K1 − K2 q̇. Because the bounds depend on the state (a mixed state–control
@@ -33,18 +34,27 @@ law, unique root of a monotone scalar equation per joint); δ is decreased geome
 each solve warm-started from the previous one, and a final solve uses the exact clip
 (piecewise-smooth; solve_bvp's finite-difference Newton Jacobian copes from a close start).
 By the envelope theorem the barrier's q̇-dependence gives the same σ ⊙ K2 costate term.
+
+Why not the paper's shooting on eq. 17 directly: the canonical system is unstable forward in
+time (stiff for the flexible arm), so collocation on the whole interval is used and eq. 17 is
+checked afterwards on the plant (:func:`verify`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
 import time
+from pathlib import Path
 from typing import Callable, Optional, Sequence
 
+import casadi as ca
 import numpy as np
 from scipy.integrate import solve_bvp, solve_ivp
-
-COMPLEX_STEP = 1e-30
 
 
 class BVPNotConverged(RuntimeError):
@@ -129,6 +139,103 @@ def mass_bias_np(km, m_p, i_p, q, qd):
     return M, h
 
 
+def _symbolic_mass_bias(km, m_p, i_p, q, v):
+    """M(q), h(q, q̇) as CasADi SX from :func:`mass_bias_np` on object arrays of symbols."""
+    column = lambda x: np.array([[x[i]] for i in range(x.shape[0])], dtype=object)  # noqa: E731
+    M, h = mass_bias_np(km, m_p, i_p, column(q), column(v))
+    return (ca.vertcat(*[ca.horzcat(*[ca.SX(e) for e in row]) for row in M[0]]),
+            ca.vertcat(*[ca.SX(e) for e in h[0]]))
+
+
+def _cholesky_solve(M, B):
+    """M⁻¹B for a symmetric positive definite SX matrix M (Cholesky; fewer operations, and a
+    smaller derivative graph, than CasADi's generic symbolic QR)."""
+    n = M.shape[0]
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        L[j][j] = ca.sqrt(M[j, j] - sum(L[j][k] ** 2 for k in range(j)))
+        for i in range(j + 1, n):
+            L[i][j] = (M[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) / L[j][j]
+    columns = []
+    for c in range(B.shape[1]):
+        z = []
+        for i in range(n):
+            z.append((B[i, c] - sum(L[i][k] * z[k] for k in range(i))) / L[i][i])
+        x = [None] * n
+        for i in reversed(range(n)):
+            x[i] = (z[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i]
+        columns.append(ca.vertcat(*x))
+    return ca.horzcat(*columns)
+
+
+def _cache_dir() -> Path:
+    root = os.environ.get("FLEXARM_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "flexarm"
+    return Path(root)
+
+
+def compiled(functions, name):
+    """The CasADi ``functions`` as one C library compiled with the system C compiler and cached
+    by the hash of its source under ``$FLEXARM_CACHE`` (default ``~/.cache/flexarm``); the
+    interpreted functions when no compiler is found. Returns {name: Function}."""
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if cc is None:
+        return {f.name(): f for f in functions}
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator(f"{name}.c")
+        for f in functions:
+            gen.add(f)
+        gen.generate(tmp + os.sep)
+        source = Path(tmp, f"{name}.c")
+        digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
+        library = _cache_dir() / f"{name}_{digest}.so"
+        if not library.exists():
+            library.parent.mkdir(parents=True, exist_ok=True)
+            partial = library.with_suffix(f".{os.getpid()}.tmp")
+            subprocess.run([cc, "-O1", "-shared", "-fPIC", "-o", str(partial), str(source), "-lm"],
+                           check=True, capture_output=True)
+            os.replace(partial, library)   # atomic: a concurrent build never sees half a file
+    return {f.name(): ca.external(f.name(), str(library)) for f in functions}
+
+
+class CanonicalSystem:
+    """Compiled [Ẋ; ψ̇](y, U, m_p) of eq. 11–12 and its exact partial derivatives.
+
+    y = [q, q̇, ψ1, ψ2] (4n), U the joint torques; H = L + ψ1ᵀq̇ + ψ2ᵀM⁻¹(BU − h),
+    ψ̇ = −∂H/∂X at fixed U, plus σ ⊙ K2 on the joint rates (``mixed_multiplier``), σ = RU + b,
+    b = Bᵀ M⁻¹ ψ2. Evaluated column-wise on (4n, m) arrays (one column per mesh point).
+    """
+
+    def __init__(self, km, i_p, n, nj, R, W1, W2, K2, mixed_multiplier=True):
+        y = ca.SX.sym("y", 4 * n)
+        u = ca.SX.sym("u", nj)
+        m_p = ca.SX.sym("m_p")
+        q, v, lq, lv = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+        M0, h0 = _symbolic_mass_bias(km, 0.0, i_p, q, v)
+        M1, h1 = _symbolic_mass_bias(km, 1.0, i_p, q, v)
+        M, h = M0 + m_p * (M1 - M0), h0 + m_p * (h1 - h0)   # exact: both are affine in m_p
+        solved = _cholesky_solve(M, ca.horzcat(ca.vertcat(u, ca.SX.zeros(n - nj)) - h, lv))
+        acc, b = solved[:, 0], solved[:nj, 1]
+        L = 0.5 * (ca.dot(W1 * q, q) + ca.dot(W2 * v, v) + ca.dot(R * u, u))
+        H = L + ca.dot(lq, v) + ca.dot(lv, acc)
+        psi_dot = -ca.gradient(H, y[:2 * n])
+        if mixed_multiplier:
+            psi_dot[n:n + nj] += (R * u + b) * K2
+        F = ca.vertcat(v, acc, psi_dot)
+        self.n = n
+        fns = compiled([ca.Function("canonical_b", [y, m_p], [b]),
+                        ca.Function("canonical_F", [y, u, m_p], [F]),
+                        ca.Function("canonical_partials", [y, u, m_p],
+                                    [ca.jacobian(F, y), ca.jacobian(F, u), ca.jacobian(b, y)])],
+                       "canonical")
+        self.b, self.F, self.jac = fns["canonical_b"], fns["canonical_F"], fns["canonical_partials"]
+
+    def partials(self, y, u, m_p):
+        """∂F/∂y (4n, 4n, m), ∂F/∂U (4n, nj, m), ∂b/∂y (nj, 4n, m) at the columns of y."""
+        m = y.shape[1]
+        return tuple(np.asarray(a).reshape(a.shape[0], m, -1).transpose(0, 2, 1)
+                     for a in self.jac(y, u, m_p))
+
+
 # --------------------------------------------------------------------------- problem
 @dataclasses.dataclass
 class Weights:
@@ -174,6 +281,8 @@ class OptimalProblem:
         self.K2 = self.K1 / np.asarray(arm.params.no_load_speeds(), float)
         self.mixed_multiplier = mixed_multiplier
         self.delta = 0.0   # barrier weight; 0 = exact clip
+        self.canonical = CanonicalSystem(self.km, self.i_p, n, self.nj, self.R, self.W1, self.W2,
+                                         self.K2, mixed_multiplier)
 
     # -- dynamics pieces (batched over the last axis) -------------------------------
     def envelope(self, v):
@@ -210,42 +319,55 @@ class OptimalProblem:
 
     def rhs(self, t, y):
         """Canonical system [Ẋ; ψ̇] (eq. 11–12) with the control law substituted."""
+        y = np.asarray(y, float)
+        u = self.control(self._b(y), y[self.n:2 * self.n])
+        return np.asarray(self.canonical.F(y, u, self.m_p))
+
+    def rhs_jac(self, t, y):
+        """d rhs / dy (4n, 4n, m): ∂F/∂y + ∂F/∂U · dU/dy, dU/dy from the control law."""
         n, nj = self.n, self.nj
         y = np.asarray(y, float)
-        q, v, lq, lv = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
-        M, h = self.mass_bias(q, v)
-        mu = np.linalg.solve(M, np.moveaxis(lv, 0, -1)[..., None])[..., 0]  # (m, n)
-        mu = np.moveaxis(mu, -1, 0)                                          # (n, m)
-        b = mu[:nj]
+        b = self._b(y)
+        v = y[n:2 * n]
         u = self.control(b, v)
-        rhs_f = -h.copy()
-        rhs_f[..., :nj] += np.moveaxis(u, 0, -1)
-        acc = np.linalg.solve(M, rhs_f[..., None])[..., 0]                  # (m, n)
-        # complex step of μᵀ(M(q) a0 + h(q, v)) over the 2n state components
-        m = y.shape[1]
-        eye = np.eye(n)[:, :, None] * (1j * COMPLEX_STEP)                   # (n, n, 1)
-        qc = np.concatenate([q[:, None, :] + eye, np.broadcast_to(q[:, None, :], (n, n, m))], axis=1)
-        vc = np.concatenate([np.broadcast_to(v[:, None, :], (n, n, m)), v[:, None, :] + eye], axis=1)
-        Mc, hc = self.mass_bias(qc, vc)                                     # (2n, m, n, n), (2n, m, n)
-        resid = np.einsum("kmij,mj->kmi", Mc, acc) + hc
-        dS = np.einsum("mi,kmi->km", mu.T, resid).imag / COMPLEX_STEP       # ∂(μᵀ(Ma0+h))/∂X_k
-        dq = -self.W1[:, None] * q + dS[:n]          # ψ̇1 = −W1 q − ∂(ψ2ᵀa)/∂q, ∂(ψ2ᵀa)/∂q = −dS
-        dv = -self.W2[:, None] * v - lq + dS[n:]
-        if self.mixed_multiplier:
-            sigma = self.R[:, None] * u + b
-            dv[:nj] += sigma * self.K2[:, None]
-        return np.concatenate([v, acc.T, dq, dv])
+        F_y, F_u, b_y = self.canonical.partials(y, u, self.m_p)
+        lo, hi = self.envelope(v)
+        R = self.R[:, None]
+        joints = np.arange(nj)
+        if self.delta > 0.0:
+            # implicit function theorem on g = RU + b + δ/(U⁺−U) − δ/(U−U⁻) = 0
+            d = self.delta
+            curv = d / (hi - u) ** 2 + d / (u - lo) ** 2
+            g_y = b_y.copy()
+            g_y[joints, n + joints] += self.K2[:, None] * curv
+            du = -g_y / (R + curv)[:, None, :]
+        else:
+            du = -b_y / R[:, None, :]
+            at_bound = (u != -b / R)
+            du = np.where(at_bound[:, None, :], 0.0, du)
+            du[joints, n + joints] = np.where(at_bound, -self.K2[:, None], du[joints, n + joints])
+        return F_y + np.einsum("iam,ajm->ijm", F_u, du)
+
+    def _b(self, y):
+        return np.asarray(self.canonical.b(y, self.m_p))
 
     def bc(self, ya, yb):
         n = self.n
         return np.concatenate([ya[:n] - self.q0, ya[n:2 * n], yb[:n] - self.qf, yb[n:2 * n]])
 
+    def bc_jac(self, ya, yb):
+        """Constant Jacobians of :meth:`bc` (X(0), X(t_f) fixed)."""
+        n = self.n
+        dya, dyb = np.zeros((4 * n, 4 * n)), np.zeros((4 * n, 4 * n))
+        dya[:2 * n, :2 * n] = np.eye(2 * n)
+        dyb[2 * n:, :2 * n] = np.eye(2 * n)
+        return dya, dyb
+
     def control_of(self, y):
         """U, σ = ∂H/∂U (without the barrier) and the envelope along the columns of y."""
         n, nj = self.n, self.nj
-        q, v, lv = y[:n], y[n:2 * n], y[3 * n:]
-        M, _ = self.mass_bias(q, v)
-        b = np.moveaxis(np.linalg.solve(M, np.moveaxis(lv, 0, -1)[..., None])[..., 0], -1, 0)[:nj]
+        v = y[n:2 * n]
+        b = self._b(np.asarray(y, float))
         u = self.control(b, v)
         lo, hi = self.envelope(v)
         return u, self.R[:, None] * u + b, lo, hi
@@ -314,12 +436,13 @@ def solve_optimal(arm, q0, qf, tf=1.0, weights: Weights = None, *, guess=None,
                   deltas=(1.0, 0.1, 0.01), final_clip=True, tol=1e-5,
                   nodes=200, max_nodes=6000, eps=1e-3, mixed_multiplier=True,
                   progress: Callable[[str], None] = None, elbows=("?", "?"), arm_name="",
-                  raise_on_failure=False) -> OptimalSolution:
+                  raise_on_failure=False, exact_jacobian=True) -> OptimalSolution:
     """Solve the paper's TPBVP for one payload (the arm's ``payload_mass``).
 
     ``guess``: a previous :class:`OptimalSolution` (warm start, e.g. the next payload step)
     or None (quintic guess). Continuation over barrier weights ``deltas`` then the exact clip.
     Returns the solution with ``converged`` = solve_bvp success AND eq. 17 error ≤ ``eps``.
+    ``exact_jacobian=False``: solve_bvp's finite-difference Jacobian (the benchmark's baseline).
     """
     prob = OptimalProblem(arm, q0, qf, tf, weights, mixed_multiplier)
     t0 = time.perf_counter()
@@ -341,7 +464,8 @@ def solve_optimal(arm, q0, qf, tf=1.0, weights: Weights = None, *, guess=None,
     for d in stages:
         prob.delta = d
         with np.errstate(all="ignore"):
-            res = solve_bvp(prob.rhs, prob.bc, tm, ym, tol=tol, max_nodes=max_nodes, bc_tol=1e-8)
+            res = solve_bvp(prob.rhs, prob.bc, tm, ym, tol=tol, max_nodes=max_nodes, bc_tol=1e-8,
+                            fun_jac=prob.rhs_jac if exact_jacobian else None, bc_jac=prob.bc_jac)
         say(f"  δ={d:g}: status {res.status} ({res.message.strip()}), nodes {res.x.size}, "
             f"max residual {np.max(res.rms_residuals):.2e}")
         if res.status != 0:
