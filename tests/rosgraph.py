@@ -12,10 +12,11 @@ from pathlib import Path
 import rclpy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from std_srvs.srv import Trigger
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from flexarm_sim.ros_util import STREAM
+from flexarm_sim.ros_util import STREAM, stamp_ns
 
 BIN = Path(sys.executable).parent
 
@@ -137,6 +138,30 @@ class Probe:
         self._stop = True
         self._thread.join(timeout=5)
         self.node.destroy_node()
+
+
+def run_lockstep_trial(probe: Probe, duration: float) -> dict:
+    """Reset controller then plant (as the search does); the trial's /joint_states by stamp.
+
+    Samples before the trial's t = 0 are the previous trial's (the plant's heartbeat
+    republishes its last, unanswered sample), so they are skipped, as the search's recorder
+    does. ``probe`` must subscribe /joint_states; all its message lists are cleared first.
+    """
+    for msgs in probe.messages.values():
+        msgs.clear()
+    assert probe.call(Trigger, "/controller/reset", Trigger.Request()).success
+    time.sleep(0.05)  # commands of a running trial reach the plant before its reset
+    assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
+    end = int(round(duration * 1e9))
+
+    def this_trial():
+        stamps = [stamp_ns(m.header.stamp) for m in probe.messages["/joint_states"]]
+        return probe.messages["/joint_states"][stamps.index(0):] if 0 in stamps else []
+
+    probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == end for m in this_trial()),
+                     timeout=60, what=f"the trial's sample at {end} ns")
+    with probe._lock:
+        return {stamp_ns(m.header.stamp): m for m in this_trial()}
 
 
 def _param_value(v) -> ParameterValue:

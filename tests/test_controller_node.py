@@ -8,13 +8,12 @@ import rclpy
 from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import Trigger
 
 from flexarm_control.settings import build_controller
 from flexarm_control.smc import simulate_closed_loop
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.ros_util import RELIABLE, stamp_ns
-from rosgraph import NodeProcess, Probe
+from rosgraph import NodeProcess, Probe, run_lockstep_trial
 
 pytestmark = pytest.mark.ros
 DURATION = 1.0  # s of the default trajectory (keeps the test short)
@@ -54,25 +53,7 @@ def wait_for_sample(probe, stamp):
 
 
 def run_trial(probe):
-    """Reset controller then plant; the trial's samples by stamp, from its sample at t = 0 on.
-
-    Samples before that t = 0 are the previous trial's (the plant's heartbeat republishes
-    its last, unanswered sample), so they are skipped, as the search's recorder does.
-    """
-    for msgs in probe.messages.values():
-        msgs.clear()
-    assert probe.call(Trigger, "/controller/reset", Trigger.Request()).success
-    time.sleep(0.05)  # commands of a running trial reach the plant before its reset
-    assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
-    end = int(round(DURATION * 1e9))
-
-    def this_trial():
-        stamps = [stamp_ns(m.header.stamp) for m in probe.messages["/joint_states"]]
-        return probe.messages["/joint_states"][stamps.index(0):] if 0 in stamps else []
-
-    probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == end for m in this_trial()),
-                     timeout=60, what=f"the trial's sample at {end} ns")
-    return {stamp_ns(m.header.stamp): m for m in this_trial()}
+    return run_lockstep_trial(probe, DURATION)
 
 
 def test_closed_loop_over_dds_equals_the_in_process_loop(graph, probe):

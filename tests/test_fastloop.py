@@ -35,16 +35,22 @@ def controller_state(c):
             c.smc.phi.copy(), np.array(c.last_tau, float)]
 
 
-@pytest.mark.parametrize("m, modes_known", [(0.0, False), (3.0, True), (6.0, False)])
-def test_equals_simulate_closed_loop(m, modes_known):
-    arm = plant(m)
-    c = build_controller({"payload_estimate": m}, arm.modes_per_link if modes_known else None)
+def assert_compiled_equals_python(arm, c) -> dict:
+    """fastloop equals simulate_closed_loop bit for bit, records and final controller state."""
     ref = smc.simulate_closed_loop(arm, c, T, DT, substeps=8)
     ref_state = controller_state(c)
     got = fastloop.run_closed_loop(arm, c, T, DT, substeps=8)
     assert_same(ref, got)
     for a, b in zip(ref_state, controller_state(c)):
         assert np.array_equal(a, b)
+    return got
+
+
+@pytest.mark.parametrize("m, modes_known", [(0.0, False), (3.0, True), (6.0, False)])
+def test_equals_simulate_closed_loop(m, modes_known):
+    arm = plant(m)
+    c = build_controller({"payload_estimate": m}, arm.modes_per_link if modes_known else None)
+    got = assert_compiled_equals_python(arm, c)
     if m == 6.0:
         assert got["saturated"].any()          # the envelope clamp is exercised
         assert np.any(got["tau"] != got["tau_raw"])
@@ -116,12 +122,7 @@ def test_feedforward_equals_simulate_closed_loop(tmp_path, m):
     arm = plant(m)
     c = build_controller({"payload_estimate": m, "trajectory.type": "waypoints",
                           "trajectory.file": str(path), "feedforward": True})
-    ref = smc.simulate_closed_loop(arm, c, T, DT, substeps=8)
-    ref_state = controller_state(c)
-    got = fastloop.run_closed_loop(arm, c, T, DT, substeps=8)
-    assert_same(ref, got)
-    for a, b in zip(ref_state, controller_state(c)):
-        assert np.array_equal(a, b)
+    got = assert_compiled_equals_python(arm, c)
     plain = fastloop.run_closed_loop(arm, build_controller({"payload_estimate": m, "trajectory.type": "waypoints",
                                                             "trajectory.file": str(path)}), T, DT, substeps=8)
     assert not np.array_equal(plain["tau_raw"][:800], got["tau_raw"][:800])   # the feed-forward acts

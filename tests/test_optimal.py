@@ -142,3 +142,19 @@ def test_verification_rejects_infeasible_payload(rigid, search):
     assert not ver["passed"] and ver["final_pos_error"] > 1e-2
     with pytest.raises(op.BVPNotConverged, match="solve_bvp failed|eq. 17"):
         op.solve_optimal(heavy, Q0, QF, 1.0, max_nodes=1000, deltas=(1.0,), raise_on_failure=True)
+
+
+def test_minimum_vibration_weight_lowers_modal_rates(flexible):
+    """Paper Section 5.5: a weight on the modal rates (no torque bounds) lowers ∫q̇_f² and the
+    power of the modal rates' spectrum, at a slightly higher torque; both paths reach the goal."""
+    sols = op.minimum_vibration(flexible, Q0, QF, 1.0, w_modes=(0.0, 500.0))
+    n, nj = flexible.n_dof, flexible.n_joints
+    t = np.linspace(0.0, 1.0, 2001)
+    energy = {w: np.trapezoid(np.sum(s.sol.sol(t)[n + nj:2 * n] ** 2, 0), t) for w, s in sols.items()}
+    assert all(s.converged and s.verification["passed"] for s in sols.values())
+    assert energy[500.0] < 0.2 * energy[0.0]
+    freq, power = op.power_spectrum(sols[0.0])
+    _, damped = op.power_spectrum(sols[500.0])
+    assert set(power) == {"q11", "q21", "dq11", "dq21"} and freq[1] == pytest.approx(1.0)
+    assert damped["dq11"].sum() < 0.2 * power["dq11"].sum()
+    assert np.abs(sols[500.0].u).max() >= np.abs(sols[0.0].u).max()

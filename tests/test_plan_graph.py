@@ -17,7 +17,6 @@ import pytest
 import rclpy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import Trigger
 
 from flexarm_control.settings import build_controller
 from flexarm_control.smc import simulate_closed_loop
@@ -25,7 +24,7 @@ from flexarm_control.trajectories import WaypointTrajectory
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.motor import clamp_torque
 from flexarm_sim.ros_util import stamp_ns
-from rosgraph import NodeProcess, Probe, run_to_exit
+from rosgraph import NodeProcess, Probe, run_lockstep_trial, run_to_exit
 
 pytestmark = pytest.mark.ros
 PLANNER, PLANT = "robotica2009_rigid", "robotica2009_ei50"
@@ -86,21 +85,8 @@ def graph(plan, ros_env_factory, tmp_path_factory, probe):
 
 
 def run_trial(probe):
-    """Reset controller then plant (as the search does); the trial's samples and commands."""
-    for msgs in probe.messages.values():
-        msgs.clear()
-    assert probe.call(Trigger, "/controller/reset", Trigger.Request()).success
-    time.sleep(0.05)
-    assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
-    end = int(round(RUN * 1e9))
-
-    def this_trial():
-        stamps = [stamp_ns(m.header.stamp) for m in probe.messages["/joint_states"]]
-        return probe.messages["/joint_states"][stamps.index(0):] if 0 in stamps else []
-
-    probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == end for m in this_trial()),
-                     timeout=60, what="the trial's last sample")
-    samples = {stamp_ns(m.header.stamp): m for m in this_trial()}
+    """The trial's samples and commands."""
+    samples = run_lockstep_trial(probe, RUN)
     n = int(round(RUN / DT))
     probe.wait_until(lambda: len(probe.messages["/effort_controller/commands"]) >= n, timeout=10,
                      what="the trial's commands")

@@ -8,7 +8,6 @@ from the same names, so both paths agree.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 from flexarm_sim import ArmParams, FlexibleArm
 
@@ -110,8 +109,7 @@ def trajectory_spec(values: dict) -> dict:
 
 def build_trajectory(values: dict, arm_params: ArmParams):
     lengths = [link.length for link in arm_params.links]
-    base_dir = Path(values["trajectory.file"]).parent if values["trajectory.file"] else None
-    return make_trajectory(trajectory_spec(values), lengths=lengths, base_dir=base_dir)
+    return make_trajectory(trajectory_spec(values), lengths=lengths)  # a relative file: from the cwd
 
 
 def nominal_arm(values: dict) -> FlexibleArm:

@@ -9,9 +9,12 @@ f(X, U) = [q̇; M(q)⁻¹(B U − h(q, q̇))] (eq. 5, 11), running cost (eq. 7)
 ``L = ½(‖X1‖²_W1 + ‖X2‖²_W2 + ‖U‖²_R)``, Hamiltonian H = L + ψᵀ f (eq. 8).
 Boundary conditions are the paper's eq. 16: X(0) and X(t_f) fixed (rest-to-rest, modes at
 rest, joint angles from the tip points by inverse kinematics). The terminal weights Wp, Wv
-of eq. 6 are only the *accuracy matrices* of eq. 17: after the TPBVP solve, the canonical
-system (state + costate, control law substituted) is re-integrated forward from X(0) and the
-solver's ψ(0) and ``½‖X1(t_f)−X1f‖²_Wp + ½‖X2(t_f)−X2f‖²_Wv ≤ ε`` is checked (eq. 17).
+of eq. 6 are only the *accuracy matrices* of eq. 17: after the TPBVP solve, the plant is
+driven open loop by the optimal torques (clipped to the envelope, :func:`verify`) and
+``½‖X1(t_f)−X1f‖²_Wp + ½‖X2(t_f)−X2f‖²_Wv ≤ ε`` is checked on the state it reaches (eq. 17).
+(Re-integrating the canonical system from the solver's ψ(0), the paper's literal check, is
+ill-conditioned: the state–costate system is unstable forward in time, severely so for the
+flexible arm, and the integration can take hours.)
 
 Costates (eq. 12): ψ̇ = −∂H/∂X, and the Newton Jacobian of the whole canonical system, are
 EXACT derivatives of the project's dynamics: :func:`mass_bias_np` (a numpy re-implementation
@@ -35,9 +38,6 @@ each solve warm-started from the previous one, and a final solve uses the exact 
 (piecewise-smooth; solve_bvp's finite-difference Newton Jacobian copes from a close start).
 By the envelope theorem the barrier's q̇-dependence gives the same σ ⊙ K2 costate term.
 
-Why not the paper's shooting on eq. 17 directly: the canonical system is unstable forward in
-time (stiff for the flexible arm), so collocation on the whole interval is used and eq. 17 is
-checked afterwards on the plant (:func:`verify`).
 """
 
 from __future__ import annotations
@@ -198,17 +198,19 @@ def compiled(functions, name):
 
 
 class CanonicalSystem:
-    """Compiled [Ẋ; ψ̇](y, U, m_p) of eq. 11–12 and its exact partial derivatives.
+    """Compiled [Ẋ; ψ̇](y, U, p) of eq. 11–12 and its exact partial derivatives.
 
-    y = [q, q̇, ψ1, ψ2] (4n), U the joint torques; H = L + ψ1ᵀq̇ + ψ2ᵀM⁻¹(BU − h),
-    ψ̇ = −∂H/∂X at fixed U, plus σ ⊙ K2 on the joint rates (``mixed_multiplier``), σ = RU + b,
-    b = Bᵀ M⁻¹ ψ2. Evaluated column-wise on (4n, m) arrays (one column per mesh point).
+    y = [q, q̇, ψ1, ψ2] (4n), U the joint torques, p = [m_p, R, W1, W2, K2] (one compiled
+    library per arm, whatever the payload and weights); H = L + ψ1ᵀq̇ + ψ2ᵀM⁻¹(BU − h),
+    ψ̇ = −∂H/∂X at fixed U, plus σ ⊙ K2 on the joint rates (σ = RU + b, b = Bᵀ M⁻¹ ψ2; K2 = 0
+    drops the term). Evaluated column-wise on (4n, m) arrays (one column per mesh point).
     """
 
-    def __init__(self, km, i_p, n, nj, R, W1, W2, K2, mixed_multiplier=True):
+    def __init__(self, km, i_p, n, nj):
         y = ca.SX.sym("y", 4 * n)
         u = ca.SX.sym("u", nj)
-        m_p = ca.SX.sym("m_p")
+        p = ca.SX.sym("p", 1 + 2 * nj + 2 * n)
+        m_p, R, W1, W2, K2 = ca.vertsplit(p, np.cumsum([0, 1, nj, n, n, nj]).tolist())
         q, v, lq, lv = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
         M0, h0 = _symbolic_mass_bias(km, 0.0, i_p, q, v)
         M1, h1 = _symbolic_mass_bias(km, 1.0, i_p, q, v)
@@ -218,25 +220,53 @@ class CanonicalSystem:
         L = 0.5 * (ca.dot(W1 * q, q) + ca.dot(W2 * v, v) + ca.dot(R * u, u))
         H = L + ca.dot(lq, v) + ca.dot(lv, acc)
         psi_dot = -ca.gradient(H, y[:2 * n])
-        if mixed_multiplier:
-            psi_dot[n:n + nj] += (R * u + b) * K2
+        psi_dot[n:n + nj] += (R * u + b) * K2
         F = ca.vertcat(v, acc, psi_dot)
         self.n = n
-        fns = compiled([ca.Function("canonical_b", [y, m_p], [b]),
-                        ca.Function("canonical_F", [y, u, m_p], [F]),
-                        ca.Function("canonical_partials", [y, u, m_p],
+        fns = compiled([ca.Function("canonical_b", [y, p], [b]),
+                        ca.Function("canonical_F", [y, u, p], [F]),
+                        ca.Function("canonical_partials", [y, u, p],
                                     [ca.jacobian(F, y), ca.jacobian(F, u), ca.jacobian(b, y)])],
                        "canonical")
         self.b, self.F, self.jac = fns["canonical_b"], fns["canonical_F"], fns["canonical_partials"]
 
-    def partials(self, y, u, m_p):
+    @staticmethod
+    def parameters(m_p, R, W1, W2, K2):
+        return np.concatenate([[m_p], R, W1, W2, K2])
+
+    def partials(self, y, u, p):
         """∂F/∂y (4n, 4n, m), ∂F/∂U (4n, nj, m), ∂b/∂y (nj, 4n, m) at the columns of y."""
         m = y.shape[1]
         return tuple(np.asarray(a).reshape(a.shape[0], m, -1).transpose(0, 2, 1)
-                     for a in self.jac(y, u, m_p))
+                     for a in self.jac(y, u, p))
+
+
+_CANONICAL = {}
+
+
+def canonical_system(km, i_p, n, nj) -> CanonicalSystem:
+    """One :class:`CanonicalSystem` per arm model in this process (building one takes ~1 s)."""
+    digest = hashlib.sha256()
+    for a in km:
+        a = np.asarray(a, float)
+        digest.update(repr(a.shape).encode() + np.ascontiguousarray(a).tobytes())
+    key = (digest.hexdigest(), float(i_p), n, nj)
+    if key not in _CANONICAL:
+        _CANONICAL[key] = CanonicalSystem(km, i_p, n, nj)
+    return _CANONICAL[key]
 
 
 # --------------------------------------------------------------------------- problem
+def motor_constants(arm, torque_limits=True):
+    """K1 (stall torques), K2 = K1 / no-load speeds of eq. 14–15's envelope U± = ±K1 − K2 q̇;
+    without ``torque_limits`` (paper Section 5.5) K1 = ∞, K2 = 0: no bound."""
+    nj = arm.n_joints
+    if not torque_limits:
+        return np.full(nj, np.inf), np.zeros(nj)
+    K1 = np.asarray(arm.params.stall_torques(), float)
+    return K1, K1 / np.asarray(arm.params.no_load_speeds(), float)
+
+
 @dataclasses.dataclass
 class Weights:
     """Penalty matrices (diagonals) of eq. 7 and the accuracy matrices of eq. 17."""
@@ -257,7 +287,8 @@ class Weights:
 class OptimalProblem:
     """The canonical system of the paper's TPBVP for one arm (with its payload)."""
 
-    def __init__(self, arm, q0, qf, tf, weights: Weights = None, mixed_multiplier: bool = True):
+    def __init__(self, arm, q0, qf, tf, weights: Weights = None, mixed_multiplier: bool = True,
+                 torque_limits: bool = True):
         self.arm = arm
         self.km = arm.kernel_model
         self.m_p = float(arm.payload_mass)
@@ -277,18 +308,18 @@ class OptimalProblem:
         self.R = np.asarray(w.r, float).reshape(self.nj)
         self.W1 = np.zeros(n) if w.w1 is None else np.asarray(w.w1, float).reshape(n)
         self.W2 = np.zeros(n) if w.w2 is None else np.asarray(w.w2, float).reshape(n)
-        self.K1 = np.asarray(arm.params.stall_torques(), float)
-        self.K2 = self.K1 / np.asarray(arm.params.no_load_speeds(), float)
+        self.torque_limits = bool(torque_limits)
+        self.K1, self.K2 = motor_constants(arm, torque_limits)
         self.mixed_multiplier = mixed_multiplier
         self.delta = 0.0   # barrier weight; 0 = exact clip
-        self.canonical = CanonicalSystem(self.km, self.i_p, n, self.nj, self.R, self.W1, self.W2,
-                                         self.K2, mixed_multiplier)
+        self.canonical = canonical_system(self.km, self.i_p, n, self.nj)
+        self.p = CanonicalSystem.parameters(self.m_p, self.R, self.W1, self.W2,
+                                            self.K2 if mixed_multiplier else 0.0 * self.K2)
 
     # -- dynamics pieces (batched over the last axis) -------------------------------
     def envelope(self, v):
         vj = v[: self.nj]
-        lo = -self.K1[:, None] - self.K2[:, None] * vj
-        return lo, lo + 2.0 * self.K1[:, None]
+        return -self.K1[:, None] - self.K2[:, None] * vj, self.K1[:, None] - self.K2[:, None] * vj
 
     def mass_bias(self, q, v):
         return mass_bias_np(self.km, self.m_p, self.i_p, q, v)
@@ -321,7 +352,7 @@ class OptimalProblem:
         """Canonical system [Ẋ; ψ̇] (eq. 11–12) with the control law substituted."""
         y = np.asarray(y, float)
         u = self.control(self._b(y), y[self.n:2 * self.n])
-        return np.asarray(self.canonical.F(y, u, self.m_p))
+        return np.asarray(self.canonical.F(y, u, self.p))
 
     def rhs_jac(self, t, y):
         """d rhs / dy (4n, 4n, m): ∂F/∂y + ∂F/∂U · dU/dy, dU/dy from the control law."""
@@ -330,7 +361,7 @@ class OptimalProblem:
         b = self._b(y)
         v = y[n:2 * n]
         u = self.control(b, v)
-        F_y, F_u, b_y = self.canonical.partials(y, u, self.m_p)
+        F_y, F_u, b_y = self.canonical.partials(y, u, self.p)
         lo, hi = self.envelope(v)
         R = self.R[:, None]
         joints = np.arange(nj)
@@ -349,7 +380,7 @@ class OptimalProblem:
         return F_y + np.einsum("iam,ajm->ijm", F_u, du)
 
     def _b(self, y):
-        return np.asarray(self.canonical.b(y, self.m_p))
+        return np.asarray(self.canonical.b(y, self.p))
 
     def bc(self, ya, yb):
         n = self.n
@@ -436,22 +467,25 @@ def solve_optimal(arm, q0, qf, tf=1.0, weights: Weights = None, *, guess=None,
                   deltas=(1.0, 0.1, 0.01), final_clip=True, tol=1e-5,
                   nodes=200, max_nodes=6000, eps=1e-3, mixed_multiplier=True,
                   progress: Callable[[str], None] = None, elbows=("?", "?"), arm_name="",
-                  raise_on_failure=False, exact_jacobian=True) -> OptimalSolution:
+                  raise_on_failure=False, exact_jacobian=True, torque_limits=True) -> OptimalSolution:
     """Solve the paper's TPBVP for one payload (the arm's ``payload_mass``).
 
     ``guess``: a previous :class:`OptimalSolution` (warm start, e.g. the next payload step)
     or None (quintic guess). Continuation over barrier weights ``deltas`` then the exact clip.
     Returns the solution with ``converged`` = solve_bvp success AND eq. 17 error ≤ ``eps``.
     ``exact_jacobian=False``: solve_bvp's finite-difference Jacobian (the benchmark's baseline).
+    ``torque_limits=False``: no motor envelope (paper Section 5.5); one smooth solve, no barrier.
     """
-    prob = OptimalProblem(arm, q0, qf, tf, weights, mixed_multiplier)
+    prob = OptimalProblem(arm, q0, qf, tf, weights, mixed_multiplier, torque_limits)
+    if not torque_limits:
+        deltas, final_clip = (), True
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
     if guess is not None and getattr(guess, "sol", None) is not None:
         # resample the warm start on a fresh mesh (solve_bvp never removes nodes)
         tm = np.linspace(0.0, tf, max(nodes, 2))
         ym = guess.sol.sol(tm * guess.tf / tf)
-        start_deltas = [d for d in deltas if d <= guess_delta(guess)] or [deltas[-1]]
+        start_deltas = [d for d in deltas if d <= guess_delta(guess)] or list(deltas[-1:])
     else:
         tm = np.linspace(0.0, tf, nodes)
         ym = prob.initial_guess(tm)
@@ -501,20 +535,15 @@ def _package(prob, res, elbows, arm_name, elapsed, ok, msg, eps):
     L = 0.5 * (np.sum(prob.W1[:, None] * y[:n] ** 2, 0) + np.sum(prob.W2[:, None] * y[n:2 * n] ** 2, 0)
                + np.sum(prob.R[:, None] * u ** 2, 0))
     cost = float(np.trapezoid(L, t))
-    with np.errstate(all="ignore"):
-        shoot = bc_error_eq17(prob, res.y[:, 0]) if ok else np.inf
     out = OptimalSolution(arm_name=arm_name, payload=prob.m_p, elbows=tuple(elbows),
                            q0=prob.q0, qf=prob.qf, tf=prob.tf, t=t, x=y[:2 * n], psi=y[2 * n:],
                            u=u, sigma=sigma, lo=lo, hi=hi, cost=cost, bc_error_eq17=float("inf"),
                            bvp_residual=float(np.max(res.rms_residuals)), n_nodes=int(res.x.size),
                            solve_time=elapsed, converged=False, message=msg, sol=res,
                            problem=prob)
-    out.eq17_shooting = float(shoot)
     if ok:
-        # eq. 17 on the states actually reached: the plant driven open loop by the optimal U(t).
-        # (Re-integrating the canonical system from ψ(0), `eq17_shooting`, is ill-conditioned
-        # once W2 > 0 makes it hyperbolic; it is kept as a diagnostic.)
-        ver = verify(prob.arm, out)
+        # eq. 17 on the states actually reached: the plant driven open loop by the optimal U(t)
+        ver = verify(prob.arm, out, torque_limits=prob.torque_limits)
         out.verification = ver
         yb = ver["t_final_state"]
         ep, ev = yb[:n] - prob.qf, yb[n:]
@@ -523,32 +552,19 @@ def _package(prob, res, elbows, arm_name, elapsed, ok, msg, eps):
     return out
 
 
-def bc_error_eq17(prob, y0, rtol=1e-10, atol=1e-12):
-    """Eq. 17: re-integrate the canonical system from X(0), ψ(0) and weigh the final error."""
-    def f(t, y):
-        return prob.rhs(t, y[:, None])[:, 0]
-    out = solve_ivp(f, (0.0, prob.tf), y0, method="DOP853", rtol=rtol, atol=atol)
-    if not out.success:
-        return np.inf
-    yb = out.y[:, -1]
-    n = prob.n
-    ep = yb[:n] - prob.qf
-    ev = yb[n:2 * n]
-    return float(0.5 * prob.weights.wp * ep @ ep + 0.5 * prob.weights.wv * ev @ ev)
-
-
 # --------------------------------------------------------------------------- verification
-def verify(arm, sol: OptimalSolution, tol_pos=2e-3, tol_vel=2e-2, rtol=1e-10, atol=1e-12):
+def verify(arm, sol: OptimalSolution, tol_pos=2e-3, tol_vel=2e-2, rtol=1e-10, atol=1e-12,
+           torque_limits=True):
     """Forward-simulate the plant ``arm`` open loop with the solution's torque history U(t),
-    clipped at every instant into the motor envelope at the plant's own joint speed.
+    clipped at every instant into the motor envelope at the plant's own joint speed (no clip
+    without ``torque_limits``).
 
     Passes when the final joint-angle error ≤ ``tol_pos`` rad and joint-speed error ≤ ``tol_vel``
     rad/s (all coordinates incl. modes: max norm) and the commanded torque never left the
     envelope by more than 1e-6 N·m.
     """
     n, nj = arm.n_dof, arm.n_joints
-    K1 = np.asarray(arm.params.stall_torques(), float)
-    K2 = K1 / np.asarray(arm.params.no_load_speeds(), float)
+    K1, K2 = motor_constants(arm, torque_limits)
     from scipy.interpolate import CubicSpline
     tau_of_t = CubicSpline(sol.t, sol.u, axis=1)
     if sol.sol is not None and sol.problem is not None:
@@ -559,10 +575,10 @@ def verify(arm, sol: OptimalSolution, tol_pos=2e-3, tol_vel=2e-2, rtol=1e-10, at
     else:
         def tau_cmd(t):
             return tau_of_t(t)
+
     def f(t, y):
         v = y[n:]
-        lo = -K1 - K2 * v[:nj]
-        tau = np.clip(tau_cmd(t), lo, lo + 2 * K1)
+        tau = np.clip(tau_cmd(t), -K1 - K2 * v[:nj], K1 - K2 * v[:nj])
         return np.concatenate([v, arm.forward_dynamics(y[:n], v, tau)])
 
     y0 = np.concatenate([sol.q0, np.zeros(n)])
@@ -573,14 +589,12 @@ def verify(arm, sol: OptimalSolution, tol_pos=2e-3, tol_vel=2e-2, rtol=1e-10, at
         for tk in np.linspace(0.0, sol.tf, 201):
             vk = out.sol(tk)[n:n + nj]
             tc = tau_cmd(tk)
-            lo = -K1 - K2 * vk
-            clip = max(clip, float(np.max(np.abs(np.clip(tc, lo, lo + 2 * K1) - tc))))
-    clipped = [clip]
+            clip = max(clip, float(np.max(np.abs(np.clip(tc, -K1 - K2 * vk, K1 - K2 * vk) - tc))))
     e_pos = float(np.max(np.abs(yb[:n] - sol.qf)))
     e_vel = float(np.max(np.abs(yb[n:])))
     passed = bool(out.success and e_pos <= tol_pos and e_vel <= tol_vel)
     return {"passed": passed, "final_pos_error": e_pos, "final_vel_error": e_vel,
-            "max_envelope_clip": clipped[0], "tol_pos": tol_pos, "tol_vel": tol_vel,
+            "max_envelope_clip": clip, "tol_pos": tol_pos, "tol_vel": tol_vel,
             "payload": float(arm.payload_mass), "t_final_state": yb}
 
 
@@ -741,6 +755,56 @@ def write_trajectory(sol: OptimalSolution, path, n_rows: int = 201):
     return path
 
 
+# --------------------------------------------------------------------------- minimum vibration
+def minimum_vibration(arm, q0, qf, tf=1.0, w_modes=(0.0, 50.0, 500.0), r=1.0):
+    """Paper Section 5.5: R = diag(r), W1 = 0, W2 = diag(0, …, w, …) on the modal rates, no
+    torque bounds; solved in order of ``w_modes``, each warm-started from the previous one.
+    Returns {w: OptimalSolution}."""
+    n, nj = arm.n_dof, arm.n_joints
+    out, guess = {}, None
+    for w in w_modes:
+        w2 = np.zeros(n)
+        w2[nj:] = w
+        guess = solve_optimal(arm, q0, qf, tf, Weights(r=(r,) * nj, w1=np.zeros(n), w2=w2),
+                              guess=guess, torque_limits=False, tol=1e-4)
+        out[w] = guess
+    return out
+
+
+def power_spectrum(sol: OptimalSolution, n_fft: int = 500):
+    """Paper Fig. 22: |DFT|² / n_fft of each modal amplitude q_ij and rate dq_ij from an
+    ``n_fft``-point FFT of the motion (uniform samples on [0, t_f]; Parseval: the sum over
+    the full spectrum is Σ x²). Returns (frequencies in Hz, {name: power})."""
+    n, nj = sol.x.shape[0] // 2, sol.u.shape[0]
+    t = np.linspace(0.0, sol.tf, n_fft, endpoint=False)
+    y = sol.sol.sol(t)
+    freq = np.fft.rfftfreq(n_fft, d=t[1] - t[0])
+    names = [f"{i + 1}{j + 1}" for i, m in enumerate(sol.problem.arm.modes_per_link) for j in range(m)]
+    power = {}
+    for k, ij in zip(range(nj, n), names):   # q_ij: link i, mode j (the paper's notation)
+        power[f"q{ij}"] = np.abs(np.fft.rfft(y[k])) ** 2 / n_fft
+        power[f"dq{ij}"] = np.abs(np.fft.rfft(y[n + k])) ** 2 / n_fft
+    return freq, power
+
+
+def plot_power_spectra(solutions: dict, path, f_max: float = 30.0):
+    """Fig. 22 analogue: one panel per modal amplitude / rate, one line per modal-rate weight."""
+    from .report import _figure, _save
+    spectra = {w: power_spectrum(s) for w, s in solutions.items()}
+    names = list(next(iter(spectra.values()))[1])
+    fig = _figure((9, 6))
+    axes = fig.subplots(2, (len(names) + 1) // 2, squeeze=False).T.ravel()
+    for ax, name in zip(axes, names):
+        for w, (freq, power) in spectra.items():
+            keep = freq <= f_max
+            ax.semilogy(freq[keep], power[name][keep] + 1e-30, label=f"W2 modes = {w:g}")
+        ax.set_title(name)
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel("power")
+    axes[0].legend()
+    return _save(fig, path)
+
+
 # --------------------------------------------------------------------------- paper report
 PAPER = {
     "table2_w2": (0.0, 1.0, 10.0, 1400.0),
@@ -749,12 +813,47 @@ PAPER = {
 }
 
 
-def reproduce_robotica2009(out_dir, *, flexible=False, table4=True, progress=None) -> str:
-    """Robotica 2009 Sections 5.2–5.3 side by side with this implementation; markdown.
+def minimum_vibration_section(out, say, link_prefix) -> list:
+    """Section 5.5 / Figs. 20–22 of the paper (markdown lines; writes the spectrum plot into
+    ``out``, linked as ``link_prefix/<file>``)."""
+    from flexarm_sim.model import FlexibleArm
+    from flexarm_sim.params import ArmParams
+    arm = FlexibleArm(ArmParams.from_yaml("robotica2009_ei50").with_modes(1)).with_payload(1.0)
+    q0, qf = boundary_configs((0.5, 0.0), (0.5, 0.5), 0.5, 0.5)[("up", "up")]
+    sols = minimum_vibration(arm, q0, qf, 1.0)
+    plot = plot_power_spectra(sols, out / "fig22_mode_power_spectra.png")
+    n, nj = arm.n_dof, arm.n_joints
+    lines = ["## Section 5.5 — minimum vibration (Figs. 20–22)", "",
+             "Arm `robotica2009_ei50` with one mode per link (the paper's W2 = diag(0, 0, w, w) has one per link), "
+             "payload 1 kg (the section does not state its arm data or payload: assumed), same motion, t_f = 1 s, "
+             "R = diag(1), W1 = 0, no torque bounds (as in the paper); w = 0 is the minimum-effort path, the paper's "
+             "case is w = 500. Power: |DFT|² of a 500-point FFT over the motion (paper Fig. 22).", "",
+             "| w | converged | max abs(q11), abs(q21) (mm) | max abs(q̇11), abs(q̇21) (mm/s) | "
+             "modal-rate power vs w = 0 | max abs(τ) (N·m) | solve (s) |", "|---|---|---|---|---|---|---|"]
+    base = None
+    for w, s in sols.items():
+        _, power = power_spectrum(s)
+        rate_power = sum(float(np.sum(p)) for name, p in power.items() if name.startswith("dq"))
+        base = base or rate_power
+        amp = np.abs(s.x[nj:n]).max(1) * 1e3
+        rate = np.abs(s.x[n + nj:2 * n]).max(1) * 1e3
+        say(f"minimum vibration w={w:g}: converged={s.converged}, max modal rate {rate.max():.1f} mm/s")
+        lines.append(f"| {w:g} | {s.converged} | {amp[0]:.2f}, {amp[1]:.3f} | {rate[0]:.1f}, {rate[1]:.2f} | "
+                     f"{rate_power / base:.2f} | {np.abs(s.u).max():.3f} | {s.solve_time:.1f} |")
+    lines += ["", f"Power spectra of the modal amplitudes and rates: [{plot.name}]({link_prefix}/{plot.name}). "
+              "As in the paper, weighting the modal rates lowers the modal amplitudes and rates and raises the "
+              "torque slightly.", ""]
+    return lines
+
+
+def reproduce_robotica2009(out_dir, *, flexible=False, table4=True, progress=None,
+                           link_prefix=None) -> str:
+    """Robotica 2009 Sections 5.2–5.5 side by side with this implementation; markdown.
 
     Table II (payload 1 kg, w2 = 0, 1, 10, 1400; paper: |q̇| within ±0.8 rad/s from w2 = 10),
     Tables III/IV (rigid max payload for w2 = 0, 200, 700, 1000), Table V (rigid / EI = 50 /
-    EI = 5; the flexible searches take tens of minutes each, so only with ``flexible=True``).
+    EI = 5; the flexible searches take a few minutes each, so only with ``flexible=True``), and
+    the minimum-vibration case of Section 5.5 (:func:`minimum_vibration_section`).
     Writes the trajectories (CSV waypoint files) into ``out_dir``. Start p0 = (0.5, 0) and goal
     pf = (0.5, 0.5), elbow up at both (q = (60°, −120°) → (90°, −90°); the paper's eq. 28 prints
     x30 = −60°, which is link 2's *absolute* angle; its goal −90° is relative).
@@ -817,7 +916,8 @@ def reproduce_robotica2009(out_dir, *, flexible=False, table4=True, progress=Non
             write_trajectory(r.best, out / f"table5_{name}_maxpayload.csv")
         lines.append(f"| {name} | {r.m_max:.3f} | {PAPER['table5'][name]} | {r.wall_time:.0f} |")
     if not flexible:
-        lines.append("| robotica2009_ei50 / ei5 | not run (flexible=False: tens of minutes each) | 5.8 / 5.75 | |")
+        lines.append("| robotica2009_ei50 / ei5 | not run (flexible=False) | 5.8 / 5.75 | |")
+    lines += [""] + minimum_vibration_section(out, say, link_prefix or out.name)
     lines += ["", "Model differences: the project's kinematics rotate link 2 by link 1's tip slope "
               "(Book 1984 / Yao 1993), which the paper's eq. 18 omits (flexible cases only). EI is taken "
               "from Table V (Table I's E is garbled in the source). Costates include the mixed-constraint "

@@ -1336,16 +1336,18 @@ def main(argv=None) -> int:
     ros = None if args.no_ros else run_ros(budget, scratch)
     ff = run_feedforward(budget, scratch)
     robotica = doc_path.with_name(f"{doc_path.stem}_robotica2009.md")
-    _log("Robotica 2009: optimal control, rigid arm (Tables II-IV) ...")
+    _log("Robotica 2009: optimal control (Tables II-V, minimum vibration) ...")
     from .optimal import reproduce_robotica2009
-    robotica.write_text(reproduce_robotica2009(plots / "robotica2009", flexible=False,
-                                               table4=not args.quick, progress=_log) + "\n")
+    robotica.write_text(reproduce_robotica2009(plots / "robotica2009", flexible=not args.quick,
+                                               table4=not args.quick, progress=_log,
+                                               link_prefix=f"{plots.name}/robotica2009") + "\n")
     seconds = time.perf_counter() - t0
     write_document(doc_path, budget, yao, mlcc, obs, ros, seconds)
     with doc_path.open("a") as doc:
         doc.write("\n".join(feedforward_section(ff)) + "\n")
         doc.write(f"\n## Robotica 2009\n\nOptimal maximum-payload trajectories: [{robotica.name}]({robotica.name}) "
-                  "(rigid arm; the flexible Table V searches are not run by this command).\n")
+                  "(Tables II–V and minimum vibration; `--quick` skips the flexible Table V searches and "
+                  "Table IV).\n")
     _log(f"wrote {doc_path} and {len(list(plots.glob('*.png')))} plots in {plots} ({seconds / 60:.1f} min)")
     return 0 if (ros is None or "error" not in ros) else 1
 
