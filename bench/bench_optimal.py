@@ -7,11 +7,9 @@
   verified by plant simulation); baseline: the independent trapezoidal direct collocation
   (N = 30, SLSQP) maximum payload on the same problem.
 * ``optimal_max_payload_rigid_kg`` — the payload found (baseline: the direct reference).
-* ``optimal_solve_exact_jacobian_s`` — one flexible TPBVP solve (EI = 50, 1 mode/link, 1 kg)
-  with the exact CasADi Newton Jacobian; baseline: the same solve with solve_bvp's
-  finite-difference Jacobian (``exact_jacobian=False``).
 * ``optimal_solve_flexible_ei50_s`` — ONE flexible TPBVP solve (EI = 50, 2 modes/link, 1 kg,
-  solve_bvp tol 1e-3); baseline: the same solve on the rigid arm. A full flexible
+  solve_bvp tol 1e-3) with the exact (CasADi) Newton Jacobian; baseline: the same solve with
+  solve_bvp's finite-difference Jacobian (``exact_jacobian=False``). A full flexible
   maximum-payload search takes several minutes on 2 cores; set FLEXARM_BENCH_FLEX_SEARCH=1 to
   time it (``optimal_max_payload_search_ei50_s``).
 
@@ -46,19 +44,14 @@ def run() -> list[dict]:
              baseline_name="direct collocation N=30 (SLSQP)", higher_is_better=True),
     ]
     kw = dict(tol=1e-3, deltas=(0.1, 0.01), nodes=300, max_nodes=4000)
-    one_mode = FlexibleArm(ArmParams.from_yaml("robotica2009_ei50").with_modes(1)).with_payload(1.0)
-    op.OptimalProblem(one_mode, q0, qf, 1.0)  # builds (first run: compiles) its canonical system
-    exact, fd = (op.solve_optimal(one_mode, q0, qf, 1.0, exact_jacobian=e, **kw) for e in (True, False))
-    out.append(dict(name="optimal_solve_exact_jacobian_s",
+    flex = FlexibleArm(ArmParams.from_yaml("robotica2009_ei50"))
+    op.OptimalProblem(flex, q0, qf, 1.0)  # builds (first run: compiles) its canonical system
+    exact, fd = (op.solve_optimal(flex.with_payload(1.0), q0, qf, 1.0, exact_jacobian=e, **kw)
+                 for e in (True, False))
+    out.append(dict(name="optimal_solve_flexible_ei50_s",
                     value=exact.solve_time if exact.converged else float("nan"), unit="s",
                     baseline=fd.solve_time if fd.converged else float("nan"),
-                    baseline_name="finite-difference Jacobian", higher_is_better=False))
-    flex = FlexibleArm(ArmParams.from_yaml("robotica2009_ei50"))
-    s = op.solve_optimal(flex.with_payload(1.0), q0, qf, 1.0, **kw)
-    s_r = op.solve_optimal(rigid.with_payload(1.0), q0, qf, 1.0)
-    out.append(dict(name="optimal_solve_flexible_ei50_s", value=s.solve_time if s.converged else float("nan"),
-                    unit="s", baseline=s_r.solve_time, baseline_name="same solve, rigid arm",
-                    higher_is_better=False))
+                    baseline_name="same solve, finite-difference Jacobian", higher_is_better=False))
     if os.environ.get("FLEXARM_BENCH_FLEX_SEARCH") == "1":
         rf = op.max_payload(flex, q0, qf, 1.0, m_min=5.0, step=0.5, e=0.1, solve_kw=kw)
         out.append(dict(name="optimal_max_payload_search_ei50_s", value=rf.wall_time, unit="s",
