@@ -158,3 +158,18 @@ def test_minimum_vibration_weight_lowers_modal_rates(flexible):
     assert set(power) == {"q11", "q21", "dq11", "dq21"} and freq[1] == pytest.approx(1.0)
     assert damped["dq11"].sum() < 0.2 * power["dq11"].sum()
     assert np.abs(sols[500.0].u).max() >= np.abs(sols[0.0].u).max()
+
+
+def test_compiled_functions_are_cached_and_fall_back_to_the_interpreter(tmp_path, monkeypatch):
+    import casadi as ca
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("cache_probe", [x], [ca.sin(x[0]) * x[1]])
+    monkeypatch.setenv("FLEXARM_CACHE", str(tmp_path / "cache"))
+    fast = op.compiled([f], "probe")["cache_probe"]
+    assert len(list((tmp_path / "cache").glob("probe_*.so"))) == 1
+    assert float(fast([0.3, 2.0])) == pytest.approx(np.sin(0.3) * 2.0, rel=1e-15)
+    (tmp_path / "ro").write_text("a file, not a folder")
+    monkeypatch.setenv("FLEXARM_CACHE", str(tmp_path / "ro" / "cache"))
+    with pytest.warns(RuntimeWarning, match="interpreter"):
+        slow = op.compiled([f], "probe")["cache_probe"]
+    assert float(slow([0.3, 2.0])) == float(fast([0.3, 2.0]))

@@ -49,6 +49,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
@@ -176,7 +177,7 @@ def _cache_dir() -> Path:
 def compiled(functions, name):
     """The CasADi ``functions`` as one C library compiled with the system C compiler and cached
     by the hash of its source under ``$FLEXARM_CACHE`` (default ``~/.cache/flexarm``); the
-    interpreted functions when no compiler is found. Returns {name: Function}."""
+    interpreted functions when no compiler is found or the build fails. Returns {name: Function}."""
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     if cc is None:
         return {f.name(): f for f in functions}
@@ -189,11 +190,16 @@ def compiled(functions, name):
         digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
         library = _cache_dir() / f"{name}_{digest}.so"
         if not library.exists():
-            library.parent.mkdir(parents=True, exist_ok=True)
             partial = library.with_suffix(f".{os.getpid()}.tmp")
-            subprocess.run([cc, "-O1", "-shared", "-fPIC", "-o", str(partial), str(source), "-lm"],
-                           check=True, capture_output=True)
-            os.replace(partial, library)   # atomic: a concurrent build never sees half a file
+            try:
+                library.parent.mkdir(parents=True, exist_ok=True)
+                subprocess.run([cc, "-O1", "-shared", "-fPIC", "-o", str(partial), str(source), "-lm"],
+                               check=True, capture_output=True)
+                os.replace(partial, library)   # atomic: a concurrent build never sees half a file
+            except (OSError, subprocess.CalledProcessError) as exc:
+                warnings.warn(f"compiling the canonical system failed ({exc}); using CasADi's "
+                              "interpreter (slower)", RuntimeWarning)
+                return {f.name(): f for f in functions}
     return {f.name(): ca.external(f.name(), str(library)) for f in functions}
 
 
