@@ -149,7 +149,9 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
             counts = {c.topic: c.msgcount for c in reader.connections}
             assert types["/joint_states"] == "sensor_msgs/msg/JointState"
             assert types["/effort_controller/commands"] == "std_msgs/msg/Float64MultiArray"
-            assert counts["/joint_states"] == n + 1 and counts["/effort_controller/commands"] == n
+            assert counts["/joint_states"] == n + 1 and counts["/effort_controller/commands"] == n, (
+                trial["index"], counts, sorted(t for c, t, _ in reader.messages()
+                                               if c.topic == "/effort_controller/commands")[:3])
             stamps = []
             for conn, t_ns, raw in reader.messages(connections=[c for c in reader.connections
                                                                  if c.topic == "/joint_states"]):

@@ -170,8 +170,9 @@ def _cholesky_solve(M, B):
 
 
 def _cache_dir() -> Path:
-    root = os.environ.get("FLEXARM_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "flexarm"
-    return Path(root)
+    if os.environ.get("FLEXARM_CACHE"):
+        return Path(os.environ["FLEXARM_CACHE"])
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "flexarm"
 
 
 def compiled(functions, name):
@@ -197,6 +198,8 @@ def compiled(functions, name):
                                check=True, capture_output=True)
                 os.replace(partial, library)   # atomic: a concurrent build never sees half a file
             except (OSError, subprocess.CalledProcessError) as exc:
+                if partial.exists():
+                    partial.unlink()
                 warnings.warn(f"compiling the canonical system failed ({exc}); using CasADi's "
                               "interpreter (slower)", RuntimeWarning)
                 return {f.name(): f for f in functions}
@@ -527,6 +530,15 @@ def solve_optimal(arm, q0, qf, tf=1.0, weights: Weights = None, *, guess=None,
     if raise_on_failure and not sol.converged:
         raise BVPNotConverged(sol.message)
     return sol
+
+
+def solve_settings(arm) -> dict:
+    """solve_optimal settings per arm kind: the defaults for a rigid arm; for a flexible one a
+    looser collocation tolerance (1e-3), a shorter barrier continuation and a larger first mesh
+    (its modes need ~2000–3500 nodes). Used by the planner CLI, Table V and ``make reproduce``."""
+    if arm.n_modes == 0:
+        return {}
+    return dict(tol=1e-3, deltas=(0.1, 0.01), nodes=300, max_nodes=4000)
 
 
 def guess_delta(sol):
@@ -915,14 +927,20 @@ def reproduce_robotica2009(out_dir, *, flexible=False, table4=True, progress=Non
     names = ["robotica2009_rigid"] + (["robotica2009_ei50", "robotica2009_ei5"] if flexible else [])
     for name in names:
         arm = FlexibleArm(ArmParams.from_yaml(name))
-        kw = {} if arm.n_modes == 0 else dict(tol=1e-3, deltas=(0.1, 0.01), nodes=300, max_nodes=4000)
         r = max_payload(arm, q0, qf, 1.0, m_min=5.0 if arm.n_modes else 1.0, step=0.5 if arm.n_modes else 1.0,
-                        e=0.05, solve_kw=kw)
+                        e=0.05, solve_kw=solve_settings(arm))
         if r.best is not None:
             write_trajectory(r.best, out / f"table5_{name}_maxpayload.csv")
         lines.append(f"| {name} | {r.m_max:.3f} | {PAPER['table5'][name]} | {r.wall_time:.0f} |")
     if not flexible:
         lines.append("| robotica2009_ei50 / ei5 | not run (flexible=False) | 5.8 / 5.75 | |")
+    lines += ["", "A payload counts when its TPBVP converges and the plant reaches the goal under the clipped "
+              "optimal torques; the search stops where the solve fails (a singular collocation Jacobian or the mesh "
+              "limit at the next step), so m_max is the largest payload the indirect method solved, a lower bound of "
+              "the arm's true limit (rigid: 5.835 kg by direct collocation). The trend matches the paper (a softer arm "
+              "carries less); the flexible figures are lower than its 5.8 / 5.75 kg, most likely because our link 2 "
+              "is rotated by link 1's tip slope, which couples the modes into the joint motion more strongly at "
+              "EI = 5, and because the paper's solver tolerances and mesh are not given."]
     lines += [""] + minimum_vibration_section(out, say, link_prefix or out.name)
     lines += ["", "Model differences: the project's kinematics rotate link 2 by link 1's tip slope "
               "(Book 1984 / Yao 1993), which the paper's eq. 18 omits (flexible cases only). EI is taken "

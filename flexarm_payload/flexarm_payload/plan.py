@@ -78,8 +78,9 @@ def main(argv=None) -> int:
             return 1
     w = op.Weights.robotica(arm.n_dof, args.w2)
     w.r = (args.r, args.r)
-    tol = args.tol if args.tol is not None else (1e-5 if arm.n_modes == 0 else 1e-3)
-    solve_kw = dict(tol=tol)
+    solve_kw = op.solve_settings(arm)
+    if args.tol is not None:
+        solve_kw["tol"] = args.tol
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"arm": args.arm, "p0": list(args.p0), "pf": list(args.pf), "tf": args.tf,

@@ -22,7 +22,8 @@ open_loop_mlcc_bisection`, :func:`~flexarm_payload.mlcc.search_max_payload`,
    maximum-payload optimal trajectory (``optimal.max_payload``, written as a waypoints file
    with its torques) tracked by the SMC on the flexible EI = 50 arm and on the rigid arm, with
    and without the planned torques as feed-forward, vs a quintic of the same duration:
-   closed-loop MLCC of each.
+   closed-loop MLCC of each; 5b. the same on the EI = 50 arm with the trajectory planned on
+   the EI = 50 model itself (not with ``--quick``).
 
 and writes ``docs/reproduction.md`` plus plots under ``docs/reproduction/``. Scratch output
 (search folders, parameter files, node logs) goes to ``out/reproduce/`` and is replaced on
@@ -738,7 +739,7 @@ def plan_max_payload(folder: Path, *, planner=OPT["planner"], tf=OPT["tf"], m_mi
     L1, L2 = (link.length for link in arm.params.links)
     q0, qf = op.boundary_configs(OPT["p0"], OPT["pf"], L1, L2)[OPT["elbows"]]
     with np.errstate(divide="ignore", invalid="ignore"):   # the barrier's trial steps (as flexarm-plan)
-        res = op.max_payload(arm, q0, qf, tf, m_min=m_min, step=step, e=e)
+        res = op.max_payload(arm, q0, qf, tf, m_min=m_min, step=step, e=e, solve_kw=op.solve_settings(arm))
     if res.best is None:
         raise RuntimeError(f"no optimal trajectory for {planner} even at {m_min} kg")
     folder.mkdir(parents=True, exist_ok=True)
@@ -774,12 +775,13 @@ OPT_PLANTS = ((OPT["plant"], 1), (OPT["planner"], 0))
 
 
 def run_feedforward(budget: Budget, scratch: Path, plan: Optional[dict] = None, plants=OPT_PLANTS,
-                    **config_kw) -> dict:
+                    planner=OPT["planner"], plan_kw=None, **config_kw) -> dict:
     """Closed-loop MLCC along the planned trajectory (with / without feed-forward) vs the quintic,
-    for each (plant arm, nominal modes per link) of ``plants``."""
+    for each (plant arm, nominal modes per link) of ``plants``; the plan is ``planner``'s maximum-
+    payload trajectory (:func:`plan_max_payload` with ``plan_kw``) unless ``plan`` is given."""
     if plan is None:
-        _log(f"planned trajectory: maximum payload of {OPT['planner']} (optimal.max_payload) ...")
-        plan = plan_max_payload(scratch / "optimal")
+        _log(f"planned trajectory: maximum payload of {planner} (optimal.max_payload) ...")
+        plan = plan_max_payload(scratch / "optimal", planner=planner, **(plan_kw or {}))
         _log(f"planned trajectory: {plan['m_plan']:.4f} kg in {plan['seconds']:.0f} s")
     out = {"plan": plan, "rows": {}}
     for plant, modes in plants:
@@ -787,7 +789,7 @@ def run_feedforward(budget: Budget, scratch: Path, plan: Optional[dict] = None, 
                                               **config_kw).items():
             _log(f"closed-loop MLCC on {plant} along the {label} reference")
             tag = label.replace(" + ", "_").replace(" ", "_")
-            doc = search(cfg, scratch / f"ff_{Path(plant).stem}_{tag}")
+            doc = search(cfg, scratch / f"ff_{Path(plan['planner']).stem}_{Path(plant).stem}_{tag}")
             s = _summ(doc)
             at = _closed_at(doc, s["closed"])
             planned = in_process_trial(cfg, plan["m_plan"])[0]
@@ -800,12 +802,13 @@ def run_feedforward(budget: Budget, scratch: Path, plan: Optional[dict] = None, 
     return out
 
 
-def feedforward_section(res: dict) -> list:
-    """Section 5 of the document (markdown lines)."""
+def feedforward_section(res: dict, number: str = "5") -> list:
+    """Section ``number`` of the document (markdown lines)."""
     plan, rows = res["plan"], res["rows"]
     cfg = next(iter(rows.values()))["config"]
     q0, qf = np.degrees(plan["q0"]), np.degrees(plan["qf"])
-    L = ["## 5. Closed-loop MLCC along the planned (optimal) trajectory vs a quintic", ""]
+    rigid_plan = FlexibleArm(ArmParams.from_yaml(plan["planner"])).n_modes == 0
+    L = [f"## {number}. Closed-loop MLCC along the trajectory planned on `{plan['planner']}` vs a quintic", ""]
     L.append(f"Planner: `optimal.max_payload` on `{plan['planner']}` (Robotica 2009 Fig. 2 search, w2 = 0, "
              f"e = {plan['e']:g} kg), q = ({q0[0]:.0f}°, {q0[1]:.0f}°) → ({qf[0]:.0f}°, {qf[1]:.0f}°) in "
              f"{plan['tf']:g} s: maximum payload **{plan['m_plan']:.3f} kg** "
@@ -819,7 +822,8 @@ def feedforward_section(res: dict) -> list:
              f"sweep {cfg.payload_min:g}–{cfg.payload_max:g} kg in {cfg.coarse_points} points, bisection to "
              f"{cfg.tolerance:g} kg. References: the waypoints file with `feedforward: true` "
              "(u = τ_ff + M̂[−λė − K sat(s/Φ)] while the table lasts: the planned torques, for the planned "
-             "payload on the rigid arm, whatever the trial payload), the same file without feed-forward (eq. 27), "
+             f"payload on `{plan['planner']}`, whatever the trial payload), the same file without feed-forward "
+             "(eq. 27), "
              "and `trajectory.type: quintic` with the same q0, qf and duration.")
     L.append("")
     L.append("| plant (nominal modes/link) | reference | closed-loop MLCC [kg] | binding | max deviation at the MLCC "
@@ -844,7 +848,7 @@ def feedforward_section(res: dict) -> list:
                     "the planned payload, so lighter payloads are over-driven (the sweep's first fail, not the "
                     "planned payload, sets the MLCC).")
         flexible = FlexibleArm(ArmParams.from_yaml(plant)).n_modes > 0
-        if flexible and (opt["closed"] or 0.0) < (qu["closed"] or 0.0):
+        if flexible and rigid_plan and (opt["closed"] or 0.0) < (qu["closed"] or 0.0):
             txt += (" **Most likely explanation**: the optimal torques are planned on the rigid model and sit on the "
                     "envelope most of the time; their switching excites the flexible modes (more deviation than the "
                     "quintic even at light payloads) and, on the envelope, the feedback has no torque left to "
@@ -1334,7 +1338,10 @@ def main(argv=None) -> int:
     mlcc = run_mlcc(budget, scratch, plots)
     obs = run_observer(budget, mlcc, scratch)
     ros = None if args.no_ros else run_ros(budget, scratch)
-    ff = run_feedforward(budget, scratch)
+    ff = [run_feedforward(budget, scratch)]
+    if not args.quick:  # the same motion planned on the flexible arm itself (Table V's search)
+        ff.append(run_feedforward(budget, scratch, planner=OPT["plant"], plants=((OPT["plant"], 1),),
+                                  plan_kw=dict(m_min=5.0, step=0.5)))
     robotica = doc_path.with_name(f"{doc_path.stem}_robotica2009.md")
     _log("Robotica 2009: optimal control (Tables II-V, minimum vibration) ...")
     from .optimal import reproduce_robotica2009
@@ -1344,7 +1351,8 @@ def main(argv=None) -> int:
     seconds = time.perf_counter() - t0
     write_document(doc_path, budget, yao, mlcc, obs, ros, seconds)
     with doc_path.open("a") as doc:
-        doc.write("\n".join(feedforward_section(ff)) + "\n")
+        for number, res in zip(("5", "5b"), ff):
+            doc.write("\n".join(feedforward_section(res, number)) + "\n")
         doc.write(f"\n## Robotica 2009\n\nOptimal maximum-payload trajectories: [{robotica.name}]({robotica.name}) "
                   "(Tables II–V and minimum vibration; `--quick` skips the flexible Table V searches and "
                   "Table IV).\n")

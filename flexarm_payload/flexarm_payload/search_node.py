@@ -24,7 +24,7 @@ from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -33,7 +33,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
-from flexarm_sim.ros_util import STREAM, descriptor, make_executor, spin
+from flexarm_sim.ros_util import STREAM, descriptor, spin
 
 from .bag import BagWriter, is_finished
 from .search import SearchConfig, run_search, trial_verdict
@@ -71,7 +71,10 @@ class TrialRecorder:
     most one control period later). A stamped topic is recorded from its
     sample at t = 0 on and each stamp once, so neither a sample of the
     previous trial nor a heartbeat republish of an unanswered sample (the
-    plant's ``heartbeat_period``, when the controller lags) enters the bag.
+    plant's ``heartbeat_period``, when the controller lags) enters the bag; nor does any
+    message *sent* before the trial started (DDS source timestamp), e.g. a command of an
+    earlier trial that reliable delivery repairs late. (The events executor does not hand out
+    the source timestamp: the search node spins a single-threaded executor.)
     """
 
     def __init__(self, node: Node):
@@ -80,21 +83,31 @@ class TrialRecorder:
         self.messages = {name: [] for name, _, _ in TOPICS}
         self._last_stamp = {}
         self.clock_ns = 0
-        self.last_command = time.monotonic()  # arrival of the latest command, recording or not
+        # arrival times (recording or not) of the latest command, and of the latest message that
+        # is news: a command, or a sample whose stamp differs from its topic's previous one
+        # (a heartbeat republish is not news)
+        self.last_command = self.last_news = time.monotonic()
+        self._seen_stamp = {}
+        self._since_ns = 0
         for name, _, cls in TOPICS:
-            node.create_subscription(cls, name, lambda data, name=name: self._on_message(name, data),
-                                     STREAM, raw=True)
+            node.create_subscription(
+                cls, name, lambda data, info, name=name: self._on_message(name, data, info["source_timestamp"]),
+                STREAM, raw=True)
 
-    def _on_message(self, topic: str, data: bytes):
-        if topic == "/effort_controller/commands":
-            self.last_command = time.monotonic()
+    def _on_message(self, topic: str, data: bytes, sent_ns: int):
         stamped = topic in _STAMPED
         t_ns = cdr_stamp_ns(data) if stamped else self.clock_ns
+        if not stamped or self._seen_stamp.get(topic) != t_ns:
+            self.last_news = time.monotonic()
+            if topic == "/effort_controller/commands":
+                self.last_command = self.last_news
+        if stamped:
+            self._seen_stamp[topic] = t_ns
         if topic == "/clock":
             self.clock_ns = t_ns
         with self._lock:
-            if self._writer is None:
-                return
+            if self._writer is None or sent_ns < self._since_ns:
+                return  # not recording, or sent before this trial (a late DDS retransmission)
             if stamped:
                 if t_ns <= self._last_stamp.get(topic, -1) or (topic not in self._last_stamp and t_ns != 0):
                     return
@@ -109,6 +122,7 @@ class TrialRecorder:
         with self._lock:
             self.messages = {name: [] for name, _, _ in TOPICS}
             self._last_stamp = {}
+            self._since_ns = time.time_ns()  # DDS source timestamps: the same system clock
             self._writer = writer
 
     def total(self) -> int:
@@ -266,21 +280,28 @@ class SearchNode(Node):
         qd = np.array([joints[s].velocity for s in stamps[:n]])
         return trial_verdict(config, payload, t, tip, q_ref, tau, qd)
 
-    def wait_until_idle(self, timeout: float = 60.0):
-        """Wait until plant and controller have finished the trial they run by themselves
-        at start-up: no command for two plant heartbeats (an unanswered sample at t = 0 is
-        republished, and answered, within one)."""
-        quiet = 2.0 * self.heartbeat_period + 0.1
+    def settle(self, timeout: float = 60.0):
+        """Before the first trial: reset the controller until no command follows the reset and
+        nothing new arrives for a while (two plant heartbeats, at least 0.5 s). Plant and
+        controller start a trial by themselves at start-up (the plant republishes its unanswered
+        sample at t = 0 every heartbeat, and a controller waiting for t = 0 answers it); that
+        trial must end, and this node must have worked through its messages, before ours."""
+        quiet = max(0.5, 2.0 * self.heartbeat_period + 0.1)
         deadline = time.monotonic() + timeout
-        while time.monotonic() - self.recorder.last_command < quiet:
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"plant and controller are still exchanging samples after {timeout} s "
-                                   "(is another search or controller driving the plant?)")
-            time.sleep(0.01)
+        while True:
+            self.reset("controller")
+            reset_at = time.monotonic()
+            while time.monotonic() - max(reset_at, self.recorder.last_news) < quiet:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"plant and controller still exchange samples after {timeout} s "
+                                       "(is another search or controller driving the plant?)")
+                time.sleep(0.01)
+            if self.recorder.last_command < reset_at:
+                return
 
     def run(self) -> dict:
         config = self.configure()
-        self.wait_until_idle()
+        self.settle()
         out = self.value("output_dir")
         self.get_logger().info(f"search ready: arm {config.arm!r}, R_p {config.accuracy_bound} m, "
                                f"payloads [{config.payload_min}, {config.payload_max}] kg, output {out}")
@@ -296,7 +317,7 @@ def main(args=None):
         print(f"[flexarm] refused configuration: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         raise SystemExit(2)
-    executor = make_executor()
+    executor = SingleThreadedExecutor()  # hands out message info (source timestamps)
     executor.add_node(node)
     spinner = threading.Thread(target=spin, args=(executor,), daemon=True)
     spinner.start()
