@@ -70,7 +70,9 @@ def test_lockstep_samples_topics_and_clock(plant, probe):
     strain = probe.latest("/strain_gauges")
     assert strain.name == ["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"]
     assert len(strain.velocity) == 0 and stamp_ns(strain.header.stamp) == stamps[-1]
-    assert stamp_ns(probe.latest("/clock").clock) == stamps[-1]
+    # /clock is published after /joint_states, on its own topic: it may arrive a moment later
+    probe.wait_until(lambda: stamp_ns(probe.messages["/clock"][-1].clock) == stamps[-1], timeout=5.0,
+                     what="the /clock of the last sample")
 
 
 def test_lockstep_matches_the_library_bit_for_bit_and_is_reproducible(plant, probe):
