@@ -90,9 +90,11 @@ class TrialRecorder:
         self._seen_stamp = {}
         self._since_ns = 0
         for name, _, cls in TOPICS:
-            node.create_subscription(
-                cls, name, lambda data, info, name=name: self._on_message(name, data, info["source_timestamp"]),
-                STREAM, raw=True)
+            node.create_subscription(cls, name, self._callback(name), STREAM, raw=True)
+
+    def _callback(self, topic: str):
+        """A raw subscription callback with message info (its DDS source timestamp)."""
+        return lambda data, info: self._on_message(topic, data, info["source_timestamp"])
 
     def _on_message(self, topic: str, data: bytes, sent_ns: int):
         stamped = topic in _STAMPED
@@ -168,7 +170,7 @@ class SearchNode(Node):
         self.declare_parameter("record_bags", True, d("Record every trial to a bag."))
         self.declare_parameter("trial_timeout", 120.0, d("Wall-clock limit of one trial (s).", lo=1.0, hi=1e5))
         self.recorder = TrialRecorder(self)
-        self.period_ns = None
+        self.period_ns = self.heartbeat_period = None  # from the plant, in configure()
         # clients made once, here: the search runs in the main thread while the executor spins
         self.clients_by_name = {
             f"/{node}/{srv}": self.create_client(kind, f"/{node}/{srv}")
