@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-from flexarm_sim import _kernels
+from flexarm_sim import kernels
 from flexarm_sim.model import FlexibleArm
 from flexarm_sim.params import ArmParams
 from flexarm_payload import optimal as op
@@ -41,7 +41,7 @@ def test_numpy_dynamics_equal_numba_kernel(name):
     M, h = op.mass_bias_np(arm.kernel_model, arm.payload_mass, arm.payload_inertia, q, qd)
     for k in range(5):
         Mk, hk, out = np.empty((n, n)), np.empty(n), np.empty(3)
-        _kernels.mass_bias(q[:, k], qd[:, k], arm.kernel_model, 1.7, 0.02, Mk, hk, out)
+        kernels.mass_bias(q[:, k], qd[:, k], arm.kernel_model, 1.7, 0.02, Mk, hk, out)
         np.testing.assert_allclose(M[k], Mk, rtol=0, atol=1e-12 * max(1, np.abs(Mk).max()))
         np.testing.assert_allclose(h[k], hk, rtol=0, atol=1e-12 * max(1, np.abs(hk).max()))
 

@@ -21,9 +21,9 @@ from flexarm_control.trajectories import (  # noqa: E402
     planar_2link_ik_acceleration,
     planar_2link_ik_velocity,
     planar_2link_jacobian,
-    planar_fk,
     yao1993_trajectory,
 )
+from flexarm_sim.kinematics import planar_fk  # noqa: E402
 
 L1, L2 = 0.5, 0.5
 

@@ -10,7 +10,7 @@ the GIL).
 
 Where the time went (MLCC Table 1 arm: plant 2 + 2 modes, controller 1 + 1,
 3 s at 1 kHz, 8 RK4 substeps; 2-core AMD EPYC, shared): ``simulate_closed_loop``
-takes 0.23 s (13x real time). cProfile: 47 % in the compiled ``_kernels.rk4``
+takes 0.23 s (13x real time). cProfile: 47 % in the compiled ``kernels.rk4``
 (44 µs a period: 32 forward-dynamics evaluations of 1.4 µs, a third of it the
 allocation of 15 small work arrays and calls with dozens of array arguments),
 ~45 % Python around it (``Simulator.step`` validation/clamp/finite check ≈ 10 µs,
@@ -22,9 +22,9 @@ the rest 0.7 µs). What is left is the arithmetic itself: halving ``substeps``
 halves the time (4 substeps: ≈ 92x, tip within 2e-7 m of 16 substeps).
 
 Here the loop is one compiled function. The plant integrator is the plant's own:
-``flexarm_sim._kernels.rk4_ws`` (what ``Simulator.step`` / ``Simulator.run`` call;
-allocation-free, lower-triangle M, see ``_kernels._dynamics``) with one workspace
-per trial, and the recorded tip is ``_kernels.tip_position``. This module holds no
+``flexarm_sim.kernels.rk4_ws`` (what ``Simulator.step`` / ``Simulator.run`` call;
+allocation-free, lower-triangle M, see ``kernels._dynamics``) with one workspace
+per trial, and the recorded tip is ``kernels.tip_position``. This module holds no
 dynamics.
 
 The controller is ``smc._closed_loop_step`` itself (no copy), called with the
@@ -44,7 +44,7 @@ from typing import Optional, Sequence
 import numpy as np
 from numba import njit
 
-from flexarm_sim import FlexibleArm, _kernels
+from flexarm_sim import FlexibleArm, kernels
 from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError, Simulator
 
 from . import smc
@@ -56,7 +56,7 @@ _OK, _BAD_COMMAND, _BAD_STATE = 0, 1, 2
 
 
 # ------------------------------------------------------------ plant step
-# The plant's integrator is flexarm_sim._kernels.rk4_ws (the one Simulator.step /
+# The plant's integrator is flexarm_sim.kernels.rk4_ws (the one Simulator.step /
 # Simulator.run use): allocation-free, so it is called here with one workspace.
 
 
@@ -81,7 +81,7 @@ def _plant_step(x, y, u, applied, dt, substeps, km, m_p, i_p, stall, no_load, ws
         applied[i] = v
     for i in range(2 * n):
         y[i] = x[i]
-    _kernels.rk4_ws(y, applied, dt, substeps, km, m_p, i_p, ws)
+    kernels.rk4_ws(y, applied, dt, substeps, km, m_p, i_p, ws)
     for i in range(2 * n):
         if not np.isfinite(y[i]):
             return _BAD_STATE
@@ -96,7 +96,7 @@ def _record_state(k, x, km, Q, QD, TIP, tip2):
     for i in range(n):
         Q[k, i] = x[i]
         QD[k, i] = x[n + i]
-    _kernels.tip_position(x[:n], km, tip2)
+    kernels.tip_position(x[:n], km, tip2)
     TIP[k, 0] = tip2[0]
     TIP[k, 1] = tip2[1]
 
@@ -111,7 +111,7 @@ def _smc_trial(x, nsteps, dt, substeps, km, m_p, i_p, stall, no_load, sel,
     n = x.shape[0] // 2
     nj = QR.shape[1]
     nfc = sel.shape[0]
-    ws = _kernels.workspace(n)
+    ws = kernels.workspace(n)
     y = np.empty(2 * n)
     tip2 = np.empty(2)
     q_r = np.empty(nj)
@@ -160,7 +160,7 @@ def _open_loop_trial(x, nsteps, dt, substeps, km, m_p, i_p, stall, no_load,
     """The loop of ``simulate_closed_loop`` for an OpenLoopController (UTAB: τ per sample)."""
     n = x.shape[0] // 2
     nj = UTAB.shape[1]
-    ws = _kernels.workspace(n)
+    ws = kernels.workspace(n)
     y = np.empty(2 * n)
     tip2 = np.empty(2)
     u = np.empty(nj)
@@ -193,12 +193,12 @@ def _guard_cache() -> None:
     """Drop this module's numba cache when a module it compiles in has changed.
 
     numba's cache is keyed on this file only; the trial kernels embed
-    ``smc._closed_loop_step`` and ``_kernels.rk4_ws``, so an edit there must
+    ``smc._closed_loop_step`` and ``kernels.rk4_ws``, so an edit there must
     invalidate them too (a stamp of those sources is kept beside the cache).
     """
     try:
         h = hashlib.sha1()
-        for mod in (smc, _kernels):
+        for mod in (smc, kernels):
             with open(mod.__file__, "rb") as f:
                 h.update(f.read())
         digest = h.hexdigest()

@@ -135,7 +135,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 from numba import njit
 
-from flexarm_sim import FlexibleArm, _kernels
+from flexarm_sim import FlexibleArm, kernels
 from flexarm_sim.motor import clamp_torque
 from flexarm_sim.simulator import DEFAULT_SUBSTEPS, Simulator
 
@@ -370,8 +370,8 @@ def _model_eval(km, m_lo, m_hi, i_p, use_range, q, qd, nj, M, h, Mhat, Nhat, out
     if use_range:
         M2 = np.empty((n, n))
         h2 = np.empty(n)
-        _kernels.mass_bias(q, qd, km, m_lo, i_p, M, h, out3)
-        _kernels.mass_bias(q, qd, km, m_hi, i_p, M2, h2, out3)
+        kernels.mass_bias(q, qd, km, m_lo, i_p, M, h, out3)
+        kernels.mass_bias(q, qd, km, m_hi, i_p, M2, h2, out3)
         A = np.empty((nj, nj))
         B = np.empty((nj, nj))
         Na = np.empty(nj)
@@ -388,7 +388,7 @@ def _model_eval(km, m_lo, m_hi, i_p, use_range, q, qd, nj, M, h, Mhat, Nhat, out
             for k in range(n):
                 M[i, k] = 0.5 * (M[i, k] + M2[i, k])
     else:
-        _kernels.mass_bias(q, qd, km, m_lo, i_p, M, h, out3)
+        kernels.mass_bias(q, qd, km, m_lo, i_p, M, h, out3)
         _schur(M, h, nj, Mhat, Nhat)
 
 
@@ -543,7 +543,7 @@ def _prescribed(km, m_p, i_p, qr, qdr, qddr, dt, nsteps, qf0, qdf0, q_out, qd_ou
                 else:
                     q[nj + i] = f[i] + w * dt * ks_v[stage - 1, i]
                     qd[nj + i] = fd[i] + w * dt * ks_a[stage - 1, i]
-            _kernels.mass_bias(q, qd, km, m_p, i_p, M, h, out3)
+            kernels.mass_bias(q, qd, km, m_p, i_p, M, h, out3)
             for i in range(nf):
                 acc = h[nj + i]
                 for c in range(nj):
@@ -865,7 +865,7 @@ class ComputedTorqueController:
         q, qd = np.zeros(n), np.zeros(n)
         q[:nj], qd[:nj] = q_r, qd_r
         M, h = np.empty((n, n)), np.empty(n)
-        _kernels.mass_bias(q, qd, m.km, m.mid_mass, m.i_p, M, h, np.empty(3))
+        kernels.mass_bias(q, qd, m.km, m.mid_mass, m.i_p, M, h, np.empty(3))
         v = qddref - self.kd * (qd[:nj] - qdref) - self.kp * (q[:nj] - qref)
         u_raw = M[:nj, :nj] @ v + h[:nj]
         u, sat = motor_clamp(self.arm, u_raw, qd[:nj])
@@ -978,7 +978,7 @@ def simulate_closed_loop(plant_arm: FlexibleArm, controller, duration, control_p
     M, h = np.empty((n, n)), np.empty(n)
     tip = np.empty((nsteps + 1, 2))
     for k in range(nsteps + 1):
-        _kernels.mass_bias(rec["q"][k], rec["qd"][k], plant_arm.kernel_model,
+        kernels.mass_bias(rec["q"][k], rec["qd"][k], plant_arm.kernel_model,
                            plant_arm.payload_mass, plant_arm.payload_inertia, M, h, out3)
         tip[k] = out3[:2]
     rec["tip"] = tip

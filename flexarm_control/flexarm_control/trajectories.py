@@ -37,6 +37,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from flexarm_sim.kinematics import planar_fk
+
 __all__ = [
     'SINGULARITY_TOL',
     'JointTrajectory',
@@ -45,7 +47,6 @@ __all__ = [
     'QuinticTrajectory',
     'CartesianQuinticTrajectory',
     'WaypointTrajectory',
-    'planar_fk',
     'planar_2link_fk',
     'planar_2link_ik',
     'planar_2link_jacobian',
@@ -141,23 +142,6 @@ def quintic_time_scaling(tau):
 # --------------------------------------------------------------------------
 # kinematics
 # --------------------------------------------------------------------------
-
-def planar_fk(q, lengths) -> np.ndarray:
-    """Tip position of a rigid planar n-link arm with relative joint angles.
-
-    ``q`` has shape (..., n); returns shape (..., 2) with
-    ``x = sum_i L_i cos(q_1+..+q_i)``, ``y = sum_i L_i sin(q_1+..+q_i)``.
-    """
-    q = np.asarray(q, dtype=float)
-    L = np.asarray(lengths, dtype=float).reshape(-1)
-    if q.shape[-1:] != L.shape:
-        raise ValueError(
-            f'need one link length per joint: q has {q.shape[-1:] or "no"} joints, '
-            f'{L.size} lengths given')
-    phi = np.cumsum(q, axis=-1)
-    return np.stack([np.sum(L * np.cos(phi), axis=-1),
-                     np.sum(L * np.sin(phi), axis=-1)], axis=-1)
-
 
 def planar_2link_fk(q1, q2, L1, L2):
     """Forward kinematics of the rigid 2-link arm: returns ``(x, y)``.

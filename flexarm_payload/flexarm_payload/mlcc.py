@@ -323,7 +323,7 @@ class OpenLoopResponse:
 def _evaluator(arm: FlexibleArm):
     """(q, qd) -> (M, N, tip) with preallocated buffers (compiled kernel)."""
     try:
-        from flexarm_sim import _kernels
+        from flexarm_sim import kernels
         km = arm.kernel_model
         m_p, i_p = float(arm.payload_mass), float(arm.payload_inertia)
         n = arm.n_dof
@@ -332,7 +332,7 @@ def _evaluator(arm: FlexibleArm):
         out = np.empty(3)
 
         def f(q, qd):
-            _kernels.mass_bias(q, qd, km, m_p, i_p, M, h, out)
+            kernels.mass_bias(q, qd, km, m_p, i_p, M, h, out)
             return M, h, out
 
         f(np.zeros(n), np.zeros(n))

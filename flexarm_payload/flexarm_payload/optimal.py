@@ -67,7 +67,7 @@ def mass_bias_np(km, m_p, i_p, q, qd):
     """M(q), h(q, q̇) for a batch: q, q̇ of shape (n, *batch), of any float, complex or
     object (CasADi symbols) dtype.
 
-    Same formulation and arrays as :func:`flexarm_sim._kernels.mass_bias`; returns
+    Same formulation and arrays as :func:`flexarm_sim.kernels.mass_bias`; returns
     ``M`` of shape (*batch, n, n) and ``h`` of shape (*batch, n).
     """
     q = np.asarray(q)

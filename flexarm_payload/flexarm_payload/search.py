@@ -34,6 +34,7 @@ import numpy as np
 
 from flexarm_control.settings import build_controller, build_trajectory, with_defaults
 from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.kinematics import planar_fk
 from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError
 
 from .mlcc import TrialVerdict, evaluate_trial, open_loop_mlcc, search_max_payload
@@ -136,9 +137,7 @@ def trial_verdict(config: SearchConfig, payload: float, t, tip, q_ref, tau, qd_j
     ``tau`` (N, n) torque applied over [t_k, t_k+1); ``qd_joints`` (N, n).
     """
     params = config.plant_params(payload)
-    lengths = np.array([link.length for link in params.links])
-    angles = np.cumsum(np.asarray(q_ref, dtype=float), axis=1)
-    tip_ref = np.stack([np.cos(angles) @ lengths, np.sin(angles) @ lengths], axis=1)
+    tip_ref = planar_fk(q_ref, [link.length for link in params.links])
     return evaluate_trial(t, tip, tip_ref, tau, qd_joints, params.stall_torques(),
                           params.no_load_speeds(), config.accuracy_bound, mode="closed_loop",
                           payload=float(payload))

@@ -5,14 +5,15 @@ Generalised coordinates ``q = [q_1..q_n, q_11..q_1m1, q_21..]``: joint angles
 (q = [q_r; q_f], eq. 1–2), Yao 1993 (z, eq. 5) and Robotica 2009 (Q, eq. 3).
 The model is the Lagrangian assumed-modes model of those papers with payload
 mass and rotary inertia at the tip and lumped joint masses and hub inertias
-(Yao 1993 eq. 1–2); see :mod:`flexarm_sim._kernels` for the formulation.
+(Yao 1993 eq. 1–2); see :mod:`flexarm_sim.kernels` for the formulation.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from . import _kernels
+from . import kernels
+from .kinematics import planar_fk
 from .modes import LinkModes
 from .params import ArmParams
 
@@ -70,7 +71,7 @@ class FlexibleArm:
         twin.payload_mass, twin.payload_inertia = twin.params.payload.mass, twin.params.payload.inertia
         return twin
 
-    def _build_kernel_model(self) -> _kernels.KernelModel:
+    def _build_kernel_model(self) -> kernels.KernelModel:
         p, n, n_links = self.params, self.n_dof, self.n_joints
         width = 2 + max(self.modes_per_link)
         offsets = self.mode_offsets()
@@ -121,7 +122,7 @@ class FlexibleArm:
                                       np.sqrt(np.diag(link.stiffness) * np.diag(link.modal_mass)))
             damping[i, i] = jp.viscous_friction
         with_gravity = bool(np.any(np.asarray(p.gravity, dtype=float) != 0.0))
-        return _kernels.KernelModel(
+        return kernels.KernelModel(
             link_off=np.array(offsets, dtype=np.int64),
             link_nm=np.array(self.modes_per_link, dtype=np.int64),
             angle=angle, tip_zeta=tip_zeta,
@@ -131,13 +132,13 @@ class FlexibleArm:
             stiffness=stiffness, damping=damping,
             gravity=np.array(p.gravity, dtype=float),
             payload_omega=angle[-1] + slope[-1],
-            cols=_kernels.plant_columns(angle, offsets, self.modes_per_link, n),
+            cols=kernels.plant_columns(angle, offsets, self.modes_per_link, n),
             with_gravity=np.array([with_gravity], dtype=np.int64),
-            **dict(zip(("seq_start", "seq_zeta", "seq_w", "seq_kind"), _kernels.point_sequence(
+            **dict(zip(("seq_start", "seq_zeta", "seq_w", "seq_kind"), kernels.point_sequence(
                 pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, with_gravity))))
 
     @property
-    def kernel_model(self) -> _kernels.KernelModel:
+    def kernel_model(self) -> kernels.KernelModel:
         return self._km
 
     # ------------------------------------------------------------- dynamics
@@ -147,7 +148,7 @@ class FlexibleArm:
         M = np.empty((self.n_dof, self.n_dof))
         h = np.empty(self.n_dof)
         out = np.empty(3)
-        _kernels.mass_bias(q, qd, self._km, self.payload_mass, self.payload_inertia, M, h, out)
+        kernels.mass_bias(q, qd, self._km, self.payload_mass, self.payload_inertia, M, h, out)
         return M, h, out
 
     def mass_matrix(self, q) -> np.ndarray:
@@ -169,7 +170,7 @@ class FlexibleArm:
         qd = _as_vector("qd", qd, self.n_dof)
         tau = _as_vector("tau", tau, self.n_joints)
         qdd = np.empty(self.n_dof)
-        _kernels.accel(q, qd, tau, self._km, self.payload_mass, self.payload_inertia, qdd)
+        kernels.accel(q, qd, tau, self._km, self.payload_mass, self.payload_inertia, qdd)
         return qdd
 
     def stiffness_matrix(self) -> np.ndarray:
@@ -179,15 +180,13 @@ class FlexibleArm:
     def tip_position(self, q) -> np.ndarray:
         """End-effector (x, y) including link deflections (Yao 1993 eq. 21)."""
         out = np.empty(2)
-        _kernels.tip_position(_as_vector("q", q, self.n_dof), self._km, out)
+        kernels.tip_position(_as_vector("q", q, self.n_dof), self._km, out)
         return out
 
     def rigid_tip_position(self, q_joints) -> np.ndarray:
         """End-effector (x, y) of the undeflected arm at joint angles q_r (eq. 22)."""
         q_joints = _as_vector("q_joints", q_joints, self.n_joints)
-        theta = np.cumsum(q_joints)
-        lengths = np.array([lp.length for lp in self.params.links])
-        return np.array([np.sum(lengths * np.cos(theta)), np.sum(lengths * np.sin(theta))])
+        return planar_fk(q_joints, [lp.length for lp in self.params.links])
 
     def link_angles(self, q) -> np.ndarray:
         """Absolute angle of each link frame (joint angles plus upstream tip slopes)."""

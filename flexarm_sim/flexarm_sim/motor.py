@@ -1,16 +1,30 @@
-"""DC-motor torque–speed envelope (MLCC paper eq. 42–43; Yao 1993 eq. 11)."""
+"""DC-motor torque–speed envelope (MLCC paper eq. 42–43; Yao 1993 eq. 11).
+
+:func:`torque_bounds` is the one formula. It is plain arithmetic, so the same function
+serves floats, numpy arrays, CasADi symbols and (compiled with ``numba.njit``) the
+compiled kernels.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 
-def torque_envelope(qd, stall_torque, no_load_speed):
-    """Bounds (τ_L, τ_U) = (−K1 − K2 q̇, K1 − K2 q̇), K1 = T_s, K2 = T_s/ω_nl, per joint."""
-    qd = np.asarray(qd, dtype=float)
+def envelope_constants(stall_torque, no_load_speed):
+    """(K1, K2) of the envelope: K1 = T_s, K2 = T_s/ω_nl, per joint (float arrays)."""
     k1 = np.asarray(stall_torque, dtype=float)
-    k2 = k1 / np.asarray(no_load_speed, dtype=float)
+    return k1, k1 / np.asarray(no_load_speed, dtype=float)
+
+
+def torque_bounds(qd, k1, k2):
+    """Bounds (τ_L, τ_U) = (−K1 − K2 q̇, K1 − K2 q̇) at joint speed q̇ (MLCC eq. 42–43)."""
     return -k1 - k2 * qd, k1 - k2 * qd
+
+
+def torque_envelope(qd, stall_torque, no_load_speed):
+    """Bounds (τ_L, τ_U) per joint at speed q̇ from the stall torques and no-load speeds."""
+    k1, k2 = envelope_constants(stall_torque, no_load_speed)
+    return torque_bounds(np.asarray(qd, dtype=float), k1, k2)
 
 
 def clamp_torque(tau, qd, stall_torque, no_load_speed):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from . import _kernels
+from . import kernels
 from .model import FlexibleArm
 from .motor import clamp_torque
 
@@ -128,7 +128,7 @@ class Simulator:
         states = np.empty((taus.shape[0] + 1, self.state.size))
         applied = np.empty_like(taus)
         arm = self.arm
-        _kernels.rollout(self.state, taus, self.control_period, self.substeps, arm.kernel_model,
+        kernels.rollout(self.state, taus, self.control_period, self.substeps, arm.kernel_model,
                          arm.payload_mass, arm.payload_inertia, self._stall, self._no_load,
                          self.apply_envelope, states, applied)
         if not np.all(np.isfinite(states[-1])):
@@ -142,7 +142,7 @@ class Simulator:
     def _integrate(self, state, tau):
         arm = self.arm
         if self.integrator == "rk4":
-            return _kernels.rk4(state, tau, self.control_period, self.substeps, arm.kernel_model,
+            return kernels.rk4(state, tau, self.control_period, self.substeps, arm.kernel_model,
                                 arm.payload_mass, arm.payload_inertia)
         n = arm.n_dof
 

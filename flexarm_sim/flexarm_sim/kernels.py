@@ -26,6 +26,11 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from . import motor
+
+#: the envelope formula of :mod:`flexarm_sim.motor`, compiled for the kernels
+torque_bounds = njit(cache=True, nogil=True, inline='always')(motor.torque_bounds)
+
 
 class KernelModel(NamedTuple):
     link_off: np.ndarray     # (L,) int: index of the link's first mode in q
@@ -366,9 +371,7 @@ def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states,
         for j in range(nj):
             t = taus[k, j]
             if clamp:
-                k2 = stall[j] / no_load[j]
-                lower = -stall[j] - k2 * x[n + j]
-                upper = stall[j] - k2 * x[n + j]
+                lower, upper = torque_bounds(x[n + j], stall[j], stall[j] / no_load[j])
                 t = min(max(t, lower), upper)
             tau[j] = t
             applied[k, j] = t

@@ -1,0 +1,23 @@
+"""Rigid forward kinematics of a planar serial arm (the desired tip of a joint reference)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def planar_fk(q, lengths) -> np.ndarray:
+    """Tip position of a rigid planar n-link arm with relative joint angles.
+
+    ``q`` has shape (..., n); returns shape (..., 2) with
+    ``x = sum_i L_i cos(q_1+..+q_i)``, ``y = sum_i L_i sin(q_1+..+q_i)``
+    (MLCC paper eq. 22 with the deflections set to zero).
+    """
+    q = np.asarray(q, dtype=float)
+    L = np.asarray(lengths, dtype=float).reshape(-1)
+    if q.shape[-1:] != L.shape:
+        raise ValueError(
+            f'need one link length per joint: q has {q.shape[-1:] or "no"} joints, '
+            f'{L.size} lengths given')
+    phi = np.cumsum(q, axis=-1)
+    return np.stack([np.sum(L * np.cos(phi), axis=-1),
+                     np.sum(L * np.sin(phi), axis=-1)], axis=-1)
