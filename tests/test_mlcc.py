@@ -1,4 +1,4 @@
-"""MLCC library (flexarm_payload.mlcc): trial verdicts, open-loop MLCC, generic search.
+"""MLCC library (flexarm_payload.verdict, .openloop, .sweep): trial verdicts, open-loop MLCC, generic search.
 
 Physics checks only assert what is certain (orderings, agreement of the two
 methods, the binding constraint being active at the MLCC); the papers'
@@ -14,9 +14,10 @@ import pytest
 
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_control.trajectories import yao1993_trajectory
-from flexarm_payload.mlcc import (
-    evaluate_trial, open_loop_mlcc, open_loop_mlcc_bisection, open_loop_response,
-    open_loop_trial, search_max_payload)
+from flexarm_payload.openloop import (
+    open_loop_mlcc, open_loop_mlcc_bisection, open_loop_response, open_loop_trial)
+from flexarm_payload.sweep import search_max_payload
+from flexarm_payload.verdict import evaluate_trial
 
 DT = 5e-3          # RK4 step for the tests (the response agrees with 1 ms to ~1e-9)
 R_P = 0.01         # Yao 1993: R_p = 10 mm

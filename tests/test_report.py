@@ -6,7 +6,8 @@ import shutil
 import pytest
 
 from flexarm_payload.report import PLOT_FILES, PLOTS_DIR, SUMMARY_FILE, write_report
-from flexarm_payload.search import RESULTS_FILE, SearchConfig, run_search
+from flexarm_payload.results import RESULTS_FILE
+from flexarm_payload.search import SearchConfig, run_search
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -21,7 +21,7 @@ import pytest
 
 from flexarm_control.trajectories import yao1993_trajectory
 from flexarm_payload import reproduce as rp
-from flexarm_payload.mlcc import open_loop_mlcc
+from flexarm_payload.openloop import open_loop_mlcc
 from flexarm_payload.search import run_search
 from flexarm_sim import ArmParams, FlexibleArm
 

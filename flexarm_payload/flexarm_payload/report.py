@@ -4,7 +4,7 @@
 summary that :func:`flexarm_payload.search.run_search` returned), recomputes
 in-process, deterministically, the signals it needs —
 
-* the open-loop prescribed-motion response (:func:`flexarm_payload.mlcc.
+* the open-loop prescribed-motion response (:func:`flexarm_payload.openloop.
   open_loop_response`, the model the open-loop MLCC iteration uses) at the
   open-loop MLCC and at no load;
 * the closed-loop trials (:func:`flexarm_payload.search.in_process_trial`, the
@@ -45,8 +45,9 @@ from matplotlib.figure import Figure
 from flexarm_control.settings import trajectory_spec
 from flexarm_sim import FlexibleArm, torque_envelope
 
-from .mlcc import open_loop_response
-from .search import RESULTS_FILE, SearchConfig, in_process_trial
+from .openloop import open_loop_response
+from .results import RESULTS_FILE
+from .search import SearchConfig, in_process_trial
 
 __all__ = ["write_report", "PLOT_FILES", "SUMMARY_FILE"]
 

@@ -1,8 +1,8 @@
 """``make reproduce``: every published figure of the seed papers, recomputed, in ``docs/reproduction.md``.
 
 ``python -m flexarm_payload.reproduce [--quick] [--no-ros] [--out DIR]`` runs, through the public
-entry points only (:func:`flexarm_payload.mlcc.open_loop_mlcc`, :func:`~flexarm_payload.mlcc.
-open_loop_mlcc_bisection`, :func:`~flexarm_payload.mlcc.search_max_payload`,
+entry points only (:func:`flexarm_payload.openloop.open_loop_mlcc`, :func:`~flexarm_payload.openloop.
+open_loop_mlcc_bisection`, :func:`~flexarm_payload.sweep.search_max_payload`,
 :func:`flexarm_payload.search.run_search` / :func:`~flexarm_payload.search.in_process_trial`,
 :func:`flexarm_payload.report.write_report`, the ``flexarm-plant`` / ``flexarm-controller`` /
 ``flexarm-search`` executables), the cases
@@ -56,8 +56,9 @@ from flexarm_control.trajectories import Yao1993Trajectory, yao1993_trajectory
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.params import resolve_arm_file
 
-from .mlcc import (TrialVerdict, evaluate_trial, open_loop_mlcc, open_loop_mlcc_bisection,
-                   open_loop_response, search_max_payload)
+from .openloop import open_loop_mlcc, open_loop_mlcc_bisection, open_loop_response
+from .sweep import search_max_payload
+from .verdict import TrialVerdict, evaluate_trial
 from .search import SearchConfig, in_process_trial, run_search
 
 REPO = Path(__file__).resolve().parents[2]
@@ -184,7 +185,7 @@ def start_state_trial(params: ArmParams, traj, payload: float, r_p: float, const
                       start: str = "rest", n_points: int = 64, dt: float = 1e-3) -> TrialVerdict:
     """Open-loop (prescribed-motion) trial with the modes starting at rest or quasi-static.
 
-    ``start='rest'`` is :func:`~flexarm_payload.mlcc.open_loop_trial`'s case (cross-check);
+    ``start='rest'`` is :func:`~flexarm_payload.openloop.open_loop_trial`'s case (cross-check);
     ``start='quasi_static'`` starts the modes in the equilibrium of eq. 2-II at t = 0 under the
     initial acceleration (q̇_f(0) = 0), i.e. as if the arm had been accelerating forever.
     """
@@ -549,7 +550,7 @@ def run_mlcc(budget: Budget, scratch: Path, plots: Path) -> dict:
         s = _summ(doc)
         s["no_load_closed"] = _closed_at(doc, 0.0)
         # no-load deviations, open vs closed loop (does the controller improve the accuracy?)
-        from .mlcc import open_loop_trial
+        from .openloop import open_loop_trial
         ol0 = open_loop_trial(cfg.plant_params(), cfg.trajectory(), cfg.accuracy_bound, 0.0)
         cl0 = in_process_trial(cfg, 0.0)[0]
         s.update(no_load_open_dev=ol0.max_deviation, no_load_closed_dev=cl0.max_deviation)
@@ -986,7 +987,7 @@ def write_document(doc_path: Path, budget: Budget, yao: dict, mlcc: dict, obs: d
     w("")
     w(f"Yao computes the DLCC in one shot from m_e = {YAO['m_e']} kg (eq. 17b, m_load = c·m_e); the MLCC paper "
       "iterates (step 11). With our point-wise coefficient (total allowable load in units of the trial load, "
-      "`mlcc.py` docstring):")
+      "`openloop.py` docstring):")
     w("")
     w("| reading | actuator-only DLCC |")
     w("|---|---|")

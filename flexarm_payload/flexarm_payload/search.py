@@ -1,47 +1,42 @@
 """The MLCC search: configuration, trials, results on disk (no ROS).
 
 One search = the open-loop MLCC (MLCC paper steps 1–11, prescribed joint
-motion, :func:`flexarm_payload.mlcc.open_loop_mlcc`) and the closed-loop
+motion, :func:`flexarm_payload.openloop.open_loop_mlcc`) and the closed-loop
 MLCC (MLCC paper Fig. 3: the controlled plant with torques clamped to the
 DC-motor envelope; a trial passes when the tip stays within R_p over the
 whole trial), found by a coarse sweep plus bisection
-(:func:`flexarm_payload.mlcc.search_max_payload`). The closed-loop trials run
+(:func:`flexarm_payload.sweep.search_max_payload`). The closed-loop trials run
 either in-process (:func:`in_process_trial`) or through the ROS graph (the
 search node supplies its own trial function); both judge the trial from the
 same signals (:func:`trial_verdict`), so they give the same MLCC.
 
-Results are written after every trial, atomically: ``results.json`` (summary
-and every trial) and ``trials.csv``. Re-running a search with the same
-configuration in the same folder resumes it: finished trials are reused.
+Results are written after every trial (:mod:`flexarm_payload.results`). Re-running a
+search with the same configuration (and the same arm, trajectory files) in the same
+folder resumes it: finished trials are reused.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
-import io
 import json
 import math
-import os
-import tempfile
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
-import numpy as np
 
 from flexarm_control.settings import build_controller, build_trajectory, with_defaults
 from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.params import resolve_arm_file
 from flexarm_sim.kinematics import planar_fk
 from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError
 
-from .mlcc import TrialVerdict, evaluate_trial, open_loop_mlcc, search_max_payload
+from .openloop import open_loop_mlcc
+from .results import ResultsStore
+from .sweep import search_max_payload
+from .verdict import TrialVerdict, evaluate_trial
 
-RESULTS_FILE, TRIALS_FILE = "results.json", "trials.csv"
-TRIAL_COLUMNS = ("index", "payload_kg", "passed", "binding_constraint", "max_deviation_m",
-                 "max_torque_ratio", "saturation_time_s", "first_violation_s", "bag")
 
 
 @dataclass(frozen=True)
@@ -88,6 +83,7 @@ class SearchConfig:
             settings["payload_estimate"] = 0.0
         object.__setattr__(self, "controller", with_defaults(settings))
         params = ArmParams.from_yaml(self.arm)  # refuse an unknown or invalid arm now
+        object.__setattr__(self, "_arm_params", params)  # parsed once per search
         # and invalid controller settings (a missing trajectory file, feed-forward without
         # torques, ...) now, not as failed trials
         build_controller(self.controller_settings(self.payload_min), tuple(link.n_modes for link in params.links))
@@ -104,19 +100,28 @@ class SearchConfig:
         return dataclasses.asdict(self)
 
     def digest(self) -> str:
-        """Hash of the configuration; with a waypoints trajectory also of the file's content
-        (a re-planned file in the same place is another search, never resumed)."""
+        """Hash of the configuration and of the files it names: the plant's arm file, the
+        controller's arm file and a waypoints trajectory file (an edited arm or a re-planned
+        trajectory in the same place is another search, never resumed)."""
         h = hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode())
-        if self.controller["trajectory.type"] == "waypoints":
-            h.update(Path(self.controller["trajectory.file"]).read_bytes())
+        for path in self.input_files():
+            h.update(path.read_bytes())
         return h.hexdigest()[:16]
+
+    def input_files(self) -> list:
+        """The files whose content defines the search besides the settings themselves."""
+        files = [resolve_arm_file(self.arm), resolve_arm_file(self.controller["arm"])]
+        if self.controller["trajectory.type"] == "waypoints":
+            files.append(Path(self.controller["trajectory.file"]))
+        return files
 
     @property
     def duration(self) -> float:
         return float(self.controller["run_duration"])
 
     def plant_params(self, payload: float = 0.0) -> ArmParams:
-        return ArmParams.from_yaml(self.arm).with_payload(payload)
+        """The plant's arm (parsed once, when the configuration was made) carrying ``payload``."""
+        return self._arm_params.with_payload(payload)
 
     def controller_settings(self, payload: float) -> dict:
         settings = dict(self.controller)
@@ -171,88 +176,6 @@ def diverged_verdict(config: SearchConfig, payload: float, reason: str) -> Trial
                         first_actuator_violation=None, joint_max_torque_ratio=(math.nan,) * n,
                         joint_saturation_time=(math.nan,) * n, joint_time_of_max_ratio=(math.nan,) * n,
                         payload=float(payload), extra={"diverged": reason})
-
-
-# --------------------------------------------------------------- results
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def verdict_row(index: int, verdict: TrialVerdict, bag: Optional[str]) -> dict:
-    """One trial as a results row (a diverged trial's non-finite figures become None)."""
-    finite = lambda v: v if v is None or math.isfinite(v) else None  # noqa: E731
-    return {"index": index, "payload_kg": verdict.payload, "passed": verdict.passed,
-            "binding_constraint": verdict.binding_constraint,
-            "max_deviation_m": finite(verdict.max_deviation),
-            "max_torque_ratio": finite(verdict.max_torque_ratio),
-            "saturation_time_s": finite(verdict.saturation_time),
-            "first_violation_s": verdict.first_violation_time, "bag": bag,
-            "diverged": verdict.extra.get("diverged")}
-
-
-class ResultsStore:
-    """``results.json`` + ``trials.csv`` in an output folder, rewritten atomically."""
-
-    def __init__(self, out_dir, config: SearchConfig):
-        self.dir = Path(out_dir)
-        self.dir.mkdir(parents=True, exist_ok=True)
-        self.config = config
-        self.rows: list[dict] = []
-        self.summary: dict = {}
-        existing = self.dir / RESULTS_FILE
-        if existing.exists():
-            try:
-                old = json.loads(existing.read_text())
-            except (OSError, json.JSONDecodeError) as exc:
-                raise ValueError(f"{existing} is unreadable ({exc}); move it away to start afresh") from None
-            if old.get("config_digest") != config.digest():
-                raise ValueError(f"{self.dir} holds a search with another configuration; "
-                                 "choose another output folder or delete it")
-            self.rows = list(old.get("trials", []))
-            self.summary = {k: v for k, v in old.items() if k not in ("trials",)}
-
-    def finished(self, bag_ok: Callable[[str], bool] = lambda bag: True) -> dict:
-        """payload → row of the trials already done (whose bag, if any, is complete)."""
-        return {row["payload_kg"]: row for row in self.rows if row["bag"] is None or bag_ok(row["bag"])}
-
-    def add_trial(self, verdict: TrialVerdict, bag: Optional[str]) -> dict:
-        row = verdict_row(len(self.rows), verdict, bag)
-        self.rows.append(row)
-        self.write(status="running")
-        return row
-
-    def write(self, status: str, **summary) -> None:
-        self.summary.update(summary)
-        trajectory = {k.split(".", 1)[1]: v for k, v in self.config.controller.items()
-                      if k.startswith("trajectory.")}
-        doc = {"mlcc_open_loop_kg": None, "mlcc_closed_loop_kg": None,
-               "binding_constraint_open_loop": None, "binding_constraint_closed_loop": None}
-        doc.update(self.summary)
-        doc.update({"status": status, "arm": self.config.arm, "trajectory": trajectory,
-                    "accuracy_bound_m": self.config.accuracy_bound,
-                    "config_digest": self.config.digest(), "config": self.config.to_dict(),
-                    "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "trials": self.rows})
-        self.document = doc
-        _atomic_write(self.dir / RESULTS_FILE, json.dumps(doc, indent=2, default=_json_default) + "\n")
-        buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=TRIAL_COLUMNS)
-        writer.writeheader()
-        for row in sorted(self.rows, key=lambda r: r["index"]):
-            writer.writerow({k: ("" if row[k] is None else row[k]) for k in TRIAL_COLUMNS})
-        _atomic_write(self.dir / TRIALS_FILE, buf.getvalue())
-
-
-def _json_default(value):
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    raise TypeError(f"not JSON serialisable: {value!r}")
 
 
 # ---------------------------------------------------------------- search

@@ -1,7 +1,9 @@
-"""Maximum Load Carrying Capacity (MLCC) of flexible-link arms.
+"""Open-loop Maximum Load Carrying Capacity (MLCC paper steps 1–11; Yao 1993 eq. 12–24).
 
-Pure library module (numpy; the arm model comes from :mod:`flexarm_sim`);
-no ROS dependency.
+Pure library module (numpy; the arm model comes from :mod:`flexarm_sim`); no ROS.
+The joint motion is prescribed, the modes respond by MLCC paper eq. 2-II, and the
+load-coefficient iteration (or an exact bisection, the cross-check) finds the
+largest payload that keeps both bounds.
 
 References
 ----------
@@ -9,17 +11,7 @@ References
   manipulators for given dynamic trajectory": deflection bound eq. 8–10,
   DC-motor bounds eq. 11, actuator load coefficient eq. 12, 16, total
   coefficient eq. 17, procedure eq. 18–24.
-* Korayem et al. (2010), "the MLCC paper": open-loop steps 1–11, eq. 42–46;
-  closed loop (Fig. 3): torque clamped to the envelope, the trial passes when
-  the accuracy bound holds over the whole trajectory.
-
-Contents
---------
-``evaluate_trial``            verdict of one trial (open- or closed-loop).
-``open_loop_response``        prescribed-joint-motion flexible response (eq. 2-I/2-II).
-``open_loop_mlcc``            load-coefficient iteration (steps 5–11), linearised.
-``open_loop_mlcc_bisection``  exact bisection on the same trial (cross-check).
-``search_max_payload``        coarse sweep + bisection over an arbitrary trial.
+* Korayem et al. (2010), "the MLCC paper": open-loop steps 1–11, eq. 42–46.
 
 Load coefficients (what is implemented, and why it differs from the print)
 --------------------------------------------------------------------------
@@ -79,224 +71,28 @@ iterates bracket the fixed point.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from flexarm_sim.model import FlexibleArm
-from flexarm_sim.motor import envelope_ratio, torque_envelope
+from flexarm_sim.motor import torque_envelope
 from flexarm_sim.params import ArmParams
 
+from .verdict import (CONSTRAINTS, TrialVerdict, check_accuracy_bound, check_constraints,
+                      evaluate_trial, finite_float)
+
 __all__ = [
-    'CONSTRAINTS',
-    'TrialVerdict',
-    'evaluate_trial',
     'OpenLoopResponse',
     'open_loop_response',
     'MLCCResult',
     'open_loop_mlcc',
     'open_loop_mlcc_bisection',
     'open_loop_trial',
-    'SearchResult',
-    'search_max_payload',
 ]
 
-CONSTRAINTS = ('actuator', 'accuracy')
-_MODES = ('open_loop', 'closed_loop')
 
-
-# --------------------------------------------------------------------------
-# validation helpers
-# --------------------------------------------------------------------------
-
-def _finite_float(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {value!r}') from None
-    if not math.isfinite(v):
-        raise ValueError(f'{name} must be finite, got {value!r}')
-    return v
-
-
-def _check_bound(accuracy_bound) -> float:
-    r = _finite_float('accuracy_bound (R_p)', accuracy_bound)
-    if r <= 0.0:
-        raise ValueError(f'accuracy_bound (R_p) must be > 0, got {accuracy_bound!r}')
-    return r
-
-
-def _check_constraints(constraints) -> Tuple[str, ...]:
-    if isinstance(constraints, str):
-        constraints = (constraints,)
-    cons = tuple(constraints)
-    if not cons:
-        raise ValueError(f'need at least one constraint of {CONSTRAINTS}')
-    bad = [c for c in cons if c not in CONSTRAINTS]
-    if bad:
-        raise ValueError(f'unknown constraint(s) {bad}; expected a subset of {CONSTRAINTS}')
-    return tuple(c for c in CONSTRAINTS if c in cons)
-
-
-def _array2(name: str, a, rows: int, cols: Optional[int] = None) -> np.ndarray:
-    arr = np.asarray(a, dtype=float)
-    if arr.ndim == 1 and cols in (None, 1):
-        arr = arr[:, None]
-    if arr.ndim != 2 or arr.shape[0] != rows or (cols is not None and arr.shape[1] != cols):
-        want = f'({rows}, {cols if cols is not None else "n"})'
-        raise ValueError(f'{name} must have shape {want}, got {np.shape(a)}')
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f'{name} contains NaN or inf')
-    return arr
-
-
-# --------------------------------------------------------------------------
-# 1. trial evaluation
-# --------------------------------------------------------------------------
-
-@dataclass
-class TrialVerdict:
-    """Verdict of one trial.
-
-    ``passed``: every *deciding* constraint held at every sample.  Deciding
-    constraints: open loop -> the requested ``constraints`` (default both:
-    envelope ratio ≤ 1 AND deviation ≤ R_p); closed loop -> accuracy only
-    (the torque was clamped, saturation is information).
-    ``binding_constraint``: for a failed trial the violated deciding
-    constraint (if several: the one violated first; equal times -> the larger
-    relative excess); for a passed trial the deciding constraint closest to
-    its limit (highest utilisation); None only without deciding constraints.
-    ``max_torque_ratio`` = max over joints and time of ``envelope_ratio``;
-    ``saturation_time`` = time (zero-order hold over the sample intervals)
-    with any joint at or over its envelope (ratio ≥ 1 − sat_tol).
-    """
-
-    passed: bool
-    binding_constraint: Optional[str]
-    mode: str
-    max_deviation: float
-    max_torque_ratio: float
-    saturation_time: float
-    first_violation_time: Optional[float]
-    violated: Tuple[str, ...]
-    accuracy_bound: float
-    accuracy_utilisation: float          # max_deviation / R_p
-    time_of_max_deviation: float
-    first_accuracy_violation: Optional[float]
-    first_actuator_violation: Optional[float]
-    joint_max_torque_ratio: Tuple[float, ...]
-    joint_saturation_time: Tuple[float, ...]
-    joint_time_of_max_ratio: Tuple[float, ...]
-    saturated: bool = False
-    payload: Optional[float] = None
-    extra: Dict[str, Any] = field(default_factory=dict)
-
-    def summary(self) -> str:
-        s = 'PASS' if self.passed else 'FAIL'
-        return (f'{s} [{self.mode}] binding={self.binding_constraint} '
-                f'max_dev={self.max_deviation * 1e3:.3f} mm (R_p={self.accuracy_bound * 1e3:.3f} mm) '
-                f'max_ratio={self.max_torque_ratio:.4f} sat={self.saturation_time:.3f} s')
-
-
-def _hold_weights(t: np.ndarray) -> np.ndarray:
-    """Zero-order-hold duration of each sample: t[k+1] − t[k], 0 for the last."""
-    w = np.zeros_like(t)
-    if t.size > 1:
-        w[:-1] = np.diff(t)
-    return w
-
-
-def evaluate_trial(t, tip, tip_ref, tau, qd_joints, stall_torque, no_load_speed,
-                   accuracy_bound, mode: str = 'open_loop',
-                   constraints: Sequence[str] = CONSTRAINTS,
-                   sat_tol: float = 1e-6, torque_tol: float = 1e-9,
-                   payload: Optional[float] = None) -> TrialVerdict:
-    """Judge one trial from its sampled signals.
-
-    ``t`` (k,), ``tip``/``tip_ref`` (k, 2) actual and desired tip positions,
-    ``tau`` (k, n) joint torques (applied, for a closed loop the clamped
-    ones), ``qd_joints`` (k, n) joint rates (the envelope depends on them),
-    ``stall_torque``/``no_load_speed`` scalars or (n,).  Deviation is the
-    Euclidean tip distance (the circular bound of Yao 1993 Fig. 1, eq. 8).
-    ``mode='open_loop'``: the requested ``constraints`` decide;
-    ``mode='closed_loop'``: only the accuracy bound decides, saturation is
-    reported.  A torque violates the envelope when its ratio exceeds
-    ``1 + torque_tol``; a joint is saturated when its ratio is ≥ ``1 − sat_tol``.
-    """
-    if mode not in _MODES:
-        raise ValueError(f'mode must be one of {_MODES}, got {mode!r}')
-    cons = _check_constraints(constraints)
-    r_p = _check_bound(accuracy_bound)
-    t = np.asarray(t, dtype=float).reshape(-1)
-    if t.size == 0:
-        raise ValueError('need at least one sample')
-    if not np.all(np.isfinite(t)):
-        raise ValueError('t contains NaN or inf')
-    if t.size > 1 and np.any(np.diff(t) <= 0):
-        raise ValueError('t must be strictly increasing')
-    k = t.size
-    tip = _array2('tip', tip, k, 2)
-    tip_ref = _array2('tip_ref', tip_ref, k, 2)
-    tau = _array2('tau', tau, k)
-    n = tau.shape[1]
-    qd = _array2('qd_joints', qd_joints, k, n)
-    ts = np.broadcast_to(np.asarray(stall_torque, dtype=float), (n,))
-    wn = np.broadcast_to(np.asarray(no_load_speed, dtype=float), (n,))
-    if not (np.all(np.isfinite(ts)) and np.all(ts > 0) and np.all(np.isfinite(wn))
-            and np.all(wn > 0)):
-        raise ValueError('stall_torque and no_load_speed must be finite and > 0')
-
-    dev = np.linalg.norm(tip - tip_ref, axis=1)
-    ratio = envelope_ratio(tau, qd, ts, wn)             # (k, n)
-    w = _hold_weights(t)
-    sat = ratio >= 1.0 - sat_tol
-    over = ratio > 1.0 + torque_tol
-    acc_bad = dev > r_p
-
-    i_dev = int(np.argmax(dev))
-    max_dev = float(dev[i_dev])
-    max_ratio = float(np.max(ratio))
-    first_acc = float(t[np.argmax(acc_bad)]) if acc_bad.any() else None
-    any_over = over.any(axis=1)
-    first_act = float(t[np.argmax(any_over)]) if any_over.any() else None
-
-    deciding = cons if mode == 'open_loop' else ('accuracy',)
-    util = {'actuator': max_ratio, 'accuracy': max_dev / r_p}
-    first = {'actuator': first_act, 'accuracy': first_acc}
-    violated = tuple(c for c in deciding if first[c] is not None)
-    if violated:
-        binding = min(violated, key=lambda c: (first[c], -util[c]))
-        first_violation = first[binding]
-    else:
-        binding = max(deciding, key=lambda c: util[c]) if deciding else None
-        first_violation = None
-
-    return TrialVerdict(
-        passed=not violated,
-        binding_constraint=binding,
-        mode=mode,
-        max_deviation=max_dev,
-        max_torque_ratio=max_ratio,
-        saturation_time=float(np.sum(w[sat.any(axis=1)])),
-        first_violation_time=first_violation,
-        violated=violated,
-        accuracy_bound=r_p,
-        accuracy_utilisation=max_dev / r_p,
-        time_of_max_deviation=float(t[i_dev]),
-        first_accuracy_violation=first_acc,
-        first_actuator_violation=first_act,
-        joint_max_torque_ratio=tuple(float(v) for v in ratio.max(axis=0)),
-        joint_saturation_time=tuple(float(np.sum(w[sat[:, j]])) for j in range(n)),
-        joint_time_of_max_ratio=tuple(float(t[i]) for i in np.argmax(ratio, axis=0)),
-        saturated=bool(sat.any()),
-        payload=payload,
-    )
-
-
-# --------------------------------------------------------------------------
-# open-loop prescribed-motion response (MLCC paper eq. 2, steps 2–4, 6)
-# --------------------------------------------------------------------------
 
 @dataclass
 class OpenLoopResponse:
@@ -352,7 +148,7 @@ def open_loop_response(arm: FlexibleArm, trajectory, dt: float = 1e-3) -> OpenLo
     classical RK4 with step ``h = T/ceil(T/dt)`` over [0, T]; the joint
     torque is eq. 2-I, ``τ = M_rr q̈_r + M_rf q̈_f + N_r``.
     """
-    dt = _finite_float('dt', dt)
+    dt = finite_float('dt', dt)
     if dt <= 0:
         raise ValueError(f'dt must be > 0, got {dt!r}')
     T = float(trajectory.duration)
@@ -431,9 +227,6 @@ def _point_index(t: np.ndarray, n_points: Optional[int]) -> np.ndarray:
     return np.unique(np.clip(idx, 0, t.size - 1))
 
 
-# --------------------------------------------------------------------------
-# 2. open-loop MLCC
-# --------------------------------------------------------------------------
 
 @dataclass
 class MLCCResult:
@@ -472,8 +265,8 @@ class _OpenLoopProblem:
         else:
             raise ValueError('arm_params must be ArmParams, FlexibleArm or a built-in arm name')
         self.traj = trajectory
-        self.r_p = _check_bound(accuracy_bound)
-        self.constraints = _check_constraints(constraints)
+        self.r_p = check_accuracy_bound(accuracy_bound)
+        self.constraints = check_constraints(constraints)
         self.dt = dt
         self.n_points = n_points
         self.inertia_per_kg = float(inertia_per_kg)
@@ -537,7 +330,7 @@ def open_loop_trial(arm_params, trajectory, accuracy_bound, payload,
                     dt: float = 1e-3) -> TrialVerdict:
     """Verdict of one open-loop trial at ``payload`` (same points as the MLCC routines)."""
     prob = _OpenLoopProblem(arm_params, trajectory, accuracy_bound, constraints, n_points, dt)
-    m = _finite_float('payload', payload)
+    m = finite_float('payload', payload)
     if m < 0:
         raise ValueError(f'payload must be >= 0, got {payload!r}')
     return prob.trial(m)
@@ -569,16 +362,16 @@ def open_loop_mlcc(arm_params, trajectory, accuracy_bound, m_init: float = 0.1,
     """
     if stop_rule not in ('fixed_point', 'paper'):
         raise ValueError(f"stop_rule must be 'fixed_point' or 'paper', got {stop_rule!r}")
-    m = _finite_float('m_init', m_init)
+    m = finite_float('m_init', m_init)
     if m <= 0:
         raise ValueError(f'm_init must be > 0, got {m_init!r}')
-    tol = _finite_float('tol', tol)
+    tol = finite_float('tol', tol)
     if tol <= 0:
         raise ValueError(f'tol must be > 0, got {tol!r}')
     if int(max_iter) < 1:
         raise ValueError(f'max_iter must be >= 1, got {max_iter!r}')
     prob = _OpenLoopProblem(arm_params, trajectory, accuracy_bound, constraints, n_points, dt,
-                            _finite_float('inertia_init', inertia_init) / m)
+                            finite_float('inertia_init', inertia_init) / m)
     no_load = prob.verdict(prob.base)
     iterations: List[Tuple[float, float, float, float]] = []
     c_prev = None
@@ -641,14 +434,14 @@ def open_loop_mlcc_bisection(arm_params, trajectory, accuracy_bound, m_init: flo
     same digitised points as :func:`open_loop_mlcc`, assuming the pass/fail
     boundary is a single threshold.  ``mlcc_kg`` is the last passing payload.
     """
-    m0 = _finite_float('m_init', m_init)
+    m0 = finite_float('m_init', m_init)
     if m0 <= 0:
         raise ValueError(f'm_init must be > 0, got {m_init!r}')
-    tol = _finite_float('tol', tol)
+    tol = finite_float('tol', tol)
     if tol <= 0:
         raise ValueError(f'tol must be > 0, got {tol!r}')
     prob = _OpenLoopProblem(arm_params, trajectory, accuracy_bound, constraints, n_points, dt,
-                            _finite_float('inertia_init', inertia_init) / m0)
+                            finite_float('inertia_init', inertia_init) / m0)
     no_load = prob.verdict(prob.base)
     iterations: List[Tuple[float, float, float, float]] = []
     verdicts: Dict[float, TrialVerdict] = {0.0: no_load}
@@ -682,143 +475,3 @@ def open_loop_mlcc_bisection(arm_params, trajectory, accuracy_bound, m_init: flo
                       verdicts[lo], 'bisection', prob.constraints, prob.r_p,
                       'bracket_below_tol' if hi - lo <= tol else 'max_iter',
                       prob.n_sims, (lo, hi), no_load)
-
-
-# --------------------------------------------------------------------------
-# 3. generic (closed-loop) search
-# --------------------------------------------------------------------------
-
-@dataclass
-class SearchResult:
-    """Result of :func:`search_max_payload`.
-
-    ``mlcc_kg``: largest payload that passed with every smaller tested payload
-    of the sweep passing too (None when ``m_lo`` fails); ``bracket``:
-    (last pass, first fail) after bisection (hi = inf when all passed);
-    ``pattern``: pass/fail of the coarse sweep in payload order, at
-    ``sweep_payloads``; ``monotonic``: all tested payloads (sweep and
-    bisection), sorted, pass-then-fail; ``trials``: (payload, verdict) in
-    the order used, cached/resumed ones included (``reused`` lists those).
-    """
-
-    mlcc_kg: Optional[float]
-    bracket: Tuple[Optional[float], float]
-    monotonic: bool
-    pattern: List[bool]
-    sweep_payloads: List[float]
-    trials: List[Tuple[float, Any]]
-    n_evaluated: int
-    reused: List[float]
-    status: str
-    tol: float
-
-
-def _passed(v) -> bool:
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, dict):
-        return bool(v['passed'])
-    return bool(v.passed)
-
-
-def _key(m: float) -> float:
-    return round(float(m), 12)
-
-
-def search_max_payload(trial_fn: Callable, m_lo: float, m_hi: float, coarse_points: int = 6,
-                       tol: float = 0.01, done: Optional[Dict[float, Any]] = None,
-                       vectorized: bool = False, max_trials: int = 200) -> SearchResult:
-    """Coarse sweep over [m_lo, m_hi], then bisection between the last pass
-    and the first fail to ``tol`` (kg).
-
-    ``trial_fn(m) -> verdict`` (anything with ``.passed``, a dict with
-    'passed', or a bool); with ``vectorized=True`` ``trial_fn(array) ->
-    list of verdicts`` and the whole coarse sweep is one call.  No payload is
-    evaluated twice; ``done`` maps finished payloads to verdicts (resume) and
-    is updated in place with every new trial.  A non-monotonic sweep (e.g.
-    pass-fail-pass) is reported (``monotonic=False``); the bisection then
-    uses the first fail and the pass just below it, so ``mlcc_kg`` is the
-    largest payload below which every tested payload passed.
-    """
-    m_lo = _finite_float('m_lo', m_lo)
-    m_hi = _finite_float('m_hi', m_hi)
-    tol = _finite_float('tol', tol)
-    if m_lo < 0:
-        raise ValueError(f'm_lo must be >= 0, got {m_lo}')
-    if m_hi <= m_lo:
-        raise ValueError(f'm_hi must be > m_lo, got m_lo={m_lo}, m_hi={m_hi}')
-    if tol <= 0:
-        raise ValueError(f'tol must be > 0, got {tol}')
-    if int(coarse_points) != coarse_points or coarse_points < 2:
-        raise ValueError(f'coarse_points must be an integer >= 2, got {coarse_points!r}')
-    cache: Dict[float, Any] = {}
-    if done is not None:
-        for m, v in done.items():
-            mk = _finite_float('done payload', m)
-            cache[_key(mk)] = v
-    trials: List[Tuple[float, Any]] = []
-    reused: List[float] = []
-    used = set()
-    n_eval = 0
-
-    def use(m, v, fresh):
-        k = _key(m)
-        if k in used:
-            return
-        used.add(k)
-        trials.append((float(m), v))
-        if not fresh:
-            reused.append(float(m))
-
-    def run(ms: List[float]) -> List[Any]:
-        nonlocal n_eval
-        todo = []
-        for m in ms:
-            k = _key(m)
-            if k in cache:
-                use(m, cache[k], False)
-            elif k not in {_key(x) for x in todo}:
-                todo.append(m)
-        if todo:
-            if n_eval + len(todo) > max_trials:
-                raise RuntimeError(f'search exceeded max_trials={max_trials}')
-            if vectorized:
-                out = list(trial_fn(np.array(todo, dtype=float)))
-                if len(out) != len(todo):
-                    raise ValueError(f'vectorised trial_fn returned {len(out)} verdicts '
-                                     f'for {len(todo)} payloads')
-            else:
-                out = [trial_fn(float(m)) for m in todo]
-            for m, v in zip(todo, out):
-                cache[_key(m)] = v
-                if done is not None:
-                    done[float(m)] = v
-                use(m, v, True)
-            n_eval += len(todo)
-        return [cache[_key(m)] for m in ms]
-
-    grid = [float(x) for x in np.linspace(m_lo, m_hi, int(coarse_points))]
-    pattern = [_passed(v) for v in run(grid)]
-
-    def monotone() -> bool:
-        seen = sorted((m, _passed(v)) for m, v in trials)
-        flags = [p for _, p in seen]
-        return all(a or not b for a, b in zip(flags, flags[1:]))
-
-    if not pattern[0]:
-        return SearchResult(None, (None, grid[0]), monotone(), pattern, grid, trials, n_eval,
-                            reused, 'below_range', tol)
-    if all(pattern):
-        return SearchResult(grid[-1], (grid[-1], math.inf), monotone(), pattern, grid, trials,
-                            n_eval, reused, 'above_range', tol)
-    i_fail = pattern.index(False)
-    lo, hi = grid[i_fail - 1], grid[i_fail]
-    while hi - lo > tol:
-        mid = 0.5 * (lo + hi)
-        if _passed(run([mid])[0]):
-            lo = mid
-        else:
-            hi = mid
-    mono = monotone()
-    return SearchResult(lo, (lo, hi), mono, pattern, grid, trials, n_eval, reused,
-                        'found' if mono else 'found_non_monotonic', tol)
