@@ -16,7 +16,6 @@ from flexarm_control.trajectories import (  # noqa: E402
     WaypointTrajectory,
     Yao1993Trajectory,
     make_trajectory,
-    planar_2link_fk,
     planar_2link_ik,
     planar_2link_ik_acceleration,
     planar_2link_ik_velocity,
@@ -55,11 +54,10 @@ def test_ik_fk_round_trip(elbow, lengths):
             assert q2 >= 0
         else:
             assert q2 <= 0
-        xf, yf = planar_2link_fk(q1, q2, a, b)
+        xf, yf = planar_fk([q1, q2], lengths)
         assert abs(xf - xi) < 1e-12 and abs(yf - yi) < 1e-12
     # vectorised call gives the same
     q1v, q2v = planar_2link_ik(x, y, a, b, elbow)
-    np.testing.assert_allclose(np.stack(planar_2link_fk(q1v, q2v, a, b)), [x, y], atol=1e-12)
     np.testing.assert_allclose(planar_fk(np.stack([q1v, q2v], -1), lengths),
                                np.stack([x, y], -1), atol=1e-12)
 

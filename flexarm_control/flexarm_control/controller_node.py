@@ -16,7 +16,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
-from flexarm_sim.ros_util import RELIABLE, STREAM, descriptor, run_node, stamp_ns
+from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
+                               OBSERVER_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, declare_settings,
+                               publisher, run_node, stamp_ns, subscription)
 
 from .settings import SETTINGS, build_controller, with_defaults
 
@@ -28,27 +30,22 @@ _REBUILD_ON_RESET = {s.name for s in SETTINGS if not s.read_only}
 
 class ControllerNode(Node):
     def __init__(self):
-        super().__init__("controller")
-        for s in SETTINGS:
-            self.declare_parameter(s.name, s.default, descriptor(
-                s.description, lo=s.lo, hi=s.hi, integer=isinstance(s.default, int) and not isinstance(s.default, bool),
-                read_only=s.read_only, choices=s.choices))
-        self.values = with_defaults({s.name: self.get_parameter(s.name).value for s in SETTINGS})
+        super().__init__(CONTROLLER_NODE)
+        self.values = with_defaults(declare_settings(self, SETTINGS))
         self.controller = build_controller(self.values)
         arm = self.controller.arm
         self.joint_names = arm.joint_names()
         self.mode_names = arm.mode_names()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.pub_cmd = self.create_publisher(Float64MultiArray, "/effort_controller/commands", STREAM)
-        self.pub_est = self.create_publisher(JointState, "/observer/estimate", STREAM)
-        self.pub_diag = self.create_publisher(Float64MultiArray, "/controller/diagnostics", STREAM)
-        self.create_subscription(JointState, "/joint_states", self._on_joints, RELIABLE)
-        self.create_subscription(JointState, "/strain_gauges", self._on_strain, RELIABLE)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.pub_cmd = publisher(self, EFFORT_COMMANDS)
+        self.pub_est = publisher(self, OBSERVER_ESTIMATE)
+        self.pub_diag = publisher(self, CONTROLLER_DIAGNOSTICS)
+        subscription(self, JOINT_STATES, self._on_joints)
+        subscription(self, STRAIN_GAUGES, self._on_strain)
+        self.create_service(Trigger, RESET, self._on_reset)
         self.latest_joints = self.latest_strain = None
-        self.answered_stamp = None
-        self.origin_ns = None  # stamp of the trial's first sample; None: waiting for it
+        self.gate = self._new_gate()
         self.get_logger().info(
             f"controller ready: {self.values['control_mode']} on a {arm.n_modes}-mode nominal model, "
             f"trajectory {self.values['trajectory.type']}, run_duration {self.values['run_duration']} s")
@@ -69,8 +66,7 @@ class ControllerNode(Node):
     def _on_reset(self, _request, response):
         self.controller = build_controller(self.values)
         self.controller.reset()
-        self.answered_stamp = None
-        self.origin_ns = None
+        self.gate = self._new_gate()
         self.latest_joints = self.latest_strain = None
         response.success = True
         response.message = (f"controller reset: {self.values['control_mode']}, payload estimate "
@@ -78,6 +74,10 @@ class ControllerNode(Node):
         return response
 
     # ------------------------------------------------------------ samples
+    def _new_gate(self) -> LockstepGate:
+        """A lockstep trial starts at stamp 0; a realtime one at the first sample after a reset."""
+        return LockstepGate(from_zero=self.values["time_reference"] == "stamp")
+
     def _on_joints(self, msg: JointState):
         self.latest_joints = msg
         self._try_answer()
@@ -90,14 +90,12 @@ class ControllerNode(Node):
         joints, strain = self.latest_joints, self.latest_strain
         if joints is None or strain is None:
             return
-        t_ns = stamp_ns(joints.header.stamp)
-        if stamp_ns(strain.header.stamp) != t_ns or t_ns == self.answered_stamp:
-            return  # wait for the matching sample; never answer one twice
-        if self.origin_ns is None:
-            if self.values["time_reference"] == "stamp" and t_ns != 0:
-                return  # after a reset a trial starts at stamp 0: an older sample is stale
-            self.origin_ns = t_ns
-        t_ns -= self.origin_ns
+        sample_ns = stamp_ns(joints.header.stamp)
+        if stamp_ns(strain.header.stamp) != sample_ns:
+            return  # wait for the matching sample
+        t_ns = self.gate.offer(sample_ns)
+        if t_ns is None:
+            return  # a stale sample, or one answered already
         if t_ns * 1e-9 >= self.values["run_duration"] - 1e-12:
             return  # the trial is over
         try:
@@ -107,7 +105,7 @@ class ControllerNode(Node):
             self.get_logger().error(f"sample at t={t_ns * 1e-9:.6f} s (trial time) not used: {exc}",
                                     throttle_duration_sec=1.0)
             return
-        self.answered_stamp = t_ns + self.origin_ns
+        self.gate.take(sample_ns)
         result = self.controller.step(t_ns * 1e-9, q_r, qd_r, q_f)
         self.pub_cmd.publish(Float64MultiArray(data=result.tau.tolist()))
         self._publish_estimate(joints.header.stamp, result)

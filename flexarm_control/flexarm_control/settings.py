@@ -7,42 +7,24 @@ from the same names, so both paths agree.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
 
 from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.parameter_table import Setting, validate
+from flexarm_sim.plant_settings import CONTROL_PERIOD
 
 from .smc import (DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY, ClosedLoopController,
                   ComputedTorqueController, OpenLoopController)
-from .trajectories import make_trajectory
+from .trajectories import TRAJECTORY_SCHEMA, make_trajectory
 
 CONTROL_MODES = ("smc", "open_loop", "computed_torque")
-TRAJECTORY_TYPES = ("quintic", "quintic_tip", "cartesian_quintic", "yao1993", "waypoints")
-#: trajectory.* parameters each trajectory type reads
-TRAJECTORY_KEYS = {
-    "quintic": ("q0", "qf", "duration"),
-    "quintic_tip": ("p0", "pf", "duration", "elbow"),
-    "cartesian_quintic": ("p0", "pf", "duration", "elbow"),
-    "yao1993": ("a", "b", "duration", "elbow"),
-    "waypoints": ("file",),
-}
-
-
-@dataclass(frozen=True)
-class Setting:
-    name: str
-    default: object
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    choices: tuple | None = None
-    read_only: bool = False
-
+_YAO1993 = TRAJECTORY_SCHEMA["yao1993"].optional
 
 SETTINGS = (
     Setting("arm", "mlcc_table1", "Nominal-model arm file (YAML) or built-in arm name.", read_only=True),
     Setting("modes_per_link", 1, "Modes per link of the nominal model (MLCC paper: 1).", 0, 20, read_only=True),
     Setting("control_mode", "smc", "Controller.", choices=CONTROL_MODES),
-    Setting("control_period", 0.001, "Control period (s); must equal the plant's.", 1e-5, 1.0),
+    dataclasses.replace(CONTROL_PERIOD, read_only=False),  # applied at the next reset
     Setting("run_duration", DEFAULT_DURATION, "A trial ends at this time (s): no command for later samples.", 0.0, 1e12),
     Setting("time_reference", "stamp", "stamp: trial time = sample stamp (lockstep plant, trials start at "
             "stamp 0); first_sample: trial time counts from the first sample after a reset (realtime plant).",
@@ -65,42 +47,31 @@ SETTINGS = (
       for k, v in DEFAULT_OBSERVER_GAINS.items()),
     Setting("kp", 100.0, "computed_torque: position gain (1/s^2).", 0.0, 1e6),
     Setting("kd", 20.0, "computed_torque: rate gain (1/s).", 0.0, 1e6),
-    Setting("trajectory.type", DEFAULT_TRAJECTORY["type"], "Reference trajectory.", choices=TRAJECTORY_TYPES),
+    Setting("trajectory.type", DEFAULT_TRAJECTORY["type"], "Reference trajectory.", choices=tuple(TRAJECTORY_SCHEMA)),
     Setting("trajectory.q0", list(DEFAULT_TRAJECTORY["q0"]), "quintic: start joint angles (rad)."),
     Setting("trajectory.qf", list(DEFAULT_TRAJECTORY["qf"]), "quintic: goal joint angles (rad)."),
     Setting("trajectory.p0", [1.0, 1.0], "quintic_tip/cartesian_quintic: start tip point (m)."),
     Setting("trajectory.pf", [0.5, 1.5], "quintic_tip/cartesian_quintic: goal tip point (m)."),
     Setting("trajectory.duration", DEFAULT_TRAJECTORY["duration"], "Motion time (s).", 1e-3, 1e6),
-    Setting("trajectory.elbow", "down", "IK branch: down (q2 >= 0) or up (q2 <= 0).", choices=("down", "up")),
-    Setting("trajectory.a", 0.1, "yao1993: x = L - a t^2 (m/s^2), Yao 1993 eq. 28.", -1e3, 1e3),
-    Setting("trajectory.b", 0.01, "yao1993: y = L + b t^2 (m/s^2).", -1e3, 1e3),
+    Setting("trajectory.elbow", _YAO1993["elbow"], "IK branch: down (q2 >= 0) or up (q2 <= 0).", choices=("down", "up")),
+    Setting("trajectory.a", _YAO1993["a"], "yao1993: x = L - a t^2 (m/s^2), Yao 1993 eq. 28.", -1e3, 1e3),
+    Setting("trajectory.b", _YAO1993["b"], "yao1993: y = L + b t^2 (m/s^2).", -1e3, 1e3),
     Setting("trajectory.file", "", "waypoints: CSV/YAML table (t, q..., optional qd... rates, tau... "
             "feed-forward torques)."),
 )
-DEFAULTS = {s.name: s.default for s in SETTINGS}
 
 
 def with_defaults(values: dict | None = None) -> dict:
-    """The full settings dict; unknown names raise ValueError."""
-    values = dict(values or {})
-    unknown = set(values) - set(DEFAULTS)
-    if unknown:
-        raise ValueError(f"unknown controller settings {sorted(unknown)}")
-    merged = dict(DEFAULTS)
-    merged.update(values)
-    for s in SETTINGS:
-        v = merged[s.name]
-        if s.choices and v not in s.choices:
-            raise ValueError(f"{s.name} must be one of {s.choices}, got {v!r}")
-        if s.lo is not None and not (s.lo <= v <= s.hi):
-            raise ValueError(f"{s.name} must be within [{s.lo}, {s.hi}], got {v!r}")
-    return merged
+    """The full settings dict; unknown names or refused values raise ValueError."""
+    return validate(SETTINGS, values, "controller")
 
 
 def trajectory_spec(values: dict) -> dict:
+    """The :func:`make_trajectory` spec of the ``trajectory.*`` settings (its type's keys)."""
     kind = values["trajectory.type"]
+    required, optional = TRAJECTORY_SCHEMA[kind]
     spec = {"type": kind}
-    for key in TRAJECTORY_KEYS[kind]:
+    for key in (*required, *optional):
         spec[key] = values[f"trajectory.{key}"]
     if kind == "waypoints" and not spec["file"]:
         raise ValueError("trajectory.type waypoints needs trajectory.file")
@@ -108,11 +79,13 @@ def trajectory_spec(values: dict) -> dict:
 
 
 def build_trajectory(values: dict, arm_params: ArmParams):
+    """The reference trajectory of these settings for the arm ``arm_params``."""
     lengths = [link.length for link in arm_params.links]
     return make_trajectory(trajectory_spec(values), lengths=lengths)  # a relative file: from the cwd
 
 
 def nominal_arm(values: dict) -> FlexibleArm:
+    """The controller's nominal model: its arm file, modes per link and payload estimate."""
     params = ArmParams.from_yaml(values["arm"]).with_modes(int(values["modes_per_link"]))
     return FlexibleArm(params.with_payload(values["payload_estimate"]))
 

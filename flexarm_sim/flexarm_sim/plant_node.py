@@ -19,36 +19,33 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from .graph import (CLOCK, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, RESET, STRAIN_GAUGES, TIP_POSITION,
+                    declare_settings, publisher, run_node, stamp, subscription)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
-from .ros_util import RELIABLE, STREAM, descriptor, run_node, stamp
-from .simulator import DEFAULT_SUBSTEPS, INTEGRATORS, SimulationError, Simulator, validate_command
-
-MODES = ("lockstep", "realtime")
+from .plant_settings import APPLIED_AT_RESET, PLANT_SETTINGS, validate_plant_settings
+from .simulator import SimulationError, Simulator, validate_command
 
 
 class PlantNode(Node):
     def __init__(self):
-        super().__init__("plant")
-        self._declare_parameters()
-        get = lambda name: self.get_parameter(name).value  # noqa: E731
-        self.mode = get("mode")
-        if self.mode not in MODES:
-            raise ParameterError(f"mode must be one of {MODES}, got {self.mode!r}")
-        self.period_ns = int(round(get("control_period") * 1e9))
-        self._sim_settings = dict(substeps=get("substeps"), integrator=get("integrator"))
-        self._check_initial_state(get("initial_joint_positions"), get("initial_joint_velocities"))
-        if get("integrator") not in INTEGRATORS:
-            raise ParameterError(f"integrator must be one of {INTEGRATORS}")
+        super().__init__(PLANT_NODE)
+        declare_settings(self, PLANT_SETTINGS[:1])  # the arm first: other defaults depend on it
+        self.params = ArmParams.from_yaml(self.get_parameter("arm").value)
+        self.base_arm = FlexibleArm(self.params)
+        values = validate_plant_settings(declare_settings(self, PLANT_SETTINGS, self.params), self.params)
+        self.mode = values["mode"]
+        self.period_ns = int(round(values["control_period"] * 1e9))
+        self._sim_settings = dict(substeps=values["substeps"], integrator=values["integrator"])
         self.joint_names = self.base_arm.joint_names()
         self.mode_names = self.base_arm.mode_names()
 
-        self.pub_joints = self.create_publisher(JointState, "/joint_states", STREAM)
-        self.pub_strain = self.create_publisher(JointState, "/strain_gauges", STREAM)
-        self.pub_tip = self.create_publisher(PointStamped, "/tip_position", STREAM)
-        self.pub_clock = self.create_publisher(Clock, "/clock", STREAM) if self.mode == "lockstep" else None
-        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.pub_joints = publisher(self, JOINT_STATES)
+        self.pub_strain = publisher(self, STRAIN_GAUGES)
+        self.pub_tip = publisher(self, TIP_POSITION)
+        self.pub_clock = publisher(self, CLOCK) if self.mode == "lockstep" else None
+        subscription(self, EFFORT_COMMANDS, self._on_command)
+        self.create_service(Trigger, RESET, self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.command = np.zeros(self.base_arm.n_joints)
@@ -57,7 +54,7 @@ class PlantNode(Node):
         self.reset()
         if self.mode == "lockstep":
             # republish an unanswered sample so a controller that starts late still gets it
-            self.create_timer(get("heartbeat_period"), self._heartbeat)
+            self.create_timer(values["heartbeat_period"], self._heartbeat)
         else:
             self.create_timer(self.period_ns * 1e-9, self._realtime_tick)
         self.get_logger().info(
@@ -65,49 +62,14 @@ class PlantNode(Node):
             f"{self.base_arm.n_modes} modes), {self.mode} at {1e9 / self.period_ns:.0f} Hz, "
             f"payload {self.sim.arm.payload_mass} kg")
 
-    # ------------------------------------------------------------ parameters
-    def _declare_parameters(self):
-        d = descriptor
-        self.declare_parameter("arm", "mlcc_table1", d(
-            "Arm parameter file (YAML) or built-in arm name.", read_only=True))
-        self.declare_parameter("mode", "lockstep", d(
-            "lockstep: one control period per command, simulated time on /clock; "
-            "realtime: wall-clock stepping with a command watchdog.", read_only=True, choices=MODES))
-        self.params = ArmParams.from_yaml(self.get_parameter("arm").value)
-        self.base_arm = FlexibleArm(self.params)
-        zeros = [0.0] * self.base_arm.n_joints
-        self.declare_parameter("payload_mass", self.params.payload.mass, d(
-            "Payload mass at the tip (kg); applied at reset.", lo=0.0, hi=1e4))
-        self.declare_parameter("payload_inertia", self.params.payload.inertia, d(
-            "Payload rotary inertia (kg m^2); applied at reset.", lo=0.0, hi=1e4))
-        self.declare_parameter("control_period", 0.001, d("Control period (s).", lo=1e-5, hi=1.0, read_only=True))
-        self.declare_parameter("integrator", "rk4", d("Integrator.", read_only=True, choices=INTEGRATORS))
-        self.declare_parameter("substeps", DEFAULT_SUBSTEPS, d("RK4 steps per control period.", lo=1, hi=10000, integer=True, read_only=True))
-        self.declare_parameter("initial_joint_positions", zeros, d("Joint angles at reset (rad); applied at reset."))
-        self.declare_parameter("initial_joint_velocities", zeros, d("Joint rates at reset (rad/s); applied at reset."))
-        self.declare_parameter("position_noise_std", 0.0, d("Encoder noise std (rad).", lo=0.0, hi=1.0))
-        self.declare_parameter("velocity_noise_std", 0.0, d("Tachometer noise std (rad/s).", lo=0.0, hi=10.0))
-        self.declare_parameter("strain_noise_std", 0.0, d("Strain-gauge (modal amplitude) noise std (m).", lo=0.0, hi=1.0))
-        self.declare_parameter("noise_seed", 0, d("Seed of the sensor noise; reseeded at reset.", lo=0, hi=2**31 - 1, integer=True))
-        self.declare_parameter("watchdog_timeout", 0.1, d("Realtime: zero torque after this long without a command (s).", lo=1e-3, hi=60.0))
-        self.declare_parameter("heartbeat_period", 0.5, d("Lockstep: republish an unanswered sample after this long (s).", lo=0.01, hi=60.0, read_only=True))
-
-    def _check_initial_state(self, positions, velocities):
-        n = self.base_arm.n_joints
-        for name, values in (("initial_joint_positions", positions), ("initial_joint_velocities", velocities)):
-            values = np.asarray(values, dtype=float)
-            if values.shape != (n,) or not np.all(np.isfinite(values)):
-                raise ParameterError(f"{name} needs {n} finite values, got {list(values)}")
-
     def _on_set_parameters(self, params) -> SetParametersResult:
+        candidate = {s.name: self.get_parameter(s.name).value for s in PLANT_SETTINGS}
+        candidate.update({p.name: p.value for p in params if p.name in candidate})
         try:
-            for p in params:
-                if p.name in ("initial_joint_positions", "initial_joint_velocities"):
-                    self._check_initial_state(p.value, [0.0] * self.base_arm.n_joints)
+            validate_plant_settings(candidate, self.params)
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        changed = [p.name for p in params if p.name in ("payload_mass", "payload_inertia",
-                                                        "initial_joint_positions", "initial_joint_velocities")]
+        changed = [p.name for p in params if p.name in APPLIED_AT_RESET]
         if changed:
             self.get_logger().info(f"{', '.join(changed)} changed: takes effect at the next reset")
         return SetParametersResult(successful=True)

@@ -1,0 +1,231 @@
+"""The ROS-graph contract of the flexarm nodes: topics, services, QoS and the lockstep rules.
+
+Every node, the tests and the benchmarks take names, message types and QoS from
+here (with :mod:`flexarm_sim.plant_settings` for the plant's heartbeat and
+control period). Besides the rclpy helpers the nodes share (parameter
+declaration from a settings table, executor, spin, run), it holds the lockstep
+rules as one plain-Python class, :class:`LockstepGate`. The only module
+besides the ``*_node.py`` modules that imports rclpy.
+
+Lockstep: the plant publishes a sample (``/strain_gauges``, ``/joint_states``,
+``/clock``, ``/tip_position``, one stamp), the controller answers it with one
+command on ``/effort_controller/commands``, the plant steps one control period
+and publishes the next sample. After ``/controller/reset`` then
+``/plant/reset`` a trial starts at stamp 0; each stamp is answered once (a
+heartbeat republish of an unanswered sample is not answered again).
+"""
+
+from __future__ import annotations
+
+import struct
+import sys
+from dataclasses import dataclass
+
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PointStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from .parameter_table import Setting, defaults
+
+#: commands and services' peers: reliable, depth 10 (the ros2_control convention)
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: published state streams: reliable with a 10000-sample history, so that a recorder or
+#: monitor that lags the lockstep loop by a whole trial (10 s at 1 kHz) still gets every message
+STREAM = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A topic of the graph: name, message class, the QoS its publisher offers, and whether
+    its messages start with a stamp (a header or the clock)."""
+
+    name: str
+    msg_type: type
+    qos: QoSProfile = STREAM
+    stamped: bool = True
+
+    @property
+    def type_name(self) -> str:
+        """The ROS type name, e.g. ``sensor_msgs/msg/JointState``."""
+        return f"{self.msg_type.__module__.split('.')[0]}/msg/{self.msg_type.__name__}"
+
+
+CLOCK = Topic("/clock", Clock)
+JOINT_STATES = Topic("/joint_states", JointState)
+STRAIN_GAUGES = Topic("/strain_gauges", JointState)
+TIP_POSITION = Topic("/tip_position", PointStamped)
+EFFORT_COMMANDS = Topic("/effort_controller/commands", Float64MultiArray, stamped=False)
+OBSERVER_ESTIMATE = Topic("/observer/estimate", JointState)
+CONTROLLER_DIAGNOSTICS = Topic("/controller/diagnostics", Float64MultiArray, stamped=False)
+
+#: every topic of a trial
+TRIAL_TOPICS = (CLOCK, JOINT_STATES, STRAIN_GAUGES, TIP_POSITION, EFFORT_COMMANDS, OBSERVER_ESTIMATE,
+                CONTROLLER_DIAGNOSTICS)
+#: the plant's per-sample topics (one stamp each), /clock first, the controller's inputs last
+PLANT_SAMPLE_TOPICS = (CLOCK, STRAIN_GAUGES, TIP_POSITION, JOINT_STATES)
+#: what the controller subscribes
+CONTROLLER_INPUTS = (JOINT_STATES, STRAIN_GAUGES)
+
+#: node names
+PLANT_NODE, CONTROLLER_NODE, SEARCH_NODE, REPLAY_NODE = "plant", "controller", "search", "replay"
+#: the reset service every lockstep node offers (Trigger), relative to the node
+RESET = "~/reset"
+
+
+def service_name(node: str, service: str) -> str:
+    """The absolute name of a node's service, e.g. ``/plant/reset`` or ``/controller/set_parameters``."""
+    return f"/{node}/{service.removeprefix('~/')}"
+
+
+def publisher(node, topic: Topic):
+    """``node``'s publisher on ``topic`` (its type and offered QoS)."""
+    return node.create_publisher(topic.msg_type, topic.name, topic.qos)
+
+
+def subscription(node, topic: Topic, callback, qos: QoSProfile = RELIABLE, **kwargs):
+    """``node``'s subscription to ``topic``: reliable, depth 10 unless ``qos`` says otherwise
+    (a recorder takes STREAM's history)."""
+    return node.create_subscription(topic.msg_type, topic.name, callback, qos, **kwargs)
+
+
+PLANT_RESET = service_name(PLANT_NODE, RESET)
+CONTROLLER_RESET = service_name(CONTROLLER_NODE, RESET)
+#: after /controller/reset, wait this long (s) before /plant/reset: commands the controller sent
+#: before its reset reach the plant before the new trial's sample 0
+RESET_SETTLE = 0.05
+
+
+class LockstepGate:
+    """The lockstep rules, in one place (the controller, the search's recorder, the tests).
+
+    After :meth:`reset` a trial starts at stamp 0 (``from_zero``; else at the first
+    stamp offered); each stamp is taken once: the last taken stamp offered again (a
+    heartbeat republish) is refused. Plain Python: no DDS.
+    """
+
+    def __init__(self, from_zero: bool = True):
+        self.from_zero = from_zero
+        self.reset()
+
+    def reset(self) -> None:
+        """Wait for a new trial."""
+        self.origin_ns = None  # stamp of the trial's first sample; None: waiting for it
+        self.last_ns = None  # the last stamp taken
+
+    def offer(self, stamp_ns: int) -> int | None:
+        """Trial time (ns) of a sample that may be taken, None if it may not. The first
+        sample allowed starts the trial; nothing is taken yet (see :meth:`take`)."""
+        if stamp_ns == self.last_ns:
+            return None
+        if self.origin_ns is None:
+            if self.from_zero and stamp_ns != 0:
+                return None  # after a reset a trial starts at stamp 0: an older sample is stale
+            self.origin_ns = stamp_ns
+        return stamp_ns - self.origin_ns
+
+    def take(self, stamp_ns: int) -> None:
+        """Mark the sample at ``stamp_ns`` answered (or recorded)."""
+        self.last_ns = stamp_ns
+
+    def accept(self, stamp_ns: int) -> bool:
+        """:meth:`offer` and, if allowed, :meth:`take`: whether the sample is new to the trial."""
+        if self.offer(stamp_ns) is None:
+            return False
+        self.take(stamp_ns)
+        return True
+
+
+def stamp(t_ns: int) -> Time:
+    """builtin_interfaces/Time of a time in ns."""
+    return Time(sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000))
+
+
+def stamp_ns(t: Time) -> int:
+    """A builtin_interfaces/Time in ns."""
+    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """The leading stamp (header or clock) of a serialized message of a stamped type, in ns.
+
+    ValueError when ``data`` does not start with a plain CDR encapsulation header.
+    """
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        raise ValueError("not a CDR message with a leading stamp")
+    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+# ------------------------------------------------------------------ parameters
+def describe(setting: Setting, default) -> ParameterDescriptor:
+    """The ParameterDescriptor of a table entry, with the range rcl enforces itself."""
+    text = setting.description
+    if setting.choices is not None:
+        text = f"{text} One of: {', '.join(setting.choices)}."
+    desc = ParameterDescriptor(description=text, read_only=setting.read_only)
+    if setting.lo is not None:
+        if isinstance(default, int) and not isinstance(default, bool):
+            desc.integer_range = [IntegerRange(from_value=int(setting.lo), to_value=int(setting.hi), step=0)]
+        else:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(setting.lo),
+                                                            to_value=float(setting.hi), step=0.0)]
+    return desc
+
+
+def declare_settings(node, table, arm=None) -> dict:
+    """Declare every entry of ``table`` not declared yet on ``node`` (arm-dependent defaults
+    for ``arm``); returns the node's values of the whole table."""
+    values = defaults([s for s in table if not node.has_parameter(s.name)], arm)
+    for s in table:
+        if s.name in values:
+            node.declare_parameter(s.name, values[s.name], describe(s, values[s.name]))
+    return {s.name: node.get_parameter(s.name).value for s in table}
+
+
+# ------------------------------------------------------------------ running a node
+def make_executor():
+    """The events executor (more round trips per second than the default one), else single-threaded."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except ImportError:  # pragma: no cover - older rclpy
+        return rclpy.executors.SingleThreadedExecutor()
+
+
+def spin(executor) -> None:
+    """Spin until shutdown. (EventsExecutor.spin() busy-waits and misses SIGINT in this
+    rclpy; a spin_once loop sleeps in the middleware and exits on shutdown.)"""
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
+    except ExternalShutdownException:
+        pass
+
+
+def run_node(factory, args=None) -> int:
+    """rclpy.init, build the node (a refused configuration exits with status 2), spin, shut down."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except (ValueError, ParameterException) as exc:
+            print(f"[flexarm] refused configuration: {exc}", file=sys.stderr, flush=True)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        spin(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
