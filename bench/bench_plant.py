@@ -289,7 +289,7 @@ def echo_rtf(cmd: list[str], reset_service: str, ready: str, repeats: int = 2,
     """Simulated s / wall s of the lockstep loop process ↔ echo controller, best of ``repeats``."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
-    from flexarm_sim.ros_util import RELIABLE
+    from flexarm_sim.graph import EFFORT_COMMANDS, JOINT_STATES, RELIABLE
 
     deadline = Deadline(budget)
     warm_ns, end_ns = int(WARMUP * 1e9), int((WARMUP + DURATION) * 1e9)
@@ -298,7 +298,7 @@ def echo_rtf(cmd: list[str], reset_service: str, ready: str, repeats: int = 2,
 
     def setup(node):
         command = Float64MultiArray(data=[0.0, 0.0])
-        pub = node.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
+        pub = node.create_publisher(Float64MultiArray, EFFORT_COMMANDS.name, RELIABLE)
 
         def on_joints(msg):
             t_ns = _stamp_ns(msg.header.stamp)
@@ -313,7 +313,7 @@ def echo_rtf(cmd: list[str], reset_service: str, ready: str, repeats: int = 2,
             pub.publish(command)
             state["expected"] += PERIOD_NS
 
-        sub = node.create_subscription(JointState, "/joint_states", on_joints, RELIABLE)
+        sub = node.create_subscription(JointState, JOINT_STATES.name, on_joints, RELIABLE)
         state["pub"], state["sub"] = pub, sub
 
     with tempfile.TemporaryDirectory(prefix="flexarm-bench-") as logs, \
@@ -346,7 +346,7 @@ def graph_rtf(repeats: int = 2, budget: float = GRAPH_BUDGET, probe: str = "cloc
     """
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
-    from flexarm_sim.ros_util import STREAM
+    from flexarm_sim.graph import CLOCK, CONTROLLER_DIAGNOSTICS, CONTROLLER_RESET, PLANT_RESET, STREAM
 
     deadline = Deadline(budget)
     end_ns = int(DURATION * 1e9)
@@ -367,10 +367,10 @@ def graph_rtf(repeats: int = 2, budget: float = GRAPH_BUDGET, probe: str = "cloc
 
         if probe == "clock":
             state["sub"] = node.create_subscription(
-                Clock, "/clock", lambda msg: on_sample(_stamp_ns(msg.clock)), STREAM)
+                Clock, CLOCK.name, lambda msg: on_sample(_stamp_ns(msg.clock)), STREAM)
         else:
             state["sub"] = node.create_subscription(
-                Float64MultiArray, "/controller/diagnostics",
+                Float64MultiArray, CONTROLLER_DIAGNOSTICS.name,
                 lambda msg: on_sample(int(round(msg.data[0] * 1e9))), STREAM)
 
     state["t0"] = None
@@ -379,7 +379,7 @@ def graph_rtf(repeats: int = 2, budget: float = GRAPH_BUDGET, probe: str = "cloc
                  "plant ready", deadline) as plant, \
             Proc([str(BIN / "flexarm-controller"), "--ros-args", "-p", f"run_duration:={DURATION}"],
                  logs, "controller ready", deadline) as controller:
-        ros = RosClient("bench_graph", ("/controller/reset", "/plant/reset"), setup)
+        ros = RosClient("bench_graph", (CONTROLLER_RESET, PLANT_RESET), setup)
         try:
             plant.wait_ready()
             controller.wait_ready()
@@ -395,9 +395,9 @@ def graph_rtf(repeats: int = 2, budget: float = GRAPH_BUDGET, probe: str = "cloc
                 pass
             for _ in range(repeats):
                 state.update(started=False, t1=None, t0=None)
-                ros.trigger("/controller/reset", deadline)
+                ros.trigger(CONTROLLER_RESET, deadline)
                 state["t0"] = time.perf_counter()
-                ros.trigger("/plant/reset", deadline)
+                ros.trigger(PLANT_RESET, deadline)
                 ros.spin_until(lambda: state["t1"] is not None, deadline, "the end of the trial")
                 rates.append(DURATION / (state["t1"] - state["t0"]))
                 if deadline.left() < 1.5 * DURATION / rates[-1] + 2.0:
@@ -408,17 +408,19 @@ def graph_rtf(repeats: int = 2, budget: float = GRAPH_BUDGET, probe: str = "cloc
 
 
 def bench_dds() -> list[dict]:
+    from flexarm_sim.graph import PLANT_RESET, RESET, service_name
+
     out = []
     plant_cmd = [str(BIN / "flexarm-plant"), "--ros-args", "-p", "arm:=mlcc_table1"]
     null_cmd = [sys.executable, str(BENCH_DIR / "null_plant.py")]
     echo = null = None
     errors = []
     try:
-        echo, echo_all = echo_rtf(plant_cmd, "/plant/reset", "plant ready")
+        echo, echo_all = echo_rtf(plant_cmd, PLANT_RESET, "plant ready")
     except Exception as exc:  # noqa: BLE001
         errors.append(f"plant: {exc!r}")
     try:
-        null, null_all = echo_rtf(null_cmd, "/null_plant/reset", "null plant ready")
+        null, null_all = echo_rtf(null_cmd, service_name("null_plant", RESET), "null plant ready")
     except Exception as exc:  # noqa: BLE001
         errors.append(f"null plant: {exc!r}")
     out.append(result("plant_lockstep_rtf_dds", echo, "x realtime", null,

@@ -3,7 +3,7 @@
 Answers every command on ``/effort_controller/commands`` with one ``/joint_states`` sample
 stamped one control period later; ``~/reset`` (``/null_plant/reset``) goes back to t = 0 and
 publishes the first sample; an unanswered sample is republished every 0.5 s (like the
-plant's heartbeat). Same QoS and executor as the plant node, so the benchmark's ratio
+plant's heartbeat period). Same QoS and executor as the plant node, so the benchmark's ratio
 plant / null plant is the cost of the real plant over bare DDS round trips.
 
 Run it as ``python bench/null_plant.py [--ros-args ...]``.
@@ -15,21 +15,21 @@ import time
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from flexarm_sim.ros_util import RELIABLE, STREAM, run_node, stamp
+from flexarm_sim.graph import EFFORT_COMMANDS, JOINT_STATES, RESET, publisher, run_node, stamp, subscription
+from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
 PERIOD_NS = 1_000_000
-HEARTBEAT_S = 0.5
+HEARTBEAT_S = HEARTBEAT_PERIOD.default
 
 
 class NullPlant(Node):
     def __init__(self):
         super().__init__("null_plant")
-        self.pub = self.create_publisher(JointState, "/joint_states", STREAM)
-        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.pub = publisher(self, JOINT_STATES)
+        subscription(self, EFFORT_COMMANDS, self._on_command)
+        self.create_service(Trigger, RESET, self._on_reset)
         self.create_timer(HEARTBEAT_S, self._heartbeat)
         self.names = ["joint1", "joint2"]
         self.zeros = [0.0, 0.0]

@@ -16,7 +16,8 @@ from std_srvs.srv import Trigger
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from flexarm_sim.ros_util import STREAM, stamp_ns
+from flexarm_sim.graph import (CONTROLLER_RESET, JOINT_STATES, PLANT_RESET, RESET_SETTLE, STREAM, LockstepGate,
+                               Topic, stamp_ns, subscription)
 
 BIN = Path(sys.executable).parent
 
@@ -87,13 +88,14 @@ class Probe:
         while not self._stop and rclpy.ok():
             self.executor.spin_once(timeout_sec=0.05)
 
-    def subscribe(self, topic: str, msg_type, qos=STREAM) -> None:
-        self.messages[topic] = []
+    def subscribe(self, topic: Topic, qos=STREAM) -> None:
+        """Keep every message on ``topic`` in ``messages[topic.name]``."""
+        self.messages[topic.name] = []
 
-        def store(msg, topic=topic):
+        def store(msg, name=topic.name):
             with self._lock:
-                self.messages[topic].append(msg)
-        self.node.create_subscription(msg_type, topic, store, qos)
+                self.messages[name].append(msg)
+        subscription(self.node, topic, store, qos)
 
     def count(self, topic: str) -> int:
         with self._lock:
@@ -144,19 +146,20 @@ def run_lockstep_trial(probe: Probe, duration: float) -> dict:
     """Reset controller then plant (as the search does); the trial's /joint_states by stamp.
 
     Samples before the trial's t = 0 are the previous trial's (the plant's heartbeat
-    republishes its last, unanswered sample), so they are skipped, as the search's recorder
-    does. ``probe`` must subscribe /joint_states; all its message lists are cleared first.
+    republishes its last, unanswered sample), so they are skipped by the lockstep gate, as
+    the search's recorder does. ``probe`` must subscribe /joint_states; all its message
+    lists are cleared first.
     """
     for msgs in probe.messages.values():
         msgs.clear()
-    assert probe.call(Trigger, "/controller/reset", Trigger.Request()).success
-    time.sleep(0.05)  # commands of a running trial reach the plant before its reset
-    assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
+    assert probe.call(Trigger, CONTROLLER_RESET, Trigger.Request()).success
+    time.sleep(RESET_SETTLE)  # commands of a running trial reach the plant before its reset
+    assert probe.call(Trigger, PLANT_RESET, Trigger.Request()).success
     end = int(round(duration * 1e9))
 
     def this_trial():
-        stamps = [stamp_ns(m.header.stamp) for m in probe.messages["/joint_states"]]
-        return probe.messages["/joint_states"][stamps.index(0):] if 0 in stamps else []
+        gate = LockstepGate()
+        return [m for m in probe.messages[JOINT_STATES.name] if gate.accept(stamp_ns(m.header.stamp))]
 
     probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == end for m in this_trial()),
                      timeout=60, what=f"the trial's sample at {end} ns")

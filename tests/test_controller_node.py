@@ -5,14 +5,13 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from flexarm_control.settings import build_controller
 from flexarm_control.smc import simulate_closed_loop
 from flexarm_sim import ArmParams, FlexibleArm
-from flexarm_sim.ros_util import RELIABLE, stamp_ns
+from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, OBSERVER_ESTIMATE, RELIABLE,
+                               STRAIN_GAUGES, TIP_POSITION, stamp_ns)
 from rosgraph import NodeProcess, Probe, run_lockstep_trial
 
 pytestmark = pytest.mark.ros
@@ -22,13 +21,11 @@ DURATION = 1.0  # s of the default trajectory (keeps the test short)
 @pytest.fixture(scope="module")
 def probe():
     p = Probe("controller_probe")
-    for topic, kind in (("/joint_states", JointState), ("/strain_gauges", JointState),
-                        ("/observer/estimate", JointState), ("/tip_position", PointStamped),
-                        ("/effort_controller/commands", Float64MultiArray),
-                        ("/controller/diagnostics", Float64MultiArray)):
-        p.subscribe(topic, kind)
-    p.fake_joints = p.node.create_publisher(JointState, "/joint_states", RELIABLE)
-    p.fake_strain = p.node.create_publisher(JointState, "/strain_gauges", RELIABLE)
+    for topic in (JOINT_STATES, STRAIN_GAUGES, OBSERVER_ESTIMATE, TIP_POSITION, EFFORT_COMMANDS,
+                  CONTROLLER_DIAGNOSTICS):
+        p.subscribe(topic)
+    p.fake_joints = p.node.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, RELIABLE)
+    p.fake_strain = p.node.create_publisher(STRAIN_GAUGES.msg_type, STRAIN_GAUGES.name, RELIABLE)
     yield p
     p.close()
     rclpy.try_shutdown()
@@ -48,7 +45,7 @@ def graph(ros_env_factory, tmp_path_factory, probe):
 
 
 def wait_for_sample(probe, stamp):
-    probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == stamp for m in probe.messages["/joint_states"]),
+    probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == stamp for m in probe.messages[JOINT_STATES.name]),
                      timeout=60, what=f"the sample at {stamp} ns")
 
 
@@ -60,19 +57,19 @@ def test_closed_loop_over_dds_equals_the_in_process_loop(graph, probe):
     samples = run_trial(probe)
     n = int(round(DURATION / 1e-3))
     assert sorted(samples) == [k * 1_000_000 for k in range(n + 1)]  # one command per sample
-    assert len(probe.messages["/effort_controller/commands"]) == n
+    assert len(probe.messages[EFFORT_COMMANDS.name]) == n
     plant = FlexibleArm(ArmParams.from_yaml("mlcc_table1"))
     rec = simulate_closed_loop(plant, build_controller({"run_duration": DURATION}), DURATION, 1e-3)
     dds_q = np.array([samples[k * 1_000_000].position for k in range(n + 1)])
     assert np.max(np.abs(dds_q - rec["q"][:, :2])) == 0.0  # same trajectory, to the last bit
-    tips = {stamp_ns(m.header.stamp): (m.point.x, m.point.y) for m in probe.messages["/tip_position"]}
+    tips = {stamp_ns(m.header.stamp): (m.point.x, m.point.y) for m in probe.messages[TIP_POSITION.name]}
     tip = np.array([tips[k * 1_000_000] for k in range(n + 1)])
     tip_error = np.hypot(*(tip - rec["tip_ref"]).T)
     print(f"max tip error over DDS: {tip_error.max() * 1e3:.3f} mm")
     assert tip_error.max() < 5e-3
-    est = probe.messages["/observer/estimate"][-1]
+    est = probe.messages[OBSERVER_ESTIMATE.name][-1]
     assert est.name == ["link1_mode1", "link2_mode1"] and len(est.velocity) == 2
-    diag = probe.messages["/controller/diagnostics"][-1]
+    diag = probe.messages[CONTROLLER_DIAGNOSTICS.name][-1]
     assert diag.layout.data_offset == 1 and len(diag.data) == 1 + 6 * 2
 
 
@@ -85,7 +82,7 @@ def test_reset_gives_the_same_trial_twice(graph, probe):
 def test_corrupted_samples_get_no_command_and_the_node_survives(graph, probe):
     plant, controller = graph
     run_trial(probe)  # the trial is over: the controller is idle at t = DURATION
-    before = len(probe.messages["/effort_controller/commands"])
+    before = len(probe.messages[EFFORT_COMMANDS.name])
     strain_names = ["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"]
     for k, (name, value) in enumerate(((["joint1", "joint2"], float("nan")), (["joint1", "elbow"], 0.0))):
         stamp = 5_000_000 + k * 1_000_000  # fresh stamps inside the trial window
@@ -97,5 +94,5 @@ def test_corrupted_samples_get_no_command_and_the_node_survives(graph, probe):
         time.sleep(1.1)  # the refusal log is throttled to one line per second
     controller.wait_for_log("NaN or inf in the measurement")
     controller.wait_for_log("missing ['joint2']")
-    assert len(probe.messages["/effort_controller/commands"]) == before
+    assert len(probe.messages[EFFORT_COMMANDS.name]) == before
     assert controller.alive() and plant.alive()

@@ -15,15 +15,13 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from flexarm_control.settings import build_controller
 from flexarm_control.smc import simulate_closed_loop
 from flexarm_control.trajectories import WaypointTrajectory
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.motor import clamp_torque
-from flexarm_sim.ros_util import stamp_ns
+from flexarm_sim.graph import EFFORT_COMMANDS, JOINT_STATES, stamp_ns
 from rosgraph import NodeProcess, Probe, run_lockstep_trial, run_to_exit
 
 pytestmark = pytest.mark.ros
@@ -57,8 +55,8 @@ def controller_settings(path):
 @pytest.fixture(scope="module")
 def probe():
     p = Probe("plan_graph_probe")
-    for topic, kind in (("/joint_states", JointState), ("/effort_controller/commands", Float64MultiArray)):
-        p.subscribe(topic, kind)
+    for topic in (JOINT_STATES, EFFORT_COMMANDS):
+        p.subscribe(topic)
     yield p
     p.close()
     rclpy.try_shutdown()
@@ -78,7 +76,7 @@ def graph(plan, ros_env_factory, tmp_path_factory, probe):
                         "-p", "trajectory.type:=waypoints", "-p", f"trajectory.file:={path}",
                         "-p", "feedforward:=true", env=env, log_dir=logs) as controller:
         end = int(round(RUN * 1e9))   # the nodes' own first trial: let it end and drain
-        probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == end for m in probe.messages["/joint_states"]),
+        probe.wait_until(lambda: any(stamp_ns(m.header.stamp) == end for m in probe.messages[JOINT_STATES.name]),
                          timeout=60, what="the end of the first trial")
         time.sleep(0.2)
         yield plant, controller
@@ -88,9 +86,9 @@ def run_trial(probe):
     """The trial's samples and commands."""
     samples = run_lockstep_trial(probe, RUN)
     n = int(round(RUN / DT))
-    probe.wait_until(lambda: len(probe.messages["/effort_controller/commands"]) >= n, timeout=10,
+    probe.wait_until(lambda: len(probe.messages[EFFORT_COMMANDS.name]) >= n, timeout=10,
                      what="the trial's commands")
-    return samples, np.array([m.data for m in probe.messages["/effort_controller/commands"]])
+    return samples, np.array([m.data for m in probe.messages[EFFORT_COMMANDS.name]])
 
 
 def test_planned_trajectory_drives_plant_and_controller(graph, plan, probe):

@@ -6,15 +6,13 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.motor import torque_envelope
 from flexarm_sim.params import resolve_arm_file
-from flexarm_sim.ros_util import RELIABLE, stamp_ns
+from flexarm_sim.graph import CLOCK, EFFORT_COMMANDS, JOINT_STATES, PLANT_RESET, RELIABLE, STRAIN_GAUGES, stamp_ns
 from flexarm_sim.simulator import Simulator
 from rosgraph import NodeProcess, Probe, run_to_exit
 
@@ -24,9 +22,9 @@ pytestmark = pytest.mark.ros
 @pytest.fixture(scope="module")
 def probe():
     p = Probe("plant_probe")
-    for topic, kind in (("/joint_states", JointState), ("/strain_gauges", JointState), ("/clock", Clock)):
-        p.subscribe(topic, kind)
-    p.commands = p.node.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
+    for topic in (JOINT_STATES, STRAIN_GAUGES, CLOCK):
+        p.subscribe(topic)
+    p.commands = p.node.create_publisher(EFFORT_COMMANDS.msg_type, EFFORT_COMMANDS.name, RELIABLE)
     yield p
     p.close()
     rclpy.try_shutdown()
@@ -43,17 +41,17 @@ def plant(ros_env_factory, tmp_path_factory, probe):
 def reset(probe):
     for topic in probe.messages:
         probe.messages[topic].clear()
-    assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
-    probe.wait_until(lambda: probe.messages["/joint_states"] and probe.messages["/strain_gauges"], what="sample 0")
+    assert probe.call(Trigger, PLANT_RESET, Trigger.Request()).success
+    probe.wait_until(lambda: probe.messages[JOINT_STATES.name] and probe.messages[STRAIN_GAUGES.name], what="sample 0")
 
 
 def step(probe, tau):
     """Send one command for the latest sample and wait for the next sample (lockstep)."""
-    before = stamp_ns(probe.latest("/joint_states").header.stamp)
+    before = stamp_ns(probe.latest(JOINT_STATES.name).header.stamp)
     probe.commands.publish(Float64MultiArray(data=[float(v) for v in tau]))
-    probe.wait_until(lambda: stamp_ns(probe.messages["/joint_states"][-1].header.stamp) > before,
+    probe.wait_until(lambda: stamp_ns(probe.messages[JOINT_STATES.name][-1].header.stamp) > before,
                      timeout=5, what="the next sample")
-    return probe.latest("/joint_states")
+    return probe.latest(JOINT_STATES.name)
 
 
 def run_sequence(probe, torques):
@@ -67,11 +65,11 @@ def test_lockstep_samples_topics_and_clock(plant, probe):
     assert stamps == [1_000_000 * (k + 1) for k in range(20)]
     assert samples[-1].name == ["joint1", "joint2"]
     assert samples[-1].effort.tolist() == [5.0, -2.0]
-    strain = probe.latest("/strain_gauges")
+    strain = probe.latest(STRAIN_GAUGES.name)
     assert strain.name == ["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"]
     assert len(strain.velocity) == 0 and stamp_ns(strain.header.stamp) == stamps[-1]
     # /clock is published after /joint_states, on its own topic: it may arrive a moment later
-    probe.wait_until(lambda: stamp_ns(probe.messages["/clock"][-1].clock) == stamps[-1], timeout=5.0,
+    probe.wait_until(lambda: stamp_ns(probe.messages[CLOCK.name][-1].clock) == stamps[-1], timeout=5.0,
                      what="the /clock of the last sample")
 
 
@@ -103,11 +101,11 @@ def test_applied_torque_never_leaves_the_envelope(plant, probe):
 
 def test_bad_commands_are_refused_and_the_plant_keeps_running(plant, probe):
     reset(probe)
-    stamp0 = stamp_ns(probe.latest("/joint_states").header.stamp)
+    stamp0 = stamp_ns(probe.latest(JOINT_STATES.name).header.stamp)
     for bad in ([float("nan"), 1.0], [1.0], [1.0, 2.0, 3.0], [math.inf, 0.0], [float("nan")] * 2):
         probe.commands.publish(Float64MultiArray(data=bad))
     with pytest.raises(AssertionError):  # no sample advances
-        probe.wait_until(lambda: stamp_ns(probe.messages["/joint_states"][-1].header.stamp) > stamp0, timeout=1.0)
+        probe.wait_until(lambda: stamp_ns(probe.messages[JOINT_STATES.name][-1].header.stamp) > stamp0, timeout=1.0)
     assert "command rejected" in plant.log()
     msg = step(probe, [1.0, 1.0])
     assert np.all(np.isfinite(msg.position)) and stamp_ns(msg.header.stamp) == stamp0 + 1_000_000
@@ -156,15 +154,15 @@ def test_realtime_watchdog_applies_zero_torque(ros_env, tmp_path, probe):
     args = ["--ros-args", "-p", "mode:=realtime", "-p", "control_period:=0.01", "-p", "watchdog_timeout:=0.2"]
     with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path) as node:
         probe.wait_for_subscribers(probe.commands)
-        probe.messages["/joint_states"].clear()
+        probe.messages[JOINT_STATES.name].clear()
         for _ in range(20):
             probe.commands.publish(Float64MultiArray(data=[3.0, 1.0]))
             time.sleep(0.02)
-        probe.wait_until(lambda: any(m.effort.tolist() == [3.0, 1.0] for m in probe.messages["/joint_states"]),
+        probe.wait_until(lambda: any(m.effort.tolist() == [3.0, 1.0] for m in probe.messages[JOINT_STATES.name]),
                          what="the command applied")
-        probe.wait_until(lambda: probe.messages["/joint_states"][-1].effort.tolist() == [0.0, 0.0],
+        probe.wait_until(lambda: probe.messages[JOINT_STATES.name][-1].effort.tolist() == [0.0, 0.0],
                          timeout=3, what="the watchdog")
         node.wait_for_log("watchdog")
-        count = probe.count("/joint_states")
+        count = probe.count(JOINT_STATES.name)
         time.sleep(0.5)
-        assert probe.count("/joint_states") - count >= 20  # keeps stepping at ~100 Hz
+        assert probe.count(JOINT_STATES.name) - count >= 20  # keeps stepping at ~100 Hz

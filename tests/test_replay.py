@@ -16,30 +16,25 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from geometry_msgs.msg import PointStamped
 from rclpy.serialization import deserialize_message
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from flexarm_payload.bag import BagError, BagMessage, BagWriter, bag_info, read_bag
 from flexarm_payload.replay_node import PLANT_TOPICS, lockstep_samples, message_stamp_ns
-from flexarm_sim.ros_util import STREAM
+from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_RESET, EFFORT_COMMANDS, JOINT_STATES,
+                               OBSERVER_ESTIMATE, PLANT_RESET, PLANT_SAMPLE_TOPICS, STREAM, subscription)
 from rosgraph import BIN, NodeProcess, Probe
 
 pytestmark = pytest.mark.ros
 DURATION = 0.3  # s of trial
 N = int(round(DURATION / 1e-3))  # commands per trial; N + 1 plant samples
-CMD = "/effort_controller/commands"
-DIAG = "/controller/diagnostics"
-TOPICS = {"/clock": Clock, "/strain_gauges": JointState, "/tip_position": PointStamped,
-          "/joint_states": JointState, CMD: Float64MultiArray,
-          "/observer/estimate": JointState, DIAG: Float64MultiArray}
-TYPE_NAMES = {"/clock": "rosgraph_msgs/msg/Clock", "/strain_gauges": "sensor_msgs/msg/JointState",
-              "/tip_position": "geometry_msgs/msg/PointStamped",
-              "/joint_states": "sensor_msgs/msg/JointState", CMD: "std_msgs/msg/Float64MultiArray",
-              "/observer/estimate": "sensor_msgs/msg/JointState", DIAG: "std_msgs/msg/Float64MultiArray"}
+CMD = EFFORT_COMMANDS.name
+DIAG = CONTROLLER_DIAGNOSTICS.name
+JOINTS = JOINT_STATES.name
+RECORDED = (*PLANT_SAMPLE_TOPICS, EFFORT_COMMANDS, OBSERVER_ESTIMATE, CONTROLLER_DIAGNOSTICS)
+TOPICS = {topic.name: topic for topic in RECORDED}
+TYPE_NAMES = {topic.name: topic.type_name for topic in RECORDED}
 
 
 class Recorder:
@@ -49,9 +44,9 @@ class Recorder:
         self.lock = threading.Lock()
         self.seq = 0
         self.messages = {t: [] for t in TOPICS}
-        self.subs = {topic: node.create_subscription(
-            cls, topic, lambda data, topic=topic: self._store(topic, data), STREAM, raw=True)
-            for topic, cls in TOPICS.items()}
+        self.subs = {name: subscription(node, topic, lambda data, name=name: self._store(name, data), STREAM,
+                                        raw=True)
+                     for name, topic in TOPICS.items()}
 
     def _store(self, topic, data):
         with self.lock:
@@ -103,22 +98,22 @@ def trial(ros_env_factory, tmp_path_factory, probe):
         # heartbeat); resetting both again then starts a clean one.
         for attempt in range(3):
             rec.clear()
-            assert probe.call(Trigger, "/controller/reset", Trigger.Request()).success
-            assert probe.call(Trigger, "/plant/reset", Trigger.Request()).success
+            assert probe.call(Trigger, CONTROLLER_RESET, Trigger.Request()).success
+            assert probe.call(Trigger, PLANT_RESET, Trigger.Request()).success
             try:
-                probe.wait_until(lambda: rec.count("/joint_states") >= 2, timeout=2, what="the trial to start")
+                probe.wait_until(lambda: rec.count(JOINTS) >= 2, timeout=2, what="the trial to start")
                 break
             except AssertionError:
                 if attempt == 2:
                     raise
-        probe.wait_until(lambda: rec.stamps("/joint_states")[-1:] == [last] and rec.count(DIAG) >= N,
+        probe.wait_until(lambda: rec.stamps(JOINTS)[-1:] == [last] and rec.count(DIAG) >= N,
                          timeout=30, what="the end of the trial")
         time.sleep(0.2)  # stragglers (there should be none)
     with rec.lock:
         recorded = {t: list(m) for t, m in rec.messages.items()}
     for topic in PLANT_TOPICS:
         assert len(recorded[topic]) == N + 1, topic
-    for topic in (CMD, "/observer/estimate", DIAG):
+    for topic in (CMD, OBSERVER_ESTIMATE.name, DIAG):
         assert len(recorded[topic]) == N, topic
     diag_t = [int(round(deserialize_message(d, Float64MultiArray).data[0] * 1e9)) for _, _, d in recorded[DIAG]]
     assert diag_t == [k * 1_000_000 for k in range(N)]
@@ -175,7 +170,7 @@ def test_lockstep_replay_into_a_fresh_controller_reproduces_the_commands(trial, 
     assert "max |diff| = 0" in log, log
     # every recorded sample was republished, in order (read from the answers bag: the probe may
     # match the replay process's publishers only after its short burst)
-    replayed = [m.t_ns for m in read_bag(answers) if m.topic == "/joint_states"]
+    replayed = [m.t_ns for m in read_bag(answers) if m.topic == JOINTS]
     assert replayed == [k * 1_000_000 for k in range(N + 1)]
     # the answers bag: the replayed samples and the fresh commands at the stamps they answer
     info = bag_info(answers)
@@ -207,8 +202,8 @@ def test_rate_5_replays_every_topic_in_order_at_a_fifth_of_the_recorded_spacing(
         expected = [m.data for m in recorded if m.topic == topic]
         assert [d for _, _, d in got[topic]] == expected, topic  # every message, bytes and order
     # timing: arrival vs recorded log time, per sample of /joint_states
-    log_t = np.array([m.t_ns * stretch * 1e-9 for m in recorded if m.topic == "/joint_states"])
-    arrival = np.array([t for _, t, _ in got["/joint_states"]])
+    log_t = np.array([m.t_ns * stretch * 1e-9 for m in recorded if m.topic == JOINTS])
+    arrival = np.array([t for _, t, _ in got[JOINTS]])
     slope = np.polyfit(log_t - log_t[0], arrival - arrival[0], 1)[0]
     span = arrival[-1] - arrival[0]
     print(f"--rate 5: recorded span {log_t[-1] - log_t[0]:.2f} s replayed in {span:.3f} s, "

@@ -16,7 +16,7 @@ from flexarm_payload.bag import bag_info, is_finished, read_bag
 from flexarm_payload.cli import config_from_sections, load_params_file, mlcc_main
 from flexarm_payload.search import SearchConfig, run_search
 from flexarm_payload.search_node import TrialRecorder
-from flexarm_sim.ros_util import STREAM, stamp
+from flexarm_sim.graph import JOINT_STATES, STREAM, stamp
 from rosgraph import BIN, NodeProcess, Probe, run_to_exit
 
 #: a short search: 1 s trials (0.8 s quintic), coarse sweep of 4 over [0, 6] kg, 0.25 kg tolerance;
@@ -71,7 +71,7 @@ def test_recorder_keeps_each_sample_once_from_t0(tmp_path):
     probe = Probe("recorder_probe")
     try:
         recorder = TrialRecorder(probe.node)
-        publisher = probe.node.create_publisher(JointState, "/joint_states", STREAM)
+        publisher = probe.node.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, STREAM)
         probe.wait_for_subscribers(publisher)
         recorder.start(tmp_path / "bag", {})
         sent_ms = (900, 0, 0, 1, 1, 1, 2, 3)

@@ -14,9 +14,14 @@ from pathlib import Path
 
 import yaml
 
-from .search import SearchConfig, run_search
+from flexarm_sim import ArmParams
+from flexarm_sim.plant_settings import PLANT_SETTINGS, validate_plant_settings
 
-PLANT_KEYS = {"arm": "arm", "control_period": "control_period", "substeps": "substeps"}
+from .search import SearchConfig, run_search
+from .search_settings import CONFIG_SETTINGS, validate_search_settings
+
+#: the plant settings a search takes (the others concern only the plant node)
+PLANT_CONFIG_SETTINGS = ("arm", "control_period", "substeps")
 
 
 def load_params_file(path) -> dict:
@@ -44,14 +49,15 @@ def _flatten(params: dict, prefix: str = "") -> dict:
 
 
 def config_from_sections(sections: dict) -> SearchConfig:
-    """SearchConfig from the plant/controller/search parameter sections."""
-    plant = sections.get("plant", {})
-    values = {PLANT_KEYS[k]: v for k, v in plant.items() if k in PLANT_KEYS}
-    search = dict(sections.get("search", {}))
-    search.pop("output_dir", None)
-    search.pop("record_bags", None)
-    search.pop("trial_timeout", None)
-    values.update(search)
+    """SearchConfig from the plant/controller/search parameter sections, each validated by
+    its node's parameter table (flexarm_sim.plant_settings, flexarm_control.settings,
+    flexarm_payload.search_settings)."""
+    plant = dict(sections.get("plant", {}))
+    arm = plant.get("arm", PLANT_SETTINGS[0].default)
+    plant = validate_plant_settings(plant, ArmParams.from_yaml(arm))
+    search = validate_search_settings(sections.get("search", {}))
+    values = {name: plant[name] for name in PLANT_CONFIG_SETTINGS}
+    values.update({name: search[name] for name in CONFIG_SETTINGS})
     values["controller"] = {k: v for k, v in sections.get("controller", {}).items() if k != "control_period"}
     return SearchConfig.from_dict(values)
 

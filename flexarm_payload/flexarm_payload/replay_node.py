@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import struct
 import sys
 import time
 from pathlib import Path
@@ -40,15 +39,19 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from flexarm_sim.ros_util import STREAM, descriptor, stamp
+from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, PLANT_SAMPLE_TOPICS,
+                               REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, stamp,
+                               subscription)
+from flexarm_sim.parameter_table import Setting
+from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
 from .bag import BagError, BagMessage, BagWriter, bag_info, read_bag
 
-#: the plant's per-sample topics, in the order the plant publishes them
-PLANT_TOPICS = ("/clock", "/strain_gauges", "/tip_position", "/joint_states")
-COMMAND_TOPIC = "/effort_controller/commands"
+#: the plant's per-sample topics, in the order a lockstep replay publishes them
+PLANT_TOPICS = tuple(topic.name for topic in PLANT_SAMPLE_TOPICS)
+COMMAND_TOPIC = EFFORT_COMMANDS.name
 #: what a lockstep consumer (the controller) subscribes
-CONSUMER_INPUTS = ("/joint_states", "/strain_gauges")
+CONSUMER_INPUTS = tuple(topic.name for topic in CONTROLLER_INPUTS)
 #: message types whose CDR payload starts with a builtin_interfaces/Time (a header or the clock)
 _STAMP_FIRST = frozenset({
     "rosgraph_msgs/msg/Clock", "std_msgs/msg/Header", "sensor_msgs/msg/JointState",
@@ -56,8 +59,18 @@ _STAMP_FIRST = frozenset({
     "geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/WrenchStamped",
     "sensor_msgs/msg/Imu", "sensor_msgs/msg/Temperature"})
 MODES = ("timed", "lockstep")
-HEARTBEAT = 0.5  # s: republish an unanswered lockstep sample after this long
 GRACE = 0.2  # s: wait for an answer the recording does not have
+#: the replay's parameters (besides ``topics``); a command-line argument wins over a parameter
+REPLAY_SETTINGS = (
+    Setting("bag", "", "Bag directory or .mcap file.", read_only=True),
+    Setting("rate", 1.0, "Speed factor of the timed replay.", 1e-6, 1e6, read_only=True),
+    Setting("mode", "timed", "Replay mode.", choices=MODES, read_only=True),
+    Setting("loop", False, "Replay again and again.", read_only=True),
+    Setting("wait_timeout", 5.0, "Seconds to wait for matched subscribers.", 0.0, 3600.0, read_only=True),
+    Setting("answer_timeout", 5.0, "Lockstep: seconds to wait for a command.", 1e-3, 3600.0, read_only=True),
+    Setting("output", "", "Lockstep: bag to record into.", read_only=True),
+)
+_TOPICS_SETTING = Setting("topics", None, "Replay only these topics (default: all).", read_only=True)
 
 
 # ----------------------------------------------------------------- pure helpers (no rclpy)
@@ -70,11 +83,10 @@ def message_stamp_ns(msg: BagMessage) -> int:
     """
     if msg.msg_type not in _STAMP_FIRST:
         return msg.t_ns
-    data = msg.data
-    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
-        raise BagError(None, f"{msg.topic} at log time {msg.t_ns}: not a CDR {msg.msg_type}")
-    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
+    try:
+        return cdr_stamp_ns(msg.data)
+    except ValueError:
+        raise BagError(None, f"{msg.topic} at log time {msg.t_ns}: not a CDR {msg.msg_type}") from None
 
 
 def lockstep_samples(bag_path, topics: Iterable[str] = PLANT_TOPICS
@@ -175,19 +187,10 @@ class _Stop(Exception):
 
 class ReplayNode(Node):
     def __init__(self, cli: argparse.Namespace):
-        super().__init__("replay")
-        self.declare_parameter("bag", "", descriptor("Bag directory or .mcap file.", read_only=True))
-        self.declare_parameter("rate", 1.0, descriptor("Speed factor of the timed replay.",
-                                                       lo=1e-6, hi=1e6, read_only=True))
-        self.declare_parameter("mode", "timed", descriptor("Replay mode.", read_only=True, choices=MODES))
+        super().__init__(REPLAY_NODE)
+        declare_settings(self, REPLAY_SETTINGS)
         self.declare_parameter("topics", Parameter.Type.STRING_ARRAY,
-                               descriptor("Replay only these topics (default: all).", read_only=True))
-        self.declare_parameter("loop", False, descriptor("Replay again and again.", read_only=True))
-        self.declare_parameter("wait_timeout", 5.0, descriptor(
-            "Seconds to wait for matched subscribers.", lo=0.0, hi=3600.0, read_only=True))
-        self.declare_parameter("answer_timeout", 5.0, descriptor(
-            "Lockstep: seconds to wait for a command.", lo=1e-3, hi=3600.0, read_only=True))
-        self.declare_parameter("output", "", descriptor("Lockstep: bag to record into.", read_only=True))
+                               describe(_TOPICS_SETTING, None))  # no default: every topic
         get = lambda name: self.get_parameter(name).value  # noqa: E731
         try:
             param_topics = get("topics")
@@ -222,8 +225,8 @@ class ReplayNode(Node):
             commands = recorded_commands(cfg.bag)
             self.expected = expected_answers(self.samples, commands)
             self.recorded = commands
-            types.setdefault("/clock", "rosgraph_msgs/msg/Clock")
-            self.pub_topics = ["/clock"] + [t for t in plant if t != "/clock"]
+            types.setdefault(CLOCK.name, CLOCK.type_name)
+            self.pub_topics = [CLOCK.name] + [t for t in plant if t != CLOCK.name]
             self.total = len(self.samples)
         else:
             self.messages = [m for m in read_bag(cfg.bag) if m.topic in selected]
@@ -240,10 +243,8 @@ class ReplayNode(Node):
         self.pubs = {t: self.create_publisher(self.classes[t], t, STREAM) for t in self.pub_topics}
         self.answers: List[bytes] = []
         if cfg.mode == "lockstep":
-            from std_msgs.msg import Float64MultiArray
-            self.sub_cmd = self.create_subscription(
-                Float64MultiArray, COMMAND_TOPIC, lambda data: self.answers.append(bytes(data)),
-                STREAM, raw=True)
+            self.sub_cmd = subscription(self, EFFORT_COMMANDS, lambda data: self.answers.append(bytes(data)),
+                                        STREAM, raw=True)
         what = (f"{self.total} samples in lockstep" if cfg.mode == "lockstep"
                 else f"{self.total} messages at rate {cfg.rate:g}")
         self.get_logger().info(f"replay ready: {cfg.bag}: {what} on {', '.join(self.pub_topics)}"
@@ -337,20 +338,19 @@ class ReplayNode(Node):
         for topic in self.pub_topics:
             if topic in sample:
                 self.pubs[topic].publish(sample[topic].data)
-            elif topic == "/clock":
-                from rosgraph_msgs.msg import Clock
-                self.pubs[topic].publish(Clock(clock=stamp(t_ns)))
+            elif topic == CLOCK.name:
+                self.pubs[topic].publish(CLOCK.msg_type(clock=stamp(t_ns)))
 
     def _lockstep_pass(self):
         from rclpy.serialization import deserialize_message
         cmd_cls = self.classes.get(COMMAND_TOPIC)
         if cmd_cls is None:
-            from std_msgs.msg import Float64MultiArray as cmd_cls
+            cmd_cls = EFFORT_COMMANDS.msg_type
         writer = None
         if self.cfg.output:
             writer = BagWriter(self.cfg.output, custom_data={"replayed_from": str(self.cfg.bag)})
             for topic in self.pub_topics + [COMMAND_TOPIC]:
-                writer.add_topic(topic, self.types.get(topic, "std_msgs/msg/Float64MultiArray"))
+                writer.add_topic(topic, self.types.get(topic, EFFORT_COMMANDS.type_name))
         answered: List[Tuple[int, bytes]] = []
         missed, extra, last_pct = 0, 0, -1
         try:
@@ -364,7 +364,7 @@ class ReplayNode(Node):
                 got = lambda: len(self.answers) > before  # noqa: E731
                 deadline = time.monotonic() + (self.cfg.answer_timeout if expect else GRACE)
                 while not got() and time.monotonic() < deadline:
-                    beat = min(HEARTBEAT, deadline - time.monotonic()) if expect else deadline - time.monotonic()
+                    beat = min(HEARTBEAT_PERIOD.default, deadline - time.monotonic()) if expect else deadline - time.monotonic()
                     if not self._spin_for(beat, got) and expect and time.monotonic() < deadline:
                         self._publish_sample(t_ns, sample)  # answered once per stamp: safe
                 if len(self.answers) > before:
@@ -400,22 +400,22 @@ class ReplayNode(Node):
 
     def _reset_consumer(self) -> bool:
         from std_srvs.srv import Trigger
-        client = self.create_client(Trigger, "/controller/reset")
+        client = self.create_client(Trigger, CONTROLLER_RESET)
         try:
             deadline = time.monotonic() + max(self.cfg.wait_timeout, 1.0)
             while not client.service_is_ready():
                 if time.monotonic() > deadline:
-                    self.get_logger().error("/controller/reset is not available")
+                    self.get_logger().error(f"{CONTROLLER_RESET} is not available")
                     return False
                 self._spin_for(0.05)
             future = client.call_async(Trigger.Request())
             deadline = time.monotonic() + self.cfg.answer_timeout
             while not future.done():
                 if time.monotonic() > deadline:
-                    self.get_logger().error("/controller/reset did not answer")
+                    self.get_logger().error(f"{CONTROLLER_RESET} did not answer")
                     return False
                 self._spin_for(0.01)
-            self.get_logger().info(f"/controller/reset: {future.result().message}")
+            self.get_logger().info(f"{CONTROLLER_RESET}: {future.result().message}")
             return True
         finally:
             self.destroy_client(client)

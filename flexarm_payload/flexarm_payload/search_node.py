@@ -12,7 +12,6 @@ and writes ``results.json`` / ``trials.csv``. The search itself
 from __future__ import annotations
 
 import shutil
-import struct
 import sys
 import threading
 import time
@@ -27,40 +26,26 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
-from flexarm_sim.ros_util import STREAM, descriptor, spin
+from flexarm_sim.graph import (CLOCK, CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
+                               PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET, RESET_SETTLE, SEARCH_NODE, STREAM,
+                               TIP_POSITION, TRIAL_TOPICS, LockstepGate, cdr_stamp_ns, declare_settings,
+                               service_name, spin, subscription)
 
 from .bag import BagWriter, is_finished
 from .search import SearchConfig, run_search, trial_verdict
+from .search_settings import CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
 
-#: every topic of a trial: (name, type, message class, QoS the publisher offers)
-TOPICS = (
-    ("/clock", "rosgraph_msgs/msg/Clock", Clock),
-    ("/joint_states", "sensor_msgs/msg/JointState", JointState),
-    ("/strain_gauges", "sensor_msgs/msg/JointState", JointState),
-    ("/tip_position", "geometry_msgs/msg/PointStamped", PointStamped),
-    ("/effort_controller/commands", "std_msgs/msg/Float64MultiArray", Float64MultiArray),
-    ("/observer/estimate", "sensor_msgs/msg/JointState", JointState),
-    ("/controller/diagnostics", "std_msgs/msg/Float64MultiArray", Float64MultiArray),
-)
-_STAMPED = {"/clock", "/joint_states", "/strain_gauges", "/tip_position", "/observer/estimate"}
 _VALUE_GETTERS = {
     ParameterType.PARAMETER_BOOL: "bool_value", ParameterType.PARAMETER_INTEGER: "integer_value",
     ParameterType.PARAMETER_DOUBLE: "double_value", ParameterType.PARAMETER_STRING: "string_value",
     ParameterType.PARAMETER_DOUBLE_ARRAY: "double_array_value",
     ParameterType.PARAMETER_INTEGER_ARRAY: "integer_array_value",
 }
-
-
-def cdr_stamp_ns(data: bytes) -> int:
-    """The header stamp of a serialized stamped message (little-endian CDR: header first)."""
-    sec, nanosec = struct.unpack_from("<iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 class TrialRecorder:
@@ -80,50 +65,45 @@ class TrialRecorder:
     def __init__(self, node: Node):
         self._lock = threading.Lock()
         self._writer = None
-        self.messages = {name: [] for name, _, _ in TOPICS}
-        self._last_stamp = {}
+        self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
+        self._trial = {}  # per stamped topic: the lockstep gate of the trial being recorded
         self.clock_ns = 0
         # arrival times (recording or not) of the latest command, and of the latest message that
         # is news: a command, or a sample whose stamp differs from its topic's previous one
         # (a heartbeat republish is not news)
         self.last_command = self.last_news = time.monotonic()
-        self._seen_stamp = {}
+        self._news = {topic.name: LockstepGate(from_zero=False) for topic in TRIAL_TOPICS if topic.stamped}
         self._since_ns = 0
-        for name, _, cls in TOPICS:
-            node.create_subscription(cls, name, self._callback(name), STREAM, raw=True)
+        for topic in TRIAL_TOPICS:
+            subscription(node, topic, self._callback(topic), STREAM, raw=True)
 
-    def _callback(self, topic: str):
+    def _callback(self, topic):
         """A raw subscription callback with message info (its DDS source timestamp)."""
         return lambda data, info: self._on_message(topic, data, info["source_timestamp"])
 
-    def _on_message(self, topic: str, data: bytes, sent_ns: int):
-        stamped = topic in _STAMPED
-        t_ns = cdr_stamp_ns(data) if stamped else self.clock_ns
-        if not stamped or self._seen_stamp.get(topic) != t_ns:
+    def _on_message(self, topic, data: bytes, sent_ns: int):
+        t_ns = cdr_stamp_ns(data) if topic.stamped else self.clock_ns
+        if not topic.stamped or self._news[topic.name].accept(t_ns):
             self.last_news = time.monotonic()
-            if topic == "/effort_controller/commands":
+            if topic is EFFORT_COMMANDS:
                 self.last_command = self.last_news
-        if stamped:
-            self._seen_stamp[topic] = t_ns
-        if topic == "/clock":
+        if topic is CLOCK:
             self.clock_ns = t_ns
         with self._lock:
             if self._writer is None or sent_ns < self._since_ns:
                 return  # not recording, or sent before this trial (a late DDS retransmission)
-            if stamped:
-                if t_ns <= self._last_stamp.get(topic, -1) or (topic not in self._last_stamp and t_ns != 0):
-                    return
-                self._last_stamp[topic] = t_ns
-            self.messages[topic].append((t_ns, data))
-            self._writer.write_serialized(topic, data, t_ns)
+            if topic.stamped and not self._trial[topic.name].accept(t_ns):
+                return  # before the trial's t = 0, or a heartbeat republish
+            self.messages[topic.name].append((t_ns, data))
+            self._writer.write_serialized(topic.name, data, t_ns)
 
     def start(self, bag_path: Path, custom_data: dict):
         writer = BagWriter(bag_path, overwrite=True, custom_data=custom_data)
-        for name, msg_type, _ in TOPICS:
-            writer.add_topic(name, msg_type, "reliable")
+        for topic in TRIAL_TOPICS:
+            writer.add_topic(topic.name, topic.type_name, "reliable")
         with self._lock:
-            self.messages = {name: [] for name, _, _ in TOPICS}
-            self._last_stamp = {}
+            self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
+            self._trial = {topic.name: LockstepGate() for topic in TRIAL_TOPICS if topic.stamped}
             self._since_ns = time.time_ns()  # DDS source timestamps: the same system clock
             self._writer = writer
 
@@ -138,8 +118,8 @@ class TrialRecorder:
     def complete(self, n: int) -> bool:
         """All messages of an n-step trial arrived (n + 1 samples, n answers)."""
         with self._lock:
-            return all(len(self.messages[name]) >= (n + 1 if name in _STAMPED and name != "/observer/estimate" else n)
-                       for name, _, _ in TOPICS)
+            return all(len(self.messages[topic.name]) >= (n + 1 if topic in PLANT_SAMPLE_TOPICS else n)
+                       for topic in TRIAL_TOPICS)
 
     def stop(self):
         with self._lock:
@@ -156,26 +136,15 @@ class TrialRecorder:
 
 class SearchNode(Node):
     def __init__(self):
-        super().__init__("search")
-        d = descriptor
-        self.declare_parameter("output_dir", "out/search", d("Folder for results.json, trials.csv and bags."))
-        self.declare_parameter("accuracy_bound", 0.01, d("End-effector accuracy bound R_p (m).", lo=1e-9, hi=10.0))
-        self.declare_parameter("payload_min", 0.0, d("Smallest payload tried (kg).", lo=0.0, hi=1e4))
-        self.declare_parameter("payload_max", 10.0, d("Largest payload of the coarse sweep (kg).", lo=0.0, hi=1e4))
-        self.declare_parameter("coarse_points", 6, d("Payloads of the coarse sweep.", lo=2, hi=1000, integer=True))
-        self.declare_parameter("tolerance", 0.01, d("Bisection tolerance (kg).", lo=1e-9, hi=1e3))
-        self.declare_parameter("controller_follows_payload", True, d("Set the controller's payload_estimate to each trial payload."))
-        self.declare_parameter("open_loop", True, d("Also compute the open-loop MLCC (prescribed motion)."))
-        self.declare_parameter("open_loop_initial_payload", 1.0, d("Initial load m_e of the open-loop iteration (kg).", lo=1e-9, hi=1e4))
-        self.declare_parameter("record_bags", True, d("Record every trial to a bag."))
-        self.declare_parameter("trial_timeout", 120.0, d("Wall-clock limit of one trial (s).", lo=1.0, hi=1e5))
+        super().__init__(SEARCH_NODE)
+        validate_search_settings(declare_settings(self, SEARCH_SETTINGS))
         self.recorder = TrialRecorder(self)
         self.period_ns = self.heartbeat_period = None  # from the plant, in configure()
         # clients made once, here: the search runs in the main thread while the executor spins
         self.clients_by_name = {
-            f"/{node}/{srv}": self.create_client(kind, f"/{node}/{srv}")
-            for node in ("plant", "controller")
-            for srv, kind in (("reset", Trigger), ("get_parameters", GetParameters),
+            service_name(node, srv): self.create_client(kind, service_name(node, srv))
+            for node in (PLANT_NODE, CONTROLLER_NODE)
+            for srv, kind in ((RESET, Trigger), ("get_parameters", GetParameters),
                               ("set_parameters", SetParameters))}
 
     def value(self, name):
@@ -195,7 +164,7 @@ class SearchNode(Node):
         return future.result()
 
     def remote_parameters(self, node: str, names) -> dict:
-        reply = self._call(f"/{node}/get_parameters", GetParameters.Request(names=list(names)))
+        reply = self._call(service_name(node, "get_parameters"), GetParameters.Request(names=list(names)))
         values = {}
         for name, value in zip(names, reply.values):
             if value.type in _VALUE_GETTERS:
@@ -207,46 +176,44 @@ class SearchNode(Node):
     def set_remote(self, node: str, name: str, value: float):
         request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
             type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))])
-        (result,) = self._call(f"/{node}/set_parameters", request).results
+        (result,) = self._call(service_name(node, "set_parameters"), request).results
         if not result.successful:
             raise ValueError(f"/{node} refused {name}={value}: {result.reason}")
 
     def reset(self, node: str):
-        reply = self._call(f"/{node}/reset", Trigger.Request())
+        reply = self._call(service_name(node, RESET), Trigger.Request())
         if not reply.success:
-            raise RuntimeError(f"/{node}/reset failed: {reply.message}")
+            raise RuntimeError(f"{service_name(node, RESET)} failed: {reply.message}")
 
     # ------------------------------------------------------------ search
     def configure(self) -> SearchConfig:
         """SearchConfig from this node's parameters and the running plant's and controller's."""
-        plant = self.remote_parameters("plant", ["arm", "control_period", "substeps", "mode",
+        plant = self.remote_parameters(PLANT_NODE, ["arm", "control_period", "substeps", "mode",
                                                  "heartbeat_period"])
         if plant.get("mode") != "lockstep":
             raise ValueError("the search needs the plant in lockstep mode")
-        controller = self.remote_parameters("controller", [s.name for s in CONTROLLER_SETTINGS])
+        controller = self.remote_parameters(CONTROLLER_NODE, [s.name for s in CONTROLLER_SETTINGS])
         controller.pop("control_period", None)
         self.period_ns = int(round(plant["control_period"] * 1e9))
         self.heartbeat_period = plant["heartbeat_period"]
         return SearchConfig(
             arm=plant["arm"], control_period=plant["control_period"], substeps=plant["substeps"],
-            controller=controller, **{name: self.value(name) for name in (
-                "accuracy_bound", "payload_min", "payload_max", "coarse_points", "tolerance",
-                "controller_follows_payload", "open_loop", "open_loop_initial_payload")})
+            controller=controller, **{name: self.value(name) for name in CONFIG_SETTINGS})
 
     def graph_trial(self, config: SearchConfig, payload: float, index: int):
         """One closed-loop trial through the graph: (verdict, bag path or None)."""
         out = Path(self.value("output_dir"))
         bag_path = out / "trials" / f"trial_{index:03d}_{payload:.4f}kg"
-        self.set_remote("plant", "payload_mass", payload)
+        self.set_remote(PLANT_NODE, "payload_mass", payload)
         if config.controller_follows_payload:
-            self.set_remote("controller", "payload_estimate", payload)
-        self.reset("controller")  # from now on it answers only a new trial's sample at t = 0 ...
-        time.sleep(0.05)  # ... and the commands it sent before have reached the plant
+            self.set_remote(CONTROLLER_NODE, "payload_estimate", payload)
+        self.reset(CONTROLLER_NODE)  # from now on it answers only a new trial's sample at t = 0 ...
+        time.sleep(RESET_SETTLE)  # ... and the commands it sent before have reached the plant
         n = int(round(config.duration * 1e9 / self.period_ns))
         self.recorder.start(bag_path, {"payload_kg": repr(payload), "trial_index": str(index),
                                        "config_digest": config.digest()})
         try:
-            self.reset("plant")
+            self.reset(PLANT_NODE)
             deadline = time.monotonic() + self.value("trial_timeout")
             seen, last_change = -1, time.monotonic()
             while not self.recorder.complete(n):
@@ -266,9 +233,9 @@ class SearchNode(Node):
         return self._verdict(config, payload, messages, n), (str(bag_path) if self.value("record_bags") else None)
 
     def _verdict(self, config, payload, messages, n):
-        joints = {t: deserialize_message(d, JointState) for t, d in messages["/joint_states"]}
-        tips = {t: deserialize_message(d, PointStamped) for t, d in messages["/tip_position"]}
-        diag = [deserialize_message(d, Float64MultiArray).data for _, d in messages["/controller/diagnostics"]]
+        joints = {t: deserialize_message(d, JointState) for t, d in messages[JOINT_STATES.name]}
+        tips = {t: deserialize_message(d, PointStamped) for t, d in messages[TIP_POSITION.name]}
+        diag = [deserialize_message(d, Float64MultiArray).data for _, d in messages[CONTROLLER_DIAGNOSTICS.name]]
         stamps = [k * self.period_ns for k in range(n + 1)]
         missing = [s for s in stamps if s not in joints or s not in tips]
         if missing:
@@ -291,7 +258,7 @@ class SearchNode(Node):
         quiet = max(0.5, 2.0 * self.heartbeat_period + 0.1)
         deadline = time.monotonic() + timeout
         while True:
-            self.reset("controller")
+            self.reset(CONTROLLER_NODE)
             reset_at = time.monotonic()
             while time.monotonic() - max(reset_at, self.recorder.last_news) < quiet:
                 if time.monotonic() > deadline:

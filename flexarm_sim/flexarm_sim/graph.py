@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import struct
 import sys
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -41,8 +41,7 @@ RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 STREAM = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 
 
-@dataclass(frozen=True)
-class Topic:
+class Topic(NamedTuple):
     """A topic of the graph: name, message class, the QoS its publisher offers, and whether
     its messages start with a stamp (a header or the clock)."""
 

@@ -1,0 +1,47 @@
+"""The graph contract (flexarm_sim.graph): the lockstep gate as plain Python, names and types."""
+
+import pytest
+
+from flexarm_sim.graph import (CONTROLLER_RESET, EFFORT_COMMANDS, JOINT_STATES, PLANT_RESET, TRIAL_TOPICS,
+                               LockstepGate, cdr_stamp_ns, service_name, stamp, stamp_ns)
+
+
+def test_a_trial_starts_at_stamp_0_and_takes_each_stamp_once():
+    gate = LockstepGate()
+    sent = (900, 0, 0, 1, 1, 1, 2, 3)  # a previous trial's sample, then heartbeat republishes
+    assert [t for t in sent if gate.accept(t)] == [0, 1, 2, 3]
+    gate.reset()
+    assert not gate.accept(3)  # after a reset an older trial's sample is stale
+    assert gate.accept(0)
+
+
+def test_offer_gives_the_trial_time_and_take_marks_the_answer():
+    gate = LockstepGate(from_zero=False)  # realtime: the trial starts at the first sample
+    assert gate.offer(5_000) == 0 and gate.origin_ns == 5_000
+    assert gate.offer(5_000) == 0  # not taken yet: offered again (a sample that was not used)
+    gate.take(5_000)
+    assert gate.offer(5_000) is None
+    assert gate.offer(7_000) == 2_000
+
+
+def test_stamps_round_trip_and_the_cdr_stamp_is_read_from_the_bytes():
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    t_ns = 3 * 1_000_000_000 + 250
+    assert stamp_ns(stamp(t_ns)) == t_ns
+    msg = JointState(name=["joint1"], position=[1.0])
+    msg.header.stamp = stamp(t_ns)
+    assert cdr_stamp_ns(serialize_message(msg)) == t_ns
+    with pytest.raises(ValueError):
+        cdr_stamp_ns(b"\x01\x02")
+
+
+def test_names_and_types_on_the_wire():
+    assert PLANT_RESET == "/plant/reset" and CONTROLLER_RESET == "/controller/reset"
+    assert service_name("controller", "set_parameters") == "/controller/set_parameters"
+    assert JOINT_STATES.type_name == "sensor_msgs/msg/JointState"
+    assert EFFORT_COMMANDS.type_name == "std_msgs/msg/Float64MultiArray" and not EFFORT_COMMANDS.stamped
+    assert [t.name for t in TRIAL_TOPICS] == [
+        "/clock", "/joint_states", "/strain_gauges", "/tip_position", "/effort_controller/commands",
+        "/observer/estimate", "/controller/diagnostics"]
