@@ -29,6 +29,8 @@ _REBUILD_ON_RESET = {s.name for s in SETTINGS if not s.read_only}
 
 
 class ControllerNode(Node):
+    """The controller: answers each plant sample of a trial once with a torque command."""
+
     def __init__(self):
         super().__init__(CONTROLLER_NODE)
         self.values = with_defaults(declare_settings(self, SETTINGS))

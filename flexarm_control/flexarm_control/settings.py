@@ -11,7 +11,7 @@ import dataclasses
 
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.parameter_table import Setting, validate
-from flexarm_sim.plant_settings import CONTROL_PERIOD
+from flexarm_sim.plant_settings import CONTROL_PERIOD, DEFAULT_ARM
 
 from .smc import (DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY, ClosedLoopController,
                   ComputedTorqueController, OpenLoopController)
@@ -21,7 +21,7 @@ CONTROL_MODES = ("smc", "open_loop", "computed_torque")
 _YAO1993 = TRAJECTORY_SCHEMA["yao1993"].optional
 
 SETTINGS = (
-    Setting("arm", "mlcc_table1", "Nominal-model arm file (YAML) or built-in arm name.", read_only=True),
+    Setting("arm", DEFAULT_ARM, "Nominal-model arm file (YAML) or built-in arm name.", read_only=True),
     Setting("modes_per_link", 1, "Modes per link of the nominal model (MLCC paper: 1).", 0, 20, read_only=True),
     Setting("control_mode", "smc", "Controller.", choices=CONTROL_MODES),
     dataclasses.replace(CONTROL_PERIOD, read_only=False),  # applied at the next reset

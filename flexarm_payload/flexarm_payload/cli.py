@@ -15,7 +15,7 @@ from pathlib import Path
 import yaml
 
 from flexarm_sim import ArmParams
-from flexarm_sim.plant_settings import PLANT_SETTINGS, validate_plant_settings
+from flexarm_sim.plant_settings import DEFAULT_ARM, validate_plant_settings
 
 from .search import SearchConfig, run_search
 from .search_settings import CONFIG_SETTINGS, validate_search_settings
@@ -53,7 +53,7 @@ def config_from_sections(sections: dict) -> SearchConfig:
     its node's parameter table (flexarm_sim.plant_settings, flexarm_control.settings,
     flexarm_payload.search_settings)."""
     plant = dict(sections.get("plant", {}))
-    arm = plant.get("arm", PLANT_SETTINGS[0].default)
+    arm = plant.get("arm", DEFAULT_ARM)
     plant = validate_plant_settings(plant, ArmParams.from_yaml(arm))
     search = validate_search_settings(sections.get("search", {}))
     values = {name: plant[name] for name in PLANT_CONFIG_SETTINGS}

@@ -135,6 +135,8 @@ class TrialRecorder:
 
 
 class SearchNode(Node):
+    """The MLCC search driving the plant and controller nodes, one recorded trial per payload."""
+
     def __init__(self):
         super().__init__(SEARCH_NODE)
         validate_search_settings(declare_settings(self, SEARCH_SETTINGS))

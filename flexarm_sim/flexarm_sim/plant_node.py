@@ -23,15 +23,17 @@ from .graph import (CLOCK, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, RESET, STR
                     declare_settings, publisher, run_node, stamp, subscription)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
-from .plant_settings import APPLIED_AT_RESET, PLANT_SETTINGS, validate_plant_settings
+from .plant_settings import APPLIED_AT_RESET, ARM, PLANT_SETTINGS, validate_plant_settings
 from .simulator import SimulationError, Simulator, validate_command
 
 
 class PlantNode(Node):
+    """The plant: the arm simulated one control period per command (lockstep) or in real time."""
+
     def __init__(self):
         super().__init__(PLANT_NODE)
-        declare_settings(self, PLANT_SETTINGS[:1])  # the arm first: other defaults depend on it
-        self.params = ArmParams.from_yaml(self.get_parameter("arm").value)
+        arm = declare_settings(self, (ARM,))[ARM.name]  # first: other defaults depend on it
+        self.params = ArmParams.from_yaml(arm)
         self.base_arm = FlexibleArm(self.params)
         values = validate_plant_settings(declare_settings(self, PLANT_SETTINGS, self.params), self.params)
         self.mode = values["mode"]

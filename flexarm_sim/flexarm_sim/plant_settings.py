@@ -9,7 +9,11 @@ from .parameter_table import Setting, validate
 from .simulator import DEFAULT_SUBSTEPS, INTEGRATORS
 
 MODES = ("lockstep", "realtime")
+#: the arm of the plant and of the controller's nominal model unless one is given (MLCC paper Table 1)
+DEFAULT_ARM = "mlcc_table1"
 
+#: the plant's arm: read before the other parameters, whose defaults depend on it
+ARM = Setting("arm", DEFAULT_ARM, "Arm parameter file (YAML) or built-in arm name.", read_only=True)
 #: the control period, shared by the plant's and the controller's tables
 CONTROL_PERIOD = Setting("control_period", 0.001, "Control period (s); plant and controller must agree.",
                          1e-5, 1.0, read_only=True)
@@ -27,7 +31,7 @@ def _arm_zeros(params: ArmParams) -> list:
 
 
 PLANT_SETTINGS = (
-    Setting("arm", "mlcc_table1", "Arm parameter file (YAML) or built-in arm name.", read_only=True),
+    ARM,
     Setting("mode", "lockstep", "lockstep: one control period per command, simulated time on /clock; "
             "realtime: wall-clock stepping with a command watchdog.", choices=MODES, read_only=True),
     Setting("payload_mass", lambda params: params.payload.mass,
