@@ -24,6 +24,7 @@ MODULES = [
     "bench.bench_closed_loop",
     "bench.bench_search",
     "bench.bench_optimal",
+    "bench.bench_study",
 ]
 
 import datetime  # noqa: E402

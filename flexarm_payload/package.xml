@@ -20,7 +20,8 @@
   <exec_depend>flexarm_sim</exec_depend>
   <exec_depend>flexarm_control</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- also casadi (the planner's exact derivatives): no rosdep key; pip install casadi (requirements.txt) -->
+  <!-- also casadi (the planner's exact derivatives), dask + distributed (parameter studies) and pyarrow
+       (study results as Parquet): no rosdep keys here; pip install them (requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

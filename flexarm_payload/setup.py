@@ -28,6 +28,8 @@ setup(
             'replay = flexarm_payload.replay_node:main',
             'flexarm-replay = flexarm_payload.replay_node:main',
             'flexarm-mlcc = flexarm_payload.cli:mlcc_main',
+            'study = flexarm_payload.study.cli:main',
+            'flexarm-study = flexarm_payload.study.cli:main',
             'plan = flexarm_payload.plan:main',
             'flexarm-plan = flexarm_payload.plan:main',
         ],

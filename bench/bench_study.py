@@ -1,0 +1,63 @@
+"""Parameter-study benchmark: the 24-cell MLCC sensitivity grid on Dask distributed.
+
+    .venv/bin/python -m bench.bench_study
+
+``flexarm_payload/config/studies/mlcc_rp_T_grid.yaml`` (2 arms x 4 R_p x 3 motion times)
+run three ways in the same process: the serial loop over ``run_cell`` (the baseline, kernels
+warm), a 1-worker and a 2-worker ``LocalCluster`` (each a fresh study folder; cluster start-up
+and worker warm-up included).
+
+* study_speedup_2_workers: wall(1 worker) / wall(2 workers); target >= 1.8 on 2 cores.
+* study_task_overhead_pct: (wall(1 worker) - wall(serial)) / wall(serial) in %, i.e. the
+  per-task overhead relative to a cell's time; target < 5 %.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from flexarm_payload.study import load_study, run_cell, run_study
+from flexarm_payload.study.run import warm_up
+
+STUDY = Path(__file__).resolve().parents[1] / "flexarm_payload/config/studies/mlcc_rp_T_grid.yaml"
+
+
+def result(name, value, unit, baseline=None, baseline_name="", higher_is_better=True, **extra):
+    return dict(name=name, value=value, unit=unit, baseline=baseline, baseline_name=baseline_name,
+                higher_is_better=higher_is_better, **extra)
+
+
+def _timed_study(study, workers) -> float:
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        rows = run_study(study, out, workers=workers, log=lambda _m: None)
+        wall = time.perf_counter() - t0
+    assert all(r["status"] == "complete" for r in rows)
+    return wall
+
+
+def run() -> list:
+    study = load_study(STUDY)
+    n = len(study.cells)
+    warm_up()
+    t0 = time.perf_counter()
+    for cell in study.cells:
+        run_cell(cell.sections, cell.coordinates)
+    serial = time.perf_counter() - t0
+    one = _timed_study(study, 1)
+    two = _timed_study(study, 2)
+    return [
+        result("study_speedup_2_workers", one / two, "x (1 worker / 2 workers)", 1.0,
+               "1 worker (same run)", True, cells=n, wall_1_worker_s=one, wall_2_workers_s=two,
+               wall_serial_s=serial),
+        result("study_task_overhead_pct", 100.0 * (one - serial) / serial, "% of a cell's time", None,
+               "", False, cells=n, per_task_overhead_s=(one - serial) / n, mean_cell_s=serial / n),
+        result("study_2_workers_wall_s", two, "s", serial, "serial loop over run_cell", False, cells=n),
+    ]
+
+
+if __name__ == "__main__":
+    for r in run():
+        print(r)
