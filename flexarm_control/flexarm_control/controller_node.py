@@ -61,6 +61,7 @@ class ControllerNode(Node):
         except (ValueError, OSError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.values = with_defaults(candidate)
+        self.gate.from_zero = self._from_zero()  # applies to the trial waiting for its start
         if any(p.name in _REBUILD_ON_RESET for p in params):
             self.get_logger().info("controller settings changed: they take effect at the next reset")
         return SetParametersResult(successful=True)
@@ -76,9 +77,12 @@ class ControllerNode(Node):
         return response
 
     # ------------------------------------------------------------ samples
-    def _new_gate(self) -> LockstepGate:
+    def _from_zero(self) -> bool:
         """A lockstep trial starts at stamp 0; a realtime one at the first sample after a reset."""
-        return LockstepGate(from_zero=self.values["time_reference"] == "stamp")
+        return self.values["time_reference"] == "stamp"
+
+    def _new_gate(self) -> LockstepGate:
+        return LockstepGate(from_zero=self._from_zero())
 
     def _on_joints(self, msg: JointState):
         self.latest_joints = msg

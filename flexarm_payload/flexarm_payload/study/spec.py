@@ -40,7 +40,7 @@ from typing import Dict, Tuple
 import numpy as np
 import yaml
 
-from ..cli import PLANT_KEYS, config_from_sections
+from ..cli import PLANT_CONFIG_SETTINGS, config_from_sections
 from ..search import SearchConfig
 
 __all__ = ["Axis", "Cell", "Study", "load_study", "study_from_dict"]
@@ -200,9 +200,9 @@ def _parameter(where: str, name) -> str:
     section, _, key = name.partition(".")
     if section not in SECTIONS:
         raise ValueError(f"{where}: unknown section {section!r} in {name!r}; known: {list(SECTIONS)}")
-    if section == "plant" and key not in PLANT_KEYS:
+    if section == "plant" and key not in PLANT_CONFIG_SETTINGS:
         raise ValueError(f"{where}: {name!r} is not used by an in-process search; plant parameters: "
-                         f"{sorted(PLANT_KEYS)}")
+                         f"{sorted(PLANT_CONFIG_SETTINGS)}")
     if name in _NOT_STUDY_SETTINGS:
         raise ValueError(f"{where}: {name!r} is set by the study itself")
     return name
