@@ -73,3 +73,37 @@ def test_every_trajectory_key_is_a_controller_parameter():
     for kind, (required, optional) in TRAJECTORY_SCHEMA.items():
         values = with_defaults({"trajectory.type": kind, "trajectory.file": "w.csv"})
         assert set(trajectory_spec(values)) == {"type", *required, *optional}
+
+
+@pytest.fixture
+def node():
+    """A bare rclpy node in a context of its own (no spinning, no peers)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    context = Context()
+    rclpy.init(context=context)
+    n = Node("table_probe", context=context)
+    yield n
+    n.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+@pytest.mark.parametrize("name", TABLES)
+def test_every_table_entry_is_declared_with_its_range(node, name):
+    from rclpy.parameter import Parameter
+
+    from flexarm_sim.graph import declare_settings
+
+    table = TABLES[name]
+    builtin = set(node.list_parameters([], 0).names)  # use_sim_time, ...
+    values = declare_settings(node, table, ArmParams.from_yaml("mlcc_table1"))
+    assert set(values) == {s.name for s in table} == set(node.list_parameters([], 0).names) - builtin
+    for s in table:
+        desc = node.describe_parameter(s.name)
+        assert desc.read_only == s.read_only
+        assert bool(desc.floating_point_range or desc.integer_range) == (s.lo is not None)
+    ranged = next(s for s in table if s.lo is not None and not s.read_only)
+    (result,) = node.set_parameters([Parameter(ranged.name, value=type(values[ranged.name])(ranged.hi) * 2 + 1)])
+    assert not result.successful and result.reason  # rcl refuses an out-of-range value itself

@@ -18,10 +18,7 @@ from flexarm_sim import ArmParams
 from flexarm_sim.plant_settings import DEFAULT_ARM, validate_plant_settings
 
 from .search import SearchConfig, run_search
-from .search_settings import CONFIG_SETTINGS, validate_search_settings
-
-#: the plant settings a search takes (the others concern only the plant node)
-PLANT_CONFIG_SETTINGS = ("arm", "control_period", "substeps")
+from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, validate_search_settings
 
 
 def load_params_file(path) -> dict:

@@ -35,10 +35,11 @@ from flexarm_sim.graph import (CLOCK, CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, E
                                PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET, RESET_SETTLE, SEARCH_NODE, STREAM,
                                TIP_POSITION, TRIAL_TOPICS, LockstepGate, cdr_stamp_ns, declare_settings,
                                service_name, spin, subscription)
+from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
 from .bag import BagWriter, is_finished
 from .search import SearchConfig, run_search, trial_verdict
-from .search_settings import CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
+from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
 
 _VALUE_GETTERS = {
     ParameterType.PARAMETER_BOOL: "bool_value", ParameterType.PARAMETER_INTEGER: "integer_value",
@@ -190,17 +191,16 @@ class SearchNode(Node):
     # ------------------------------------------------------------ search
     def configure(self) -> SearchConfig:
         """SearchConfig from this node's parameters and the running plant's and controller's."""
-        plant = self.remote_parameters(PLANT_NODE, ["arm", "control_period", "substeps", "mode",
-                                                 "heartbeat_period"])
+        plant = self.remote_parameters(PLANT_NODE, [*PLANT_CONFIG_SETTINGS, "mode", HEARTBEAT_PERIOD.name])
         if plant.get("mode") != "lockstep":
             raise ValueError("the search needs the plant in lockstep mode")
         controller = self.remote_parameters(CONTROLLER_NODE, [s.name for s in CONTROLLER_SETTINGS])
         controller.pop("control_period", None)
         self.period_ns = int(round(plant["control_period"] * 1e9))
-        self.heartbeat_period = plant["heartbeat_period"]
-        return SearchConfig(
-            arm=plant["arm"], control_period=plant["control_period"], substeps=plant["substeps"],
-            controller=controller, **{name: self.value(name) for name in CONFIG_SETTINGS})
+        self.heartbeat_period = plant[HEARTBEAT_PERIOD.name]
+        values = {name: plant[name] for name in PLANT_CONFIG_SETTINGS}
+        values.update({name: self.value(name) for name in CONFIG_SETTINGS})
+        return SearchConfig(controller=controller, **values)
 
     def graph_trial(self, config: SearchConfig, payload: float, index: int):
         """One closed-loop trial through the graph: (verdict, bag path or None)."""

@@ -33,6 +33,8 @@ SEARCH_SETTINGS = (
 )
 #: the search settings that are SearchConfig fields (the others only concern the node)
 CONFIG_SETTINGS = tuple(s.name for s in SEARCH_SETTINGS if s.name in _CONFIG_DEFAULTS)
+#: the plant settings a search takes (flexarm_sim.plant_settings; the others concern only the plant)
+PLANT_CONFIG_SETTINGS = ("arm", "control_period", "substeps")
 
 
 def validate_search_settings(values: dict) -> dict:

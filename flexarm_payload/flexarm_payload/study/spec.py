@@ -40,8 +40,9 @@ from typing import Dict, Tuple
 import numpy as np
 import yaml
 
-from ..cli import PLANT_CONFIG_SETTINGS, config_from_sections
+from ..cli import config_from_sections
 from ..search import SearchConfig
+from ..search_settings import PLANT_CONFIG_SETTINGS
 
 __all__ = ["Axis", "Cell", "Study", "load_study", "study_from_dict"]
 
