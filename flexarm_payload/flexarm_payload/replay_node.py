@@ -364,7 +364,8 @@ class ReplayNode(Node):
                 got = lambda: len(self.answers) > before  # noqa: E731
                 deadline = time.monotonic() + (self.cfg.answer_timeout if expect else GRACE)
                 while not got() and time.monotonic() < deadline:
-                    beat = min(HEARTBEAT_PERIOD.default, deadline - time.monotonic()) if expect else deadline - time.monotonic()
+                    left = deadline - time.monotonic()
+                    beat = min(HEARTBEAT_PERIOD.default, left) if expect else left
                     if not self._spin_for(beat, got) and expect and time.monotonic() < deadline:
                         self._publish_sample(t_ns, sample)  # answered once per stamp: safe
                 if len(self.answers) > before:
