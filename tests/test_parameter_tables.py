@@ -7,12 +7,14 @@ import pytest
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
 from flexarm_control.settings import trajectory_spec, with_defaults
 from flexarm_control.trajectories import TRAJECTORY_SCHEMA
+from flexarm_payload.replay_node import REPLAY_SETTINGS
 from flexarm_payload.search import SearchConfig
 from flexarm_payload.search_settings import CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
 from flexarm_sim import ArmParams, ParameterError
 from flexarm_sim.plant_settings import CONTROL_PERIOD, PLANT_SETTINGS, validate_plant_settings
 
-TABLES = {"plant": PLANT_SETTINGS, "controller": CONTROLLER_SETTINGS, "search": SEARCH_SETTINGS}
+TABLES = {"plant": PLANT_SETTINGS, "controller": CONTROLLER_SETTINGS, "search": SEARCH_SETTINGS,
+          "replay": REPLAY_SETTINGS}
 
 
 @pytest.mark.parametrize("table", TABLES.values(), ids=TABLES.keys())
@@ -104,6 +106,8 @@ def test_every_table_entry_is_declared_with_its_range(node, name):
         desc = node.describe_parameter(s.name)
         assert desc.read_only == s.read_only
         assert bool(desc.floating_point_range or desc.integer_range) == (s.lo is not None)
-    ranged = next(s for s in table if s.lo is not None and not s.read_only)
-    (result,) = node.set_parameters([Parameter(ranged.name, value=type(values[ranged.name])(ranged.hi) * 2 + 1)])
-    assert not result.successful and result.reason  # rcl refuses an out-of-range value itself
+    for s in table:
+        if s.lo is not None or s.read_only:  # rcl refuses an out-of-range value, or any for read-only
+            bad = type(values[s.name])(s.hi) * 2 + 1 if s.lo is not None else values[s.name]
+            (result,) = node.set_parameters([Parameter(s.name, value=bad)])
+            assert not result.successful and result.reason, s.name
