@@ -29,6 +29,7 @@ from typing import Callable, Optional
 from flexarm_control.settings import build_controller, build_trajectory, with_defaults
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.params import resolve_arm_file
+from flexarm_sim.plant_settings import CONTROL_PERIOD, DEFAULT_ARM
 from flexarm_sim.kinematics import planar_fk
 from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError
 
@@ -43,7 +44,7 @@ from .verdict import TrialVerdict, evaluate_trial
 class SearchConfig:
     """Everything that defines a search (plant, controller, bounds, tolerances)."""
 
-    arm: str = "mlcc_table1"
+    arm: str = DEFAULT_ARM
     accuracy_bound: float = 0.01
     payload_min: float = 0.0
     payload_max: float = 10.0
@@ -52,7 +53,7 @@ class SearchConfig:
     controller_follows_payload: bool = True
     open_loop: bool = True
     open_loop_initial_payload: float = 1.0
-    control_period: float = 1e-3
+    control_period: float = CONTROL_PERIOD.default
     substeps: int = DEFAULT_SUBSTEPS
     controller: dict = field(default_factory=dict)
 
