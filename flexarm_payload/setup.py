@@ -28,8 +28,8 @@ setup(
             'replay = flexarm_payload.replay_node:main',
             'flexarm-replay = flexarm_payload.replay_node:main',
             'flexarm-mlcc = flexarm_payload.cli:mlcc_main',
-            'plan = flexarm_payload.plan:main',
-            'flexarm-plan = flexarm_payload.plan:main',
+            'plan = flexarm_payload.planner.cli:main',
+            'flexarm-plan = flexarm_payload.planner.cli:main',
         ],
     },
 )

@@ -8,7 +8,15 @@ import pytest
 from flexarm_sim import kernels
 from flexarm_sim.model import FlexibleArm
 from flexarm_sim.params import ArmParams
-from flexarm_payload import optimal as op
+from flexarm_sim.symbolic import mass_bias_np
+from flexarm_payload.planner.boundary import boundary_configs
+from flexarm_payload.planner.canonical import compiled
+from flexarm_payload.planner.max_payload import direct_max_payload, max_payload
+from flexarm_payload.planner.problem import OptimalProblem, Weights
+from flexarm_payload.planner.solve import BVPNotConverged, SolveSettings, solve_optimal
+from flexarm_payload.planner.verify import verify
+from flexarm_payload.planner.vibration import minimum_vibration, power_spectrum
+from flexarm_payload.planner.waypoints import write_trajectory
 
 Q0 = np.radians([60.0, -120.0])   # p0 = (0.5, 0), elbow up
 QF = np.radians([90.0, -90.0])    # pf = (0.5, 0.5), elbow up
@@ -22,14 +30,14 @@ def rigid():
 @pytest.fixture(scope="module")
 def sol1(rigid):
     a = rigid.with_payload(1.0)
-    return a, op.solve_optimal(a, Q0, QF, 1.0)
+    return a, solve_optimal(a, Q0, QF, 1.0)
 
 
 @pytest.fixture(scope="module")
 def search(rigid):
     warnings.filterwarnings("ignore", category=RuntimeWarning)
-    return op.max_payload(rigid, Q0, QF, 1.0, m_min=5.6, step=0.2, e=0.15,
-                          solve_kw=dict(max_nodes=1500))
+    return max_payload(rigid, Q0, QF, 1.0, m_min=5.6, step=0.2, e=0.15,
+                       settings=SolveSettings(max_nodes=1500))
 
 
 @pytest.mark.parametrize("name", ["robotica2009_rigid", "robotica2009_ei5", "mlcc_table1", "yao1993"])
@@ -38,7 +46,7 @@ def test_numpy_dynamics_equal_numba_kernel(name):
     n = arm.n_dof
     rng = np.random.default_rng(3)
     q, qd = rng.normal(size=(n, 5)), rng.normal(size=(n, 5))
-    M, h = op.mass_bias_np(arm.kernel_model, arm.payload_mass, arm.payload_inertia, q, qd)
+    M, h = mass_bias_np(arm.kernel_model, arm.payload_mass, arm.payload_inertia, q, qd)
     for k in range(5):
         Mk, hk, out = np.empty((n, n)), np.empty(n), np.empty(3)
         kernels.mass_bias(q[:, k], qd[:, k], arm.kernel_model, 1.7, 0.02, Mk, hk, out)
@@ -56,7 +64,7 @@ def test_costate_equation_is_exact_gradient_of_hamiltonian(flexible):
     """ψ̇ = −∂H/∂X (CasADi AD of the model) against central differences of H, flexible arm."""
     arm = flexible
     n = arm.n_dof
-    prob = op.OptimalProblem(arm, Q0, QF, 1.0, op.Weights.robotica(n, 3.0))
+    prob = OptimalProblem(arm, Q0, QF, 1.0, Weights.robotica(n, 3.0))
     prob.K1 = prob.K1 * 1e3          # unsaturated: U from ∂H/∂U = 0
     y = np.random.default_rng(1).normal(size=(4 * n, 2)) * 0.3
 
@@ -81,7 +89,7 @@ def test_newton_jacobian_equals_finite_differences(flexible, delta):
     """solve_bvp's fun_jac (exact partials + the control law's dU/dy) against central differences,
     with the barrier control (δ > 0) and with the exact clip (δ = 0, saturated and free points)."""
     n = flexible.n_dof
-    prob = op.OptimalProblem(flexible, Q0, QF, 1.0, op.Weights.robotica(n, 3.0))
+    prob = OptimalProblem(flexible, Q0, QF, 1.0, Weights.robotica(n, 3.0))
     prob.delta = delta
     y = prob.initial_guess(np.linspace(0.0, 1.0, 9))
     y += np.random.default_rng(2).normal(size=y.shape) * 0.05
@@ -108,18 +116,18 @@ def test_optimality_conditions_on_solution(sol1):
     dy = s.sol.sol.derivative()(t)
     f = s.problem.rhs(t, s.sol.sol(t))
     assert np.max(np.abs(dy - f)) < 1e-3 * max(1.0, np.abs(f).max())
-    ver = op.verify(arm, s)
+    ver = verify(arm, s)
     assert ver["passed"] and ver["final_pos_error"] < 1e-6
 
 
 def test_branches_and_waypoint_file(rigid, sol1, tmp_path):
-    cfg = op.boundary_configs((0.5, 0.0), (0.5, 0.5), 0.5, 0.5)
+    cfg = boundary_configs((0.5, 0.0), (0.5, 0.5), 0.5, 0.5)
     np.testing.assert_allclose(np.degrees(cfg[("up", "up")][0]), [60, -120], atol=1e-9)
     np.testing.assert_allclose(np.degrees(cfg[("up", "up")][1]), [90, -90], atol=1e-9)
     np.testing.assert_allclose(np.degrees(cfg[("down", "down")][1]), [0, 90], atol=1e-9)
     from flexarm_control.trajectories import WaypointTrajectory
     path = tmp_path / "plan.csv"
-    op.write_trajectory(sol1[1], path)
+    write_trajectory(sol1[1], path)
     assert path.read_text().splitlines()[0] == "t,q1,q2,tau1,tau2"
     wt = WaypointTrajectory.from_file(path)
     np.testing.assert_allclose(wt.q_start, Q0, atol=1e-9)
@@ -128,7 +136,7 @@ def test_branches_and_waypoint_file(rigid, sol1, tmp_path):
 
 
 def test_rigid_max_payload_matches_direct_reference(rigid, search):
-    m_ref, ok = op.direct_max_payload(rigid, Q0, QF, 1.0, N=15, m_guess=5.0)
+    m_ref, ok = direct_max_payload(rigid, Q0, QF, 1.0, N=15, m_guess=5.0)
     assert ok
     assert search.best is not None and search.best.verification["passed"]
     # indirect search (resolution e = 0.15) vs coarse trapezoidal collocation (N = 15)
@@ -138,23 +146,24 @@ def test_rigid_max_payload_matches_direct_reference(rigid, search):
 
 def test_verification_rejects_infeasible_payload(rigid, search):
     heavy = rigid.with_payload(3.0 * search.m_max)
-    ver = op.verify(heavy, search.best)
+    ver = verify(heavy, search.best)
     assert not ver["passed"] and ver["final_pos_error"] > 1e-2
-    with pytest.raises(op.BVPNotConverged, match="solve_bvp failed|eq. 17"):
-        op.solve_optimal(heavy, Q0, QF, 1.0, max_nodes=1000, deltas=(1.0,), raise_on_failure=True)
+    with pytest.raises(BVPNotConverged, match="solve_bvp failed|eq. 17"):
+        solve_optimal(heavy, Q0, QF, 1.0, settings=SolveSettings(max_nodes=1000, deltas=(1.0,)),
+                      raise_on_failure=True)
 
 
 def test_minimum_vibration_weight_lowers_modal_rates(flexible):
     """Paper Section 5.5: a weight on the modal rates (no torque bounds) lowers ∫q̇_f² and the
     power of the modal rates' spectrum, at a slightly higher torque; both paths reach the goal."""
-    sols = op.minimum_vibration(flexible, Q0, QF, 1.0, w_modes=(0.0, 500.0))
+    sols = minimum_vibration(flexible, Q0, QF, 1.0, w_modes=(0.0, 500.0))
     n, nj = flexible.n_dof, flexible.n_joints
     t = np.linspace(0.0, 1.0, 2001)
     energy = {w: np.trapezoid(np.sum(s.sol.sol(t)[n + nj:2 * n] ** 2, 0), t) for w, s in sols.items()}
     assert all(s.converged and s.verification["passed"] for s in sols.values())
     assert energy[500.0] < 0.2 * energy[0.0]
-    freq, power = op.power_spectrum(sols[0.0])
-    _, damped = op.power_spectrum(sols[500.0])
+    freq, power = power_spectrum(sols[0.0])
+    _, damped = power_spectrum(sols[500.0])
     assert set(power) == {"q11", "q21", "dq11", "dq21"} and freq[1] == pytest.approx(1.0)
     assert damped["dq11"].sum() < 0.2 * power["dq11"].sum()
     assert np.abs(sols[500.0].u).max() >= np.abs(sols[0.0].u).max()
@@ -165,11 +174,11 @@ def test_compiled_functions_are_cached_and_fall_back_to_the_interpreter(tmp_path
     x = ca.SX.sym("x", 2)
     f = ca.Function("cache_probe", [x], [ca.sin(x[0]) * x[1]])
     monkeypatch.setenv("FLEXARM_CACHE", str(tmp_path / "cache"))
-    fast = op.compiled([f], "probe")["cache_probe"]
+    fast = compiled([f], "probe")["cache_probe"]
     assert len(list((tmp_path / "cache").glob("probe_*.so"))) == 1
     assert float(fast([0.3, 2.0])) == pytest.approx(np.sin(0.3) * 2.0, rel=1e-15)
     (tmp_path / "ro").write_text("a file, not a folder")
     monkeypatch.setenv("FLEXARM_CACHE", str(tmp_path / "ro" / "cache"))
     with pytest.warns(RuntimeWarning, match="interpreter"):
-        slow = op.compiled([f], "probe")["cache_probe"]
+        slow = compiled([f], "probe")["cache_probe"]
     assert float(slow([0.3, 2.0])) == float(fast([0.3, 2.0]))

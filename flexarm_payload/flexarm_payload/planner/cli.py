@@ -1,9 +1,9 @@
-"""``python -m flexarm_payload.plan``: optimal rest-to-rest trajectory / maximum payload
+"""``flexarm-plan`` (``python -m flexarm_payload.planner.cli``): optimal rest-to-rest trajectory / maximum payload
 (Robotica 2009, indirect method) for the project's arm models, written as waypoint files.
 
 Example::
 
-    python -m flexarm_payload.plan --arm robotica2009_rigid --p0 0.5 0 --pf 0.5 0.5 \
+    flexarm-plan --arm robotica2009_rigid --p0 0.5 0 --pf 0.5 0.5 \
         --tf 1 --payload 1 [--max-payload] --out out/plan
 
 Writes ``<out>/<up|down>_<up|down>.csv`` (t, q1, q2, tau1, tau2; ``trajectory.type:
@@ -15,12 +15,23 @@ reason is printed; no file is written for a failed solve).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from flexarm_sim.model import FlexibleArm
+from flexarm_sim.params import ArmParams, ParameterError
+
+from .boundary import boundary_configs, link_lengths
+from .max_payload import max_payload
+from .problem import Weights
+from .solve import solve_optimal, solve_settings
+from .verify import verify
+from .waypoints import write_trajectory
 
 
 def _parser():
@@ -45,12 +56,8 @@ def _parser():
 
 
 def main(argv=None) -> int:
+    """Plan every requested elbow branch; exit status 0, 1 (bad arguments) or 2 (none converged)."""
     args = _parser().parse_args(argv)
-    from flexarm_sim.model import FlexibleArm
-    from flexarm_sim.params import ArmParams, ParameterError
-
-    from . import optimal as op
-
     say = (lambda s: None) if args.quiet else (lambda s: print(s, flush=True))
     warnings.filterwarnings("ignore", category=RuntimeWarning)
     try:
@@ -64,9 +71,9 @@ def main(argv=None) -> int:
     if not args.tf > 0:
         print("flexarm-plan: --tf must be > 0", file=sys.stderr)
         return 1
-    L1, L2 = op.link_lengths(arm)
+    L1, L2 = link_lengths(arm)
     try:
-        configs = op.boundary_configs(args.p0, args.pf, L1, L2)
+        configs = boundary_configs(args.p0, args.pf, L1, L2)
     except ValueError as exc:
         print(f"flexarm-plan: {exc}", file=sys.stderr)
         return 1
@@ -76,11 +83,11 @@ def main(argv=None) -> int:
         if not configs:
             print(f"flexarm-plan: no valid --elbows among {args.elbows}", file=sys.stderr)
             return 1
-    w = op.Weights.robotica(arm.n_dof, args.w2)
+    w = Weights.robotica(arm.n_dof, args.w2)
     w.r = (args.r, args.r)
-    solve_kw = op.solve_settings(arm)
+    settings = dataclasses.replace(solve_settings(arm), eps=args.eps)
     if args.tol is not None:
-        solve_kw["tol"] = args.tol
+        settings = dataclasses.replace(settings, tol=args.tol)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"arm": args.arm, "p0": list(args.p0), "pf": list(args.pf), "tf": args.tf,
@@ -91,9 +98,8 @@ def main(argv=None) -> int:
         say(f"[{tag}] q0 = {np.degrees(q0).round(2).tolist()} deg, qf = {np.degrees(qf).round(2).tolist()} deg")
         entry = {"elbows": [e0, ef], "q0_deg": np.degrees(q0).tolist(), "qf_deg": np.degrees(qf).tolist()}
         if args.max_payload:
-            res = op.max_payload(arm, q0, qf, args.tf, w, m_min=args.payload, step=args.step, e=args.e,
-                                 eps=args.eps, progress=say, solve_kw=solve_kw, elbows=(e0, ef),
-                                 arm_name=args.arm)
+            res = max_payload(arm, q0, qf, args.tf, w, m_min=args.payload, step=args.step, e=args.e,
+                              settings=settings, progress=say, elbows=(e0, ef), arm_name=args.arm)
             sol = res.best
             entry.update(m_max=None if sol is None else res.m_max, search_time_s=res.wall_time,
                          trials=[{"payload": m, "converged": c, "accepted": g,
@@ -104,10 +110,10 @@ def main(argv=None) -> int:
                 say(f"[{tag}] FAILED: {entry['error']}")
         else:
             a = arm.with_payload(args.payload)
-            sol = op.solve_optimal(a, q0, qf, args.tf, w, eps=args.eps, progress=say,
-                                   elbows=(e0, ef), arm_name=args.arm, **solve_kw)
+            sol = solve_optimal(a, q0, qf, args.tf, w, settings=settings, progress=say,
+                                elbows=(e0, ef), arm_name=args.arm)
             if sol.converged:
-                sol.verification = op.verify(a, sol)
+                sol.verification = verify(a, sol)
                 if not sol.verification["passed"]:
                     entry["error"] = ("plant verification failed: final error "
                                       f"{sol.verification['final_pos_error']:.2e} rad")
@@ -119,7 +125,7 @@ def main(argv=None) -> int:
                 say(f"[{tag}] FAILED: {entry['error']}")
         if sol is not None:
             path = out / f"{tag}.csv"
-            op.write_trajectory(sol, path)
+            write_trajectory(sol, path)
             entry.update(file=str(path), payload=sol.payload, cost=sol.cost, eq17=sol.bc_error_eq17,
                          max_speed=sol.max_speed, solve_time_s=sol.solve_time,
                          verification={k: v for k, v in sol.verification.items() if k != "t_final_state"})
@@ -134,7 +140,7 @@ def main(argv=None) -> int:
         print("flexarm-plan: no elbow-branch combination converged to the boundary accuracy; "
               "no trajectory written (see summary.json)", file=sys.stderr)
         return 2
-    op.write_trajectory(best[2], out / "best.csv")
+    write_trajectory(best[2], out / "best.csv")
     summary["best"] = best[1]
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     say(f"best: {best[1]} -> {out / 'best.csv'}")
