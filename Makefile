@@ -29,7 +29,7 @@ help:
 	@echo "  demo       run the end-to-end demo (python -m flexarm_payload.demo), ROS_DOMAIN_ID=$(ROS_DOMAIN_ID)"
 	@echo "  test       run the test suite (pytest tests)"
 	@echo "  bench      run the benchmarks (bench/run.py)"
-	@echo "  reproduce  regenerate the reported results (python -m flexarm_payload.reproduce)"
+	@echo "  reproduce  regenerate the reported results (python -m flexarm_payload.papers)"
 	@echo "  colcon     colcon build of ros_ws (plain install, no --symlink-install)"
 	@echo "  clean      remove build products, caches and outputs (keeps .venv)"
 	@echo "  distclean  clean + remove .venv"
@@ -56,7 +56,7 @@ bench: $(STAMP)
 	$(PY) bench/run.py
 
 reproduce: $(STAMP)
-	$(PY) -m flexarm_payload.reproduce
+	$(PY) -m flexarm_payload.papers
 
 colcon: $(STAMP)
 	cd ros_ws && $(COLCON) build

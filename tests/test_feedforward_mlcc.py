@@ -1,8 +1,8 @@
-"""The planned trajectory in the closed-loop MLCC search (reproduce.py section 5), on a short case.
+"""The planned trajectory in the closed-loop MLCC search (docs/reproduction.md section 5), on a short case.
 
 A coarse Robotica 2009 maximum-payload plan on the rigid arm (payload steps of 1 kg from 4 kg),
 its waypoints file with torques, and the three closed-loop searches of
-``reproduce.run_feedforward`` on the rigid plant with its exact model. Asserted: what holds
+``papers.robotica2009.run_feedforward`` on the rigid plant with its exact model. Asserted: what holds
 for an exact model — along the planned trajectory the closed loop carries the planned payload
 with a tiny deviation, with and without the planned torques as feed-forward — and that the
 searches and the document section are built from the same configurations.
@@ -12,16 +12,17 @@ import numpy as np
 import pytest
 
 from flexarm_control.trajectories import WaypointTrajectory
-from flexarm_payload import reproduce as rp
+from flexarm_payload.papers import robotica2009 as rb
+from flexarm_payload.papers.common import Budget
 from flexarm_payload.search import SearchConfig
 
-QUICK = rp.Budget.make(quick=True)
-RIGID = rp.OPT["planner"]
+QUICK = Budget.make(quick=True)
+RIGID = rb.OPT["planner"]
 
 
 @pytest.fixture(scope="module")
 def plan(tmp_path_factory):
-    return rp.plan_max_payload(tmp_path_factory.mktemp("plan"), m_min=4.0, step=1.0, e=1.0)
+    return rb.plan_max_payload(tmp_path_factory.mktemp("plan"), m_min=4.0, step=1.0, e=1.0)
 
 
 def test_plan_file_is_a_waypoints_table_with_torques(plan):
@@ -30,10 +31,10 @@ def test_plan_file_is_a_waypoints_table_with_torques(plan):
     assert traj.duration == pytest.approx(plan["tf"])
     np.testing.assert_allclose(traj.q_start, plan["q0"], atol=1e-9)
     np.testing.assert_allclose(traj.q_end, plan["qf"], atol=2e-3)     # eq. 17 accuracy of the plan
-    configs = rp.feedforward_configs(plan, QUICK, plant=RIGID, modes_per_link=0)
-    assert list(configs) == list(rp.OPT_CASES)
+    configs = rb.feedforward_configs(plan, QUICK, plant=RIGID, modes_per_link=0)
+    assert list(configs) == list(rb.OPT_CASES)
     assert len({(c.arm, c.accuracy_bound, c.duration, c.payload_max) for c in configs.values()}) == 1
-    ff, opt, qu = (configs[c].controller for c in rp.OPT_CASES)
+    ff, opt, qu = (configs[c].controller for c in rb.OPT_CASES)
     assert ff["feedforward"] and not opt["feedforward"] and not qu["feedforward"]
     assert ff["trajectory.file"] == opt["trajectory.file"] == str(plan["file"])
     assert qu["trajectory.q0"] == plan["q0"] and qu["trajectory.qf"] == plan["qf"]
@@ -41,16 +42,16 @@ def test_plan_file_is_a_waypoints_table_with_torques(plan):
 
 
 def test_planned_trajectory_carries_the_planned_payload_closed_loop(plan, tmp_path):
-    res = rp.run_feedforward(QUICK, tmp_path, plan=plan, plants=((RIGID, 0),))
-    rows = {label: res["rows"][RIGID, label] for label in rp.OPT_CASES}
-    for label in rp.OPT_CASES[:2]:             # exact rigid model: near-exact tracking of the plan
+    res = rb.run_feedforward(QUICK, tmp_path, plan=plan, plants=((RIGID, 0),))
+    rows = {label: res["rows"][RIGID, label] for label in rb.OPT_CASES}
+    for label in rb.OPT_CASES[:2]:             # exact rigid model: near-exact tracking of the plan
         assert rows[label]["planned_passed"], label
         assert rows[label]["planned_dev"] < 1e-3, label
     assert rows["optimal"]["closed"] is not None
     assert rows["optimal"]["closed"] >= plan["m_plan"] - QUICK.tolerance
     for s in rows.values():
         assert s["n_trials"] >= QUICK.coarse_points and len(s["sweep"]) == QUICK.coarse_points
-    text = "\n".join(rp.feedforward_section(res))
+    text = "\n".join(rb.feedforward_section(res))
     assert f"**{plan['m_plan']:.3f} kg**" in text
     assert sum(line.startswith(f"| `{RIGID}` (0) |") for line in text.splitlines()) == 3
 

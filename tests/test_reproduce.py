@@ -1,4 +1,4 @@
-"""Fast checks behind docs/reproduction.md (``flexarm_payload.reproduce``).
+"""Fast checks behind docs/reproduction.md (``flexarm_payload.papers``).
 
 Only what is physically certain is asserted, with coarse tolerances; the papers'
 figures themselves are *reported* by ``make reproduce``, not asserted here (our model
@@ -20,25 +20,26 @@ import numpy as np
 import pytest
 
 from flexarm_control.trajectories import yao1993_trajectory
-from flexarm_payload import reproduce as rp
+from flexarm_payload.papers import mlcc2010, yao1993
+from flexarm_payload.papers.common import Budget
 from flexarm_payload.mlcc import open_loop_mlcc
 from flexarm_payload.search import run_search
 from flexarm_sim import ArmParams, FlexibleArm
 
-QUICK = rp.Budget.make(quick=True)
+QUICK = Budget.make(quick=True)
 
 
 @pytest.fixture(scope="module")
 def yao():
-    return (ArmParams.from_yaml(rp.YAO["arm"]),
-            yao1993_trajectory(L=rp.YAO["L"], a=rp.YAO["a"], b=rp.YAO["b"], duration=rp.YAO["T"]))
+    return (ArmParams.from_yaml(yao1993.YAO["arm"]),
+            yao1993_trajectory(L=yao1993.YAO["L"], a=yao1993.YAO["a"], b=yao1993.YAO["b"], duration=yao1993.YAO["T"]))
 
 
 def test_yao_actuator_only_dlcc_at_least_both_constraints(yao):
     params, traj = yao
-    kw = dict(m_init=rp.YAO["m_e"], n_points=rp.YAO["n_points"], dt=2e-3)
-    act = open_loop_mlcc(params, traj, rp.YAO["r_p"], constraints=("actuator",), **kw)
-    both = open_loop_mlcc(params, traj, rp.YAO["r_p"], **kw)
+    kw = dict(m_init=yao1993.YAO["m_e"], n_points=yao1993.YAO["n_points"], dt=2e-3)
+    act = open_loop_mlcc(params, traj, yao1993.YAO["r_p"], constraints=("actuator",), **kw)
+    both = open_loop_mlcc(params, traj, yao1993.YAO["r_p"], **kw)
     assert act.mlcc_kg > 0
     assert act.mlcc_kg >= both.mlcc_kg
     # and with a looser bound (the accuracy constraint then binds at a positive load)
@@ -49,9 +50,9 @@ def test_yao_actuator_only_dlcc_at_least_both_constraints(yao):
 def test_step_start_at_most_doubles_the_quasi_static_deflection(yao):
     params, traj = yao
     arm = FlexibleArm(params)
-    qs0 = rp.quasi_static_deviation(arm, traj, [0.0])[0]
-    rest = rp.start_state_trial(params, traj, 0.0, 1.0, ("accuracy",), "rest")
-    calm = rp.start_state_trial(params, traj, 0.0, 1.0, ("accuracy",), "quasi_static")
+    qs0 = yao1993.quasi_static_deviation(arm, traj, [0.0])[0]
+    rest = yao1993.start_state_trial(params, traj, 0.0, 1.0, ("accuracy",), "rest")
+    calm = yao1993.start_state_trial(params, traj, 0.0, 1.0, ("accuracy",), "quasi_static")
     assert qs0 > 0
     assert 1.5 * qs0 < rest.max_deviation <= 2.1 * qs0       # dynamic amplification of a step ≤ 2
     assert calm.max_deviation < rest.max_deviation            # no step, no (large) transient
@@ -62,15 +63,15 @@ def test_quasi_static_modes_solve_the_flexible_equations(yao):
     params, traj = yao
     arm = FlexibleArm(params.with_payload(0.3))
     q, qd, qdd = (a[0] for a in traj.sample(np.array([1.0])))
-    q_f = rp.quasi_static_modes(arm, q, qd, qdd)
+    q_f = yao1993.quasi_static_modes(arm, q, qd, qdd)
     M, N = arm.mass_bias(np.r_[q, q_f], np.r_[qd, np.zeros(arm.n_modes)])
     residual = M[2:, :2] @ qdd + N[2:]                        # eq. 2-II with q̈_f = q̇_f = 0
     assert np.max(np.abs(residual)) < 1e-10 * max(1.0, np.max(np.abs(N[2:])))
 
 
 def test_smooth_start_keeps_the_path_and_ramps_the_acceleration():
-    L, a, b, tr = rp.YAO["L"], rp.YAO["a"], rp.YAO["b"], 1.0
-    smooth = rp.Yao1993SmoothStart(L, tr, a=a, b=b, duration=3.0)
+    L, a, b, tr = yao1993.YAO["L"], yao1993.YAO["a"], yao1993.YAO["b"], 1.0
+    smooth = yao1993.Yao1993SmoothStart(L, tr, a=a, b=b, duration=3.0)
     t = np.linspace(0.0, 3.0, 61)
     p, pd, pdd = smooth.desired_tip(t)
     np.testing.assert_allclose(pdd[0], 0.0, atol=1e-12)                  # starts without a jump
@@ -81,9 +82,9 @@ def test_smooth_start_keeps_the_path_and_ramps_the_acceleration():
 
 def test_looser_accuracy_bound_never_lowers_the_closed_loop_mlcc(tmp_path):
     cfg = dict(budget=QUICK, T=2.0, hold=0.5, payload_max=8.0, open_loop=False)
-    tight = run_search(rp.mlcc_config("mlcc_table1", r_p=0.003, **cfg), tmp_path / "tight",
+    tight = run_search(mlcc2010.mlcc_config("mlcc_table1", r_p=0.003, **cfg), tmp_path / "tight",
                        log=lambda _m: None)
-    loose = run_search(rp.mlcc_config("mlcc_table1", r_p=0.02, **cfg), tmp_path / "loose",
+    loose = run_search(mlcc2010.mlcc_config("mlcc_table1", r_p=0.02, **cfg), tmp_path / "loose",
                        log=lambda _m: None)
     assert tight["closed_loop"]["monotonic"] and loose["closed_loop"]["monotonic"]
     assert tight["mlcc_closed_loop_kg"] is not None          # the case is not degenerate
@@ -91,8 +92,8 @@ def test_looser_accuracy_bound_never_lowers_the_closed_loop_mlcc(tmp_path):
 
 
 def test_rigid_arm_with_exact_model_closed_loop_at_least_open_loop(tmp_path):
-    rigid = rp.arm_variant_file("mlcc_table1", tmp_path, 0)     # same arm, 0 modes: rigid links
-    config = rp.mlcc_config(rigid, QUICK, controller_arm=rigid, modes_per_link=0)
+    rigid = mlcc2010.arm_variant_file("mlcc_table1", tmp_path, 0)     # same arm, 0 modes: rigid links
+    config = mlcc2010.mlcc_config(rigid, QUICK, controller_arm=rigid, modes_per_link=0)
     doc = run_search(config, tmp_path / "search", log=lambda _m: None)
     open_kg, closed_kg = doc["mlcc_open_loop_kg"], doc["mlcc_closed_loop_kg"]
     assert open_kg > 0 and closed_kg is not None
@@ -103,7 +104,7 @@ def test_rigid_arm_with_exact_model_closed_loop_at_least_open_loop(tmp_path):
 
 
 def test_mlcc_config_uses_the_same_arm_for_plant_and_nominal_model():
-    config = rp.mlcc_config("mlcc_table2", QUICK)
+    config = mlcc2010.mlcc_config("mlcc_table2", QUICK)
     assert config.arm == "mlcc_table2" and config.controller["arm"] == "mlcc_table2"
     assert config.controller["modes_per_link"] == 1
-    assert config.duration == pytest.approx(rp.MLCC_T + rp.MLCC_HOLD)
+    assert config.duration == pytest.approx(mlcc2010.MLCC_T + mlcc2010.MLCC_HOLD)

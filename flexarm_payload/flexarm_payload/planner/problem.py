@@ -172,7 +172,7 @@ class OptimalProblem:
 
     def control_of(self, y):
         """U, σ = ∂H/∂U (without the barrier) and the envelope along the columns of y."""
-        n, nj = self.n, self.nj
+        n = self.n
         v = y[n:2 * n]
         b = self._b(np.asarray(y, float))
         u = self.control(b, v)
