@@ -31,11 +31,11 @@ from . import mlcc2010, robotica2009, yao1993
 from .common import REPO, Budget, log, provenance
 
 
-def _header(budget: Budget, seconds: float) -> list:
+def _header(budget: Budget, seconds: float, scratch: Path) -> list:
     cmd = "make reproduce  (python -m flexarm_payload.papers" + (" --quick)" if budget.quick else ")")
     return ["# Reproduction of the seed papers' figures", "",
             provenance(cmd, budget.quick, seconds) + " Scratch output (search folders, parameter files, node logs) "
-            "is in `out/reproduce/`.", "",
+            f"is in `{scratch.relative_to(REPO)}/`.", "",
             "Reading guide: *ours* is this code base, *paper* the published figure, *rel.* = (ours − paper)/paper. "
             "Statements marked **most likely explanation** are our interpretation of the evidence, not facts "
             "from the papers.", ""]
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     study = robotica2009.run(plots / "robotica2009", flexible=not args.quick, table4=not args.quick, progress=log)
     robotica.write_text(robotica2009.document(study, f"{plots.name}/robotica2009") + "\n")
     seconds = time.perf_counter() - t0
-    lines = (_header(budget, seconds) + yao1993.section(yao, doc_path)
+    lines = (_header(budget, seconds, scratch) + yao1993.section(yao, doc_path)
              + mlcc2010.tables_section(tables, budget, doc_path) + mlcc2010.observer_section(obs)
              + mlcc2010.ros_section(ros, budget))
     for number, res in zip(("5", "5b"), ff):

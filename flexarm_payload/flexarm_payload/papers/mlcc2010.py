@@ -256,7 +256,8 @@ def run_ros(budget: Budget, scratch: Path, timeout: float = 900.0) -> dict:
     lt = {round(r["payload_kg"], 12): r for r in local["trials"]}
     common = sorted(set(gt) & set(lt))
     res.update(
-        graph=summarise(graph), local=summarise(local), same_digest=graph.get("config_digest") == local.get("config_digest"),
+        graph=summarise(graph), local=summarise(local),
+        same_digest=graph.get("config_digest") == local.get("config_digest"),
         same_payloads=set(gt) == set(lt), n_trials=(len(gt), len(lt)),
         max_dev_diff=max((abs(gt[m]["max_deviation_m"] - lt[m]["max_deviation_m"]) for m in common), default=None),
         differing=[(m, gt[m]["index"], gt[m]["max_deviation_m"], lt[m]["max_deviation_m"],
@@ -435,10 +436,11 @@ def _tables_explanation(mlcc: dict) -> list:
                     f"No grid cell reaches the paper's ratios (≥ {1.0 + min(p1, p2):.2f}).")
     return ["### Explanation", "", txt, "",
             f"The paper's pattern — open loop accuracy-limited, closed loop actuator-limited and "
-            f"{100 * min(p1, p2):.0f}–{100 * max(p1, p2):.0f} % higher — needs a closed loop that *reduces* the elastic "
-            f"tip error (its λ' > 0 couples q_f into the surface); in our model: {lam}, and larger tip couplings are "
+            f"{100 * min(p1, p2):.0f}–{100 * max(p1, p2):.0f} % higher — needs a closed loop that *reduces* the "
+            f"elastic tip error (its λ' > 0 couples q_f into the surface); in our model: {lam}, and larger tip couplings are "
             f"unstable (non-minimum-phase tip output). {similar_text} The absolute values depend strongly on the "
-            f"unpublished motion and R_p: the Table 2 arm's closed-loop MLCC ranges over {kg(min(t2), 2)}–{kg(max(t2), 2)} kg on the grid; "
+            f"unpublished motion and R_p: the Table 2 arm's closed-loop MLCC ranges over {kg(min(t2), 2)}–"
+            f"{kg(max(t2), 2)} kg on the grid; "
             f"Yao's eq. 28 on these arms gives {kg(alt1, 1)} kg open loop on Table 1, "
             f"{alt1 / MLCC_PAPER['mlcc_table1']['open']:.0f}× the paper's, so the paper's motion was far more "
             "demanding than eq. 28. **Most likely explanation:** the paper's trajectory and R_p, and a controller that "

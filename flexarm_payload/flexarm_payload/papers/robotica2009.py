@@ -189,8 +189,12 @@ def _table2(rigid, out: Path, say) -> list:
     return rows
 
 
-def _search_row(result, **row) -> dict:
+def _search_row(result, say, label: str, path: Path, **row) -> dict:
+    """Log a maximum-payload search, write its best trajectory to ``path``; its table row."""
+    say(f"{label}: m_max={result.m_max}")
     best = result.best
+    if best is not None:
+        write_trajectory(best, path)
     return dict(row, m_max=None if best is None else result.m_max, seconds=result.wall_time,
                 final_error=None if best is None else best.verification["final_pos_error"],
                 saturation=None if best is None else best.saturation_fraction())
@@ -201,10 +205,7 @@ def _table4(rigid, out: Path, say) -> list:
     rows = []
     for w2 in PAPER["table4"]:
         r = max_payload(rigid, q0, qf, OPT["tf"], Weights.robotica(rigid.n_dof, w2), m_min=1.0, step=1.0, e=0.05)
-        say(f"Table IV w2={w2}: m_max={r.m_max}")
-        if r.best is not None:
-            write_trajectory(r.best, out / f"table4_w2_{w2:g}_maxpayload.csv")
-        rows.append(_search_row(r, w2=w2))
+        rows.append(_search_row(r, say, f"Table IV w2={w2}", out / f"table4_w2_{w2:g}_maxpayload.csv", w2=w2))
     return rows
 
 
@@ -215,10 +216,7 @@ def _table5(names, out: Path, say) -> list:
         q0, qf = _task(arm)[OPT["elbows"]]
         r = max_payload(arm, q0, qf, OPT["tf"], m_min=5.0 if arm.n_modes else 1.0,
                         step=0.5 if arm.n_modes else 1.0, e=0.05, settings=solve_settings(arm))
-        say(f"Table V {name}: m_max={r.m_max}")
-        if r.best is not None:
-            write_trajectory(r.best, out / f"table5_{name}_maxpayload.csv")
-        rows.append(_search_row(r, arm=name))
+        rows.append(_search_row(r, say, f"Table V {name}", out / f"table5_{name}_maxpayload.csv", arm=name))
     return rows
 
 
@@ -228,10 +226,9 @@ def _branches(rigid, out: Path, say) -> list:
     for elbows, (q0, qf) in _task(rigid).items():
         r = max_payload(rigid, q0, qf, OPT["tf"], m_min=1.0, step=1.0, e=0.05, settings=solve_settings(rigid),
                         elbows=elbows)
-        say(f"elbow branch {elbows}: m_max={r.m_max}")
-        if r.best is not None:
-            write_trajectory(r.best, out / f"branch_{elbows[0]}_{elbows[1]}_maxpayload.csv")
-        rows.append(_search_row(r, elbows=elbows, q0=np.degrees(q0), qf=np.degrees(qf)))
+        path = out / f"branch_{elbows[0]}_{elbows[1]}_maxpayload.csv"
+        rows.append(_search_row(r, say, f"elbow branch {elbows}", path, elbows=elbows, q0=np.degrees(q0),
+                                qf=np.degrees(qf)))
     return rows
 
 
@@ -295,7 +292,8 @@ def _branch_section(res: dict) -> list:
     found = [r for r in rows if r["m_max"] is not None]
     L = ["## Elbow branches of the task — maximum payload (rigid, w2 = 0)", "",
          "The start and goal each have two inverse-kinematics solutions (elbow up: q2 ≤ 0, down: q2 ≥ 0); "
-         "`flexarm-plan --max-payload` searches all four combinations. The paper's tables use elbow up at both.", ""]
+         "`flexarm-plan --max-payload` searches all four combinations (from 1 kg in steps of 1 kg to e = 0.05 kg). "
+         "The paper's tables use elbow up at both; 'none': no converged, verified solution even at 1 kg.", ""]
     L += table(("elbows (start → goal)", "q0 (deg)", "qf (deg)", "m_max (kg)", "final err (rad)",
                 "saturated fraction", "search (s)"),
                [(f"{r['elbows'][0]} → {r['elbows'][1]}" + (" (paper)" if r["elbows"] == OPT["elbows"] else ""),
@@ -348,7 +346,8 @@ def _vibration_section(vib: dict, link_prefix: str) -> list:
     lowers = bool(np.all(last["amplitude"] < first["amplitude"]) and np.all(last["rate"] < first["rate"]))
     raises = last["max_torque"] > first["max_torque"]
     verdict = ("As in the paper, weighting" if lowers and raises else "Unlike the paper's, here weighting")
-    L += ["", f"Power spectra of the modal amplitudes and rates: [{vib['plot'].name}]({link_prefix}/{vib['plot'].name}). "
+    name = vib["plot"].name
+    L += ["", f"Power spectra of the modal amplitudes and rates: [{name}]({link_prefix}/{name}). "
           f"{verdict} the modal rates {'lowers' if lowers else 'does not lower'} the modal amplitudes and rates "
           f"and {'raises' if raises else 'does not raise'} the torque (max abs(τ) {first['max_torque']:.3f} → "
           f"{last['max_torque']:.3f} N·m).", ""]

@@ -288,11 +288,11 @@ def run(budget: Budget, plots: Path) -> dict:
     log("Yao 1993: link deflection instead of the tip shift (sweep + bisection)")
     res_ld = search_max_payload(lambda m: link_deflection_trial(p0, traj, m, r_p, npts), 0.0, 3.0,
                                 coarse_points=7, tol=budget.bisect_tol * 10)
-    fails = sorted((mm, v) for mm, v in res_ld.trials if not v.passed)
+    fails = sorted((m_, v) for m_, v in res_ld.trials if not v.passed)
     ld0 = link_deflection_trial(p0, traj, 0.0, r_p, npts)
     out["variants"].append(dict(key="linkdefl", label="deflection = link deflection",
-                                what="R_p applied to max over links and x of abs w_i(x) (the links' own deflection, here the "
-                                     "modal amplitude) instead of the tip shift (bisection)",
+                                what="R_p applied to max over links and x of abs w_i(x) (the links' own deflection, "
+                                     "here the modal amplitude) instead of the tip shift (bisection)",
                                 actuator=None, both=res_ld.mlcc_kg or 0.0,
                                 binding=fails[0][1].binding_constraint if fails else None, converged=True,
                                 no_load_dev=ld0.max_deviation, no_load_t=ld0.time_of_max_deviation,
@@ -535,8 +535,8 @@ def _explanation_actuator(yao: dict) -> str:
             f"≈ 1.2 s, {joint2}). The figure is sensitive to what Appendix 2 leaves out: Yao's model has joint masses "
             "M_i and actuator inertias J_i \"to account for actuator and gearing inertia\", not listed in App. 2 "
             "(elbow mass, hub inertia: see table), to the start transient (quasi-static start: "
-            f"{kg(qs['actuator'])} kg), and above all to the coefficient reading: the torque at the binding point is far "
-            "from linear in the load (the load lowers the vibration frequency and moves the binding point), so Yao's "
+            f"{kg(qs['actuator'])} kg), and above all to the coefficient reading: the torque at the binding point is "
+            "far from linear in the load (the load lowers the vibration frequency and moves the binding point), so Yao's "
             f"one-shot extrapolation from m_e = {YAO['m_e']:g} kg (eq. 17b) gives {kg(rd['one_shot'])} kg with our "
             f"coefficient and {kg(rd['one_shot_extra'])} kg with the literal remaining/increase ratio, against the "
             "converged fixed point. **Most likely explanation:** Yao's one-shot linear extrapolation (it alone brings "
