@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 from flexarm_control.trajectories import yao1993_trajectory
+from flexarm_payload.openloop import open_loop_mlcc
 from flexarm_payload.papers import mlcc2010, yao1993
 from flexarm_payload.papers.common import Budget
-from flexarm_payload.mlcc import open_loop_mlcc
 from flexarm_payload.search import run_search
 from flexarm_sim import ArmParams, FlexibleArm
 

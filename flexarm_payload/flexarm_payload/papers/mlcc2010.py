@@ -24,7 +24,7 @@ from flexarm_sim.params import resolve_arm_file
 
 from flexarm_payload.cli import config_from_sections, load_params_file
 from flexarm_payload.demo import graph_env, run_graph_search
-from flexarm_payload.mlcc import open_loop_trial
+from flexarm_payload.openloop import open_loop_trial
 from flexarm_payload.report import write_report
 from flexarm_payload.search import SearchConfig, in_process_trial, run_search
 

@@ -20,8 +20,9 @@ from flexarm_control.smc import prescribed_motion
 from flexarm_control.trajectories import Yao1993Trajectory, quintic_time_scaling, yao1993_trajectory
 from flexarm_sim import ArmParams, FlexibleArm, torque_envelope
 
-from flexarm_payload.mlcc import (TrialVerdict, evaluate_trial, open_loop_mlcc, open_loop_mlcc_bisection,
-                                  open_loop_response, search_max_payload)
+from flexarm_payload.openloop import open_loop_mlcc, open_loop_mlcc_bisection, open_loop_response
+from flexarm_payload.sweep import search_max_payload
+from flexarm_payload.verdict import TrialVerdict, evaluate_trial
 
 from .common import Budget, kg, log, mm, pct, rel_diff, rel_path, table
 from .plots import figure
@@ -112,7 +113,7 @@ def start_state_trial(params: ArmParams, traj, payload: float, r_p: float, const
                       start: str = "rest", n_points: int = 64, dt: float = 1e-3) -> TrialVerdict:
     """Open-loop (prescribed-motion) trial with the modes starting at rest or quasi-static.
 
-    ``start='rest'`` is :func:`~flexarm_payload.mlcc.open_loop_trial`'s case (cross-check);
+    ``start='rest'`` is :func:`~flexarm_payload.openloop.open_loop_trial`'s case (cross-check);
     ``start='quasi_static'`` starts the modes in the equilibrium of eq. 2-II at t = 0 under the
     initial acceleration (q̇_f(0) = 0), i.e. as if the arm had been accelerating forever.
     """
