@@ -25,7 +25,6 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from flexarm_control.trajectories import quintic_time_scaling
 from flexarm_sim.motor import envelope_constants, torque_bounds
 from flexarm_sim.symbolic import mass_bias_np
 
@@ -195,7 +194,14 @@ class OptimalProblem:
 
 
 def quintic_guess(q0, qf, t, tf):
-    """Rest-to-rest quintic from q0 to qf over [0, tf] at the times t: (q, q̇, q̈), shape (n, len(t))."""
-    s, ds, dds = quintic_time_scaling(np.asarray(t, float) / tf)
+    """Rest-to-rest quintic from q0 to qf over [0, tf] at the times t: (q, q̇, q̈), shape (n, len(t)).
+
+    The polynomial is written out here (not :func:`flexarm_control.trajectories.quintic_time_scaling`)
+    because the solver's path, and so the reported maximum payloads, depend on the guess's last bits.
+    """
+    s = np.asarray(t, float) / tf
+    p = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    dp = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / tf
+    ddp = (60 * s - 180 * s ** 2 + 120 * s ** 3) / tf ** 2
     dq = (np.asarray(qf, float) - np.asarray(q0, float))[:, None]
-    return np.asarray(q0, float)[:, None] + dq * s, dq * (ds / tf), dq * (dds / tf ** 2)
+    return np.asarray(q0, float)[:, None] + dq * p, dq * dp, dq * ddp
