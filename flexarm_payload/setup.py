@@ -30,8 +30,8 @@ setup(
             'flexarm-mlcc = flexarm_payload.cli:mlcc_main',
             'study = flexarm_payload.study.cli:main',
             'flexarm-study = flexarm_payload.study.cli:main',
-            'plan = flexarm_payload.plan:main',
-            'flexarm-plan = flexarm_payload.plan:main',
+            'plan = flexarm_payload.planner.cli:main',
+            'flexarm-plan = flexarm_payload.planner.cli:main',
         ],
     },
 )
