@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 from flexarm_sim import ArmParams, FlexibleArm
 
-from .smc import (DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY, ClosedLoopController,
-                  ComputedTorqueController, OpenLoopController)
+from .controllers import ClosedLoopController, ComputedTorqueController, OpenLoopController
+from .defaults import DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY
 from .trajectories import make_trajectory
 
 CONTROL_MODES = ("smc", "open_loop", "computed_torque")

@@ -87,6 +87,7 @@ import numpy as np
 from flexarm_sim.model import FlexibleArm
 from flexarm_sim.motor import envelope_ratio, torque_envelope
 from flexarm_sim.params import ArmParams
+from flexarm_sim.prescribed import prescribed_motion
 
 __all__ = [
     'CONSTRAINTS',
@@ -320,103 +321,20 @@ class OpenLoopResponse:
                                 self.tau[idx], self.tip[idx], self.tip_ref[idx], self.payload)
 
 
-def _evaluator(arm: FlexibleArm):
-    """(q, qd) -> (M, N, tip) with preallocated buffers (compiled kernel)."""
-    try:
-        from flexarm_sim import kernels
-        km = arm.kernel_model
-        m_p, i_p = float(arm.payload_mass), float(arm.payload_inertia)
-        n = arm.n_dof
-        M = np.empty((n, n))
-        h = np.empty(n)
-        out = np.empty(3)
-
-        def f(q, qd):
-            kernels.mass_bias(q, qd, km, m_p, i_p, M, h, out)
-            return M, h, out
-
-        f(np.zeros(n), np.zeros(n))
-        return f
-    except Exception:  # pragma: no cover - fall back to the public API
-        def g(q, qd):
-            M, h = arm.mass_bias(q, qd)
-            return M, h, arm.tip_position(q)
-        return g
-
-
 def open_loop_response(arm: FlexibleArm, trajectory, dt: float = 1e-3) -> OpenLoopResponse:
-    """Open-loop flexible response with the joint motion prescribed.
-
-    q_r, q̇_r, q̈_r come from ``trajectory.sample``; the modes start at rest
-    and follow eq. 2-II, ``q̈_f = −M_ff⁻¹(M_fr q̈_r + N_f)``, integrated by
-    classical RK4 with step ``h = T/ceil(T/dt)`` over [0, T]; the joint
-    torque is eq. 2-I, ``τ = M_rr q̈_r + M_rf q̈_f + N_r``.
-    """
+    """Open-loop flexible response with the joint motion prescribed (eq. 2-I/2-II):
+    :func:`flexarm_sim.prescribed.prescribed_motion` from rest over the trajectory's
+    duration, with the desired tip (rigid FK of the reference)."""
     dt = _finite_float('dt', dt)
     if dt <= 0:
         raise ValueError(f'dt must be > 0, got {dt!r}')
-    T = float(trajectory.duration)
-    nj, nd = arm.n_joints, arm.n_dof
-    if trajectory.n_joints != nj:
-        raise ValueError(f'trajectory has {trajectory.n_joints} joints, the arm {nj}')
-    steps = max(1, int(math.ceil(T / dt - 1e-9)))
-    h = T / steps
-    th = np.linspace(0.0, T, 2 * steps + 1)      # nodes and half steps
-    qr, qdr, qddr = (np.ascontiguousarray(a) for a in trajectory.sample(th))
-    ev = _evaluator(arm)
-    r, fl = slice(0, nj), slice(nj, nd)
-    nf = nd - nj
-    q = np.empty(nd)
-    qd = np.empty(nd)
-
-    def acc(j, y):
-        q[r] = qr[j]
-        q[fl] = y[:nf]
-        qd[r] = qdr[j]
-        qd[fl] = y[nf:]
-        M, N, tip = ev(q, qd)
-        a = -np.linalg.solve(M[fl, fl], M[fl, r] @ qddr[j] + N[fl])
-        return a, M, N, tip
-
-    y = np.zeros(2 * nf)
-    k = steps + 1
-    Q = np.empty((k, nd))
-    QD = np.empty((k, nd))
-    AF = np.empty((k, nf))
-    TAU = np.empty((k, nj))
-    TIP = np.empty((k, 2))
-
-    def record(i, y):
-        a, M, N, tip = acc(2 * i, y)
-        Q[i, r], Q[i, fl] = qr[2 * i], y[:nf]
-        QD[i, r], QD[i, fl] = qdr[2 * i], y[nf:]
-        AF[i] = a
-        TAU[i] = M[r, r] @ qddr[2 * i] + M[r, fl] @ a + N[r]
-        TIP[i] = tip[:2]
-        return a
-
-    if nf == 0:
-        for i in range(k):
-            record(i, y)
-    else:
-        k1a = record(0, y)
-        for i in range(steps):
-            j = 2 * i
-            k1 = np.concatenate([y[nf:], k1a])
-            y2 = y + 0.5 * h * k1
-            k2 = np.concatenate([y2[nf:], acc(j + 1, y2)[0]])
-            y3 = y + 0.5 * h * k2
-            k3 = np.concatenate([y3[nf:], acc(j + 1, y3)[0]])
-            y4 = y + h * k3
-            k4 = np.concatenate([y4[nf:], acc(j + 2, y4)[0]])
-            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            if not np.all(np.isfinite(y)):
-                raise FloatingPointError(f'open-loop response diverged at t = {(i + 1) * h:g} s')
-            k1a = record(i + 1, y)
-    t = th[::2].copy()
+    m = prescribed_motion(arm, trajectory, dt)
+    t = m["t"]
     lengths = [lp.length for lp in arm.params.links]
-    tip_ref = np.asarray(trajectory.tip_path(t, lengths), dtype=float).reshape(k, 2)
-    return OpenLoopResponse(t, Q, QD, AF, TAU, TIP, tip_ref, float(arm.payload_mass))
+    tip_ref = np.asarray(trajectory.tip_path(t, lengths), dtype=float).reshape(t.size, 2)
+    qdd_f = np.ascontiguousarray(m["qdd"][:, arm.n_joints:])
+    return OpenLoopResponse(t, m["q"], m["qd"], qdd_f, m["tau"], m["tip"], tip_ref,
+                            float(arm.payload_mass))
 
 
 def _point_index(t: np.ndarray, n_points: Optional[int]) -> np.ndarray:

@@ -26,10 +26,56 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from . import motor
+from . import jit_cache, motor
 
 #: the envelope formula of :mod:`flexarm_sim.motor`, compiled for the kernels
 torque_bounds = njit(cache=True, nogil=True, inline='always')(motor.torque_bounds)
+
+
+@njit(cache=True, nogil=True)
+def clamp_torques(tau, qd, stall, no_load, out, saturated):
+    """out = τ clipped into the DC-motor envelope at joint speed q̇ (MLCC eq. 42–43, as
+    :func:`flexarm_sim.motor.clamp_torque`); saturated[i] = out[i] != τ[i]."""
+    for i in range(tau.shape[0]):
+        lower, upper = torque_bounds(qd[i], stall[i], stall[i] / no_load[i])
+        v = min(max(tau[i], lower), upper)
+        out[i] = v
+        saturated[i] = v != tau[i]
+
+
+@njit(cache=True, nogil=True)
+def cholesky_factor(A):
+    """Cholesky factor of the SPD matrix A in place: its lower triangle becomes L (A = L Lᵀ);
+    only the lower triangle of A is read, the strict upper triangle is left as it was."""
+    n = A.shape[0]
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        d = np.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            v = A[i, j]
+            for k in range(j):
+                v -= A[i, k] * A[j, k]
+            A[i, j] = v / d
+
+
+@njit(cache=True, nogil=True)
+def cholesky_solve(L, b, x):
+    """x = (L Lᵀ)⁻¹ b by forward and back substitution (L: the lower triangle of
+    :func:`cholesky_factor`'s result); x may not alias b."""
+    n = L.shape[0]
+    for i in range(n):
+        v = b[i]
+        for k in range(i):
+            v -= L[i, k] * x[k]
+        x[i] = v / L[i, i]
+    for i in range(n - 1, -1, -1):
+        v = x[i]
+        for k in range(i + 1, n):
+            v -= L[k, i] * x[k]
+        x[i] = v / L[i, i]
 
 
 class KernelModel(NamedTuple):
@@ -241,27 +287,8 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                 h[i] = -h[i]
             for i in range(tau.shape[0]):
                 h[i] += tau[i]
-            for j in range(n):
-                d = M[j, j]
-                for k in range(j):
-                    d -= M[j, k] * M[j, k]
-                d = np.sqrt(d)
-                M[j, j] = d
-                for i in range(j + 1, n):
-                    v = M[i, j]
-                    for k in range(j):
-                        v -= M[i, k] * M[j, k]
-                    M[i, j] = v / d
-            for i in range(n):
-                v = h[i]
-                for k in range(i):
-                    v -= M[i, k] * kk[st, k]
-                kk[st, i] = v / M[i, i]
-            for i in range(n - 1, -1, -1):
-                v = kk[st, i]
-                for k in range(i + 1, n):
-                    v -= M[k, i] * kk[st, k]
-                kk[st, i] = v / M[i, i]
+            cholesky_factor(M)
+            cholesky_solve(M, h, kk[st])
             if accel_only:
                 return
             # ---- the RK4 stage update
@@ -359,21 +386,21 @@ def tip_position(q, km, out):
 
 @njit(cache=True, nogil=True)
 def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states, applied):
-    """Many control periods in one call: τ_k clipped to the envelope at q̇(t_k) (as
-    motor.clamp_torque), held over the period, RK4; states[0] = x0, states[k+1] after τ_k."""
+    """Many control periods in one call: τ_k clipped to the envelope at q̇(t_k)
+    (:func:`clamp_torques`), held over the period, RK4; states[0] = x0, states[k+1] after τ_k."""
     n = x0.shape[0] // 2
     nj = taus.shape[1]
     ws = workspace(n)
     x = x0.copy()
     states[0] = x
-    tau = np.empty(nj)
+    saturated = np.empty(nj, np.bool_)
     for k in range(taus.shape[0]):
-        for j in range(nj):
-            t = taus[k, j]
-            if clamp:
-                lower, upper = torque_bounds(x[n + j], stall[j], stall[j] / no_load[j])
-                t = min(max(t, lower), upper)
-            tau[j] = t
-            applied[k, j] = t
-        rk4_ws(x, tau, dt, substeps, km, m_p, i_p, ws)
+        if clamp:
+            clamp_torques(taus[k], x[n:n + nj], stall, no_load, applied[k], saturated)
+        else:
+            applied[k] = taus[k]
+        rk4_ws(x, applied[k], dt, substeps, km, m_p, i_p, ws)
         states[k + 1] = x
+
+
+jit_cache.refresh_on_change(__name__, depends_on=(motor,))

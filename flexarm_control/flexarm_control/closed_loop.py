@@ -1,0 +1,315 @@
+"""The closed-loop trial runner: plant + controller + recording, one record format.
+
+:func:`run_closed_loop` advances the plant (``flexarm_sim.kernels.rk4_ws``, what
+``Simulator.step`` integrates with) one control period at a time under the
+controller's torque and records every sample. A :class:`ClosedLoopController` runs
+as one compiled call of its own :func:`flexarm_control.law.control_step` (the
+controller node's per-sample law); an :class:`OpenLoopController` as one compiled call
+over its torque table; any other controller (ComputedTorqueController, subclasses)
+through its Python ``step`` inside the same loop skeleton with the compiled plant
+step. numba compiles with fastmath off (no reassociation, no FMA contraction), so
+the records equal the stepwise Python loop (Simulator.step + controller.step, what
+the ROS graph does) bit for bit; tests/stepwise_loop.py keeps that loop as the test
+oracle. :func:`run_closed_loop_batch` runs several payload trials concurrently
+(threads; the compiled trials release the GIL).
+
+Record (one row per sample k, t_k = k dt): t, q, qd (plant state at t_k), tau
+(applied over [t_k, t_k+1)), tau_raw, s, saturated, qd_f_hat, q_f_hat, tip
+(flexible tip), tip_ref (rigid FK of the reference), tip_error.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple, Optional, Sequence
+
+import numpy as np
+from numba import njit
+
+from flexarm_sim import FlexibleArm, jit_cache, kernels
+from flexarm_sim.kinematics import planar_fk
+from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError, Simulator
+
+from . import law, nominal, observer
+from .controllers import ClosedLoopController, OpenLoopController
+from .law import mode_selection
+
+__all__ = ["run_closed_loop", "run_closed_loop_batch", "is_compiled", "PlantData", "TrialRecord"]
+
+_OK, _BAD_COMMAND, _BAD_STATE = 0, 1, 2
+
+
+class PlantData(NamedTuple):
+    """The plant as the trial kernels see it."""
+    km: kernels.KernelModel
+    m_p: float               # payload mass
+    i_p: float               # payload rotary inertia
+    dt: float                # control period
+    substeps: int            # RK4 steps per period
+    stall: np.ndarray        # (nj,) motor stall torques
+    no_load: np.ndarray      # (nj,) motor no-load speeds
+
+
+class TrialRecord(NamedTuple):
+    """The recorded arrays filled by the trial kernels (one row per sample)."""
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    tau_raw: np.ndarray
+    s: np.ndarray
+    saturated: np.ndarray
+    q_f_hat: np.ndarray
+    qd_f_hat: np.ndarray
+    tip: np.ndarray
+
+
+# ------------------------------------------------------------ compiled pieces
+@njit(cache=True, nogil=True)
+def _plant_step(plant, x, u, applied, ws, y, saturated):
+    """``Simulator.step``: finite command → envelope clamp → RK4 → finite state; x ← new state."""
+    n = x.shape[0] // 2
+    nj = u.shape[0]
+    for i in range(nj):
+        if not np.isfinite(u[i]):
+            return _BAD_COMMAND
+    kernels.clamp_torques(u, x[n:n + nj], plant.stall, plant.no_load, applied, saturated)
+    for i in range(2 * n):
+        y[i] = x[i]
+    kernels.rk4_ws(y, applied, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p, ws)
+    for i in range(2 * n):
+        if not np.isfinite(y[i]):
+            return _BAD_STATE
+    for i in range(2 * n):
+        x[i] = y[i]
+    return _OK
+
+
+@njit(cache=True, nogil=True)
+def _record_sample(k, x, plant, rec, u, u_raw, s, saturated, x1, x2):
+    """Row k of the record: plant state and tip at t_k, the controller's output and estimates."""
+    n = x.shape[0] // 2
+    for i in range(n):
+        rec.q[k, i] = x[i]
+        rec.qd[k, i] = x[n + i]
+    kernels.tip_position(x[:n], plant.km, rec.tip[k])
+    for i in range(u.shape[0]):
+        rec.tau_raw[k, i] = u_raw[i]
+        rec.s[k, i] = s[i]
+        rec.saturated[k, i] = saturated[i]
+        rec.tau[k, i] = u[i]      # the applied torque replaces it after the plant step
+    for j in range(x1.shape[0]):
+        rec.q_f_hat[k, j] = x1[j]
+        rec.qd_f_hat[k, j] = x2[j]
+
+
+@njit(cache=True, nogil=True)
+def _smc_trial(plant, x, nsteps, control, state, ref, sel, rec):
+    """The closed loop with :func:`law.control_step` for samples 0..nsteps; returns (status, k)."""
+    n = x.shape[0] // 2
+    nj = ref.q.shape[1]
+    ws = kernels.workspace(n)
+    y = np.empty(2 * n)
+    q_f = np.empty(sel.shape[0])
+    applied = np.empty(nj)
+    plant_sat = np.empty(nj, np.bool_)
+    for k in range(nsteps + 1):
+        for j in range(sel.shape[0]):
+            q_f[j] = x[nj + sel[j]]
+        law.control_step(control, state, x[:nj], x[n:n + nj], q_f, ref, k)
+        _record_sample(k, x, plant, rec, state.u, state.u_raw, state.s, state.saturated,
+                       state.x1, state.x2)
+        if k < nsteps:
+            status = _plant_step(plant, x, state.u, applied, ws, y, plant_sat)
+            if status != _OK:
+                return status, k
+            rec.tau[k] = applied
+    return _OK, nsteps
+
+
+@njit(cache=True, nogil=True)
+def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
+    """The loop for a torque table (one row per sample) clamped at the measured q̇_r."""
+    n = x.shape[0] // 2
+    nj = utab.shape[1]
+    ws = kernels.workspace(n)
+    y = np.empty(2 * n)
+    u = np.empty(nj)
+    sat = np.empty(nj, np.bool_)
+    applied = np.empty(nj)
+    zero = np.zeros(nj)
+    no_modes = np.zeros(rec.q_f_hat.shape[1])
+    for k in range(nsteps + 1):
+        kernels.clamp_torques(utab[k], x[n:n + nj], limits[0], limits[1], u, sat)
+        _record_sample(k, x, plant, rec, u, utab[k], zero, sat, no_modes, no_modes)
+        if k < nsteps:
+            status = _plant_step(plant, x, u, applied, ws, y, sat)
+            if status != _OK:
+                return status, k
+            rec.tau[k] = applied
+    return _OK, nsteps
+
+
+jit_cache.refresh_on_change(__name__, depends_on=(kernels, nominal, observer, law))
+
+
+def is_compiled(controller) -> bool:
+    """True if :func:`run_closed_loop` runs this controller as one compiled call."""
+    return type(controller) in (ClosedLoopController, OpenLoopController)
+
+
+# ------------------------------------------------------------------- driver
+def _selection(plant_arm: FlexibleArm, controller) -> np.ndarray:
+    """Plant q_f indices the controller sees (plant → controller modes, then the
+    controller's own ``measured_selection``)."""
+    idx = np.arange(plant_arm.n_modes, dtype=np.int64)
+    own = controller.measured_selection
+    if own is None and plant_arm.modes_per_link != controller.arm.modes_per_link:
+        idx = idx[mode_selection(plant_arm.modes_per_link, controller.arm.modes_per_link)]
+    if own is not None and idx.shape[0] != controller.arm.n_modes:
+        idx = idx[own]
+    if idx.shape[0] != controller.arm.n_modes:
+        raise ValueError(f"plant modes {plant_arm.modes_per_link} do not give the controller's "
+                         f"{controller.arm.modes_per_link}")
+    return np.ascontiguousarray(idx)
+
+
+def _raise(status, k, u):
+    if status == _BAD_COMMAND:
+        raise ValueError(f"torque command contains NaN or inf: {np.asarray(u).tolist()}")
+    raise SimulationError(f"non-finite state after step {k}; "
+                          "reduce the control period or raise substeps")
+
+
+def _run_python_controller(plant, x, nsteps, controller, sel, rec):
+    """The loop skeleton of the compiled trials with ``controller.step`` in Python."""
+    n = x.shape[0] // 2
+    nj = plant.stall.shape[0]
+    ws, y = kernels.workspace(n), np.empty(2 * n)
+    applied, sat = np.empty(nj), np.empty(nj, np.bool_)
+    for k in range(nsteps + 1):
+        r = controller.step(k * plant.dt, x[:nj], x[n:n + nj], x[nj:n][sel])
+        u = np.ascontiguousarray(r.tau, dtype=float)
+        _record_sample(k, x, plant, rec, u, *(np.ascontiguousarray(a) for a in r[1:4]),
+                       np.ascontiguousarray(r.q_f_hat, dtype=float),
+                       np.ascontiguousarray(r.qd_f_hat, dtype=float))
+        if k < nsteps:
+            status = _plant_step(plant, x, u, applied, ws, y, sat)
+            if status != _OK:
+                return status, k
+            rec.tau[k] = applied
+    return _OK, nsteps
+
+
+def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period=1e-3,
+                    substeps=DEFAULT_SUBSTEPS, q0=None) -> dict:
+    """One closed-loop trial: sample the plant → controller → plant step, deterministic.
+
+    ``controller.dt`` must equal ``control_period``; q0: initial joint angles (default
+    the reference at t = 0), modes at rest. q_f reaches the controller in its own mode
+    layout. Returns the record dict (module doc). Errors: ValueError for a non-finite
+    command, SimulationError for a non-finite state. The controller is left in the
+    state its own stepping would leave it in.
+    """
+    dt = float(control_period)
+    if hasattr(controller, "dt") and abs(controller.dt - dt) > 1e-15:
+        raise ValueError(f"controller period {controller.dt} != control_period {dt}")
+    sim = Simulator(plant_arm, dt, substeps=substeps)
+    traj = controller.trajectory
+    sim.reset(np.asarray(traj.sample(0.0)[0], float) if q0 is None else q0)
+    nj, n = plant_arm.n_joints, plant_arm.n_dof
+    if controller.arm.n_joints != nj:
+        raise ValueError(f"controller has {controller.arm.n_joints} joints, plant {nj}")
+    controller.reset()
+    nsteps = int(round(duration / dt))
+    t = np.arange(nsteps + 1) * dt
+    nfc, rows = controller.arm.n_modes, nsteps + 1
+    rec = TrialRecord(np.empty((rows, n)), np.empty((rows, n)), np.empty((rows, nj)),
+                      np.empty((rows, nj)), np.empty((rows, nj)), np.empty((rows, nj), bool),
+                      np.empty((rows, nfc)), np.empty((rows, nfc)), np.empty((rows, 2)))
+    plant = PlantData(plant_arm.kernel_model, float(plant_arm.payload_mass),
+                      float(plant_arm.payload_inertia), dt, int(sim.substeps),
+                      np.array(plant_arm.params.stall_torques(), float),
+                      np.array(plant_arm.params.no_load_speeds(), float))
+    x = np.ascontiguousarray(sim.state, dtype=float).copy()
+    kind = type(controller)
+    if isinstance(controller, ClosedLoopController):
+        sel = _selection(plant_arm, controller)
+    else:
+        sel = np.arange(plant_arm.n_modes, dtype=np.int64)
+    if kind is ClosedLoopController:
+        ref = controller.reference.at_times(t)
+        status, k = _smc_trial(plant, x, nsteps, controller.law, controller.state, ref, sel, rec)
+    elif kind is OpenLoopController:
+        status, k = _open_loop_trial(plant, x, nsteps, controller.torque_table(t),
+                                     (controller.stall, controller.no_load), rec)
+    else:
+        status, k = _run_python_controller(plant, x, nsteps, controller, sel, rec)
+    if status != _OK:
+        _raise(status, k, rec.tau[k])
+    out = {"t": t, "q": rec.q, "qd": rec.qd, "tau": rec.tau, "tau_raw": rec.tau_raw, "s": rec.s,
+           "saturated": rec.saturated, "qd_f_hat": rec.qd_f_hat, "q_f_hat": rec.q_f_hat,
+           "tip": rec.tip}
+    out["tip_ref"] = planar_fk(traj.sample(t)[0], [lp.length for lp in plant_arm.params.links])
+    out["tip_error"] = np.linalg.norm(out["tip"] - out["tip_ref"], axis=1)
+    return out
+
+
+def run_closed_loop_batch(plant_arm: FlexibleArm, payloads: Optional[Sequence[float]] = None,
+                          duration=None, control_period=1e-3, substeps=DEFAULT_SUBSTEPS, q0=None, *,
+                          controllers=None, controller_payload="follow", settings=None,
+                          workers: Optional[int] = None, errors="raise") -> list:
+    """Several closed-loop trials at once; a list of :func:`run_closed_loop` dicts.
+
+    Trial i is ``run_closed_loop(plant_i, controller_i, duration, ...)``, bit for bit.
+    ``payloads``: plant payload masses m_i (plant i = ``plant_arm.with_payload(m_i,
+    plant_arm.payload_inertia)``); None: every trial uses ``plant_arm`` as is.
+    ``controllers``: one controller per trial (distinct objects), or None to
+    build them with :func:`flexarm_control.settings.build_controller` from
+    ``settings`` (a dict) with ``payload_estimate`` = m_i
+    (``controller_payload="follow"``) or the given number for all trials.
+    ``duration``: default the settings' ``run_duration`` (required with
+    ``controllers``). ``workers``: threads (default: CPU count); the compiled
+    trials run in parallel (they release the GIL). ``errors="return"`` puts
+    the exception object in the list instead of raising the first one.
+    """
+    if payloads is None and controllers is None:
+        raise ValueError("give payloads, controllers, or both")
+    if errors not in ("raise", "return"):
+        raise ValueError(f"errors must be 'raise' or 'return', got {errors!r}")
+    if controllers is None:
+        from .settings import build_controller, with_defaults
+        base = dict(settings or {})
+        base.setdefault("control_period", float(control_period))
+        controllers = []
+        for m in payloads:
+            est = float(m) if controller_payload == "follow" else float(controller_payload)
+            controllers.append(build_controller(dict(base, payload_estimate=est)))
+        if duration is None:
+            duration = with_defaults(base)["run_duration"]
+    controllers = list(controllers)
+    if payloads is None:
+        plants = [plant_arm] * len(controllers)
+    else:
+        plants = [plant_arm.with_payload(float(m), plant_arm.payload_inertia) for m in payloads]
+    if len(plants) != len(controllers):
+        raise ValueError(f"{len(plants)} payloads but {len(controllers)} controllers")
+    if len({id(c) for c in controllers}) != len(controllers):
+        raise ValueError("every trial needs its own controller object")
+    if duration is None:
+        raise ValueError("duration is required with controllers")
+
+    def one(i):
+        try:
+            return run_closed_loop(plants[i], controllers[i], duration, control_period,
+                                   substeps, q0)
+        except (ValueError, ArithmeticError, SimulationError) as exc:
+            if errors == "return":
+                return exc
+            raise
+
+    n_workers = max(1, min(len(plants), workers or os.cpu_count() or 1))
+    if n_workers == 1:
+        return [one(i) for i in range(len(plants))]
+    with ThreadPoolExecutor(max_workers=n_workers) as pool:
+        return list(pool.map(one, range(len(plants))))

@@ -1,0 +1,320 @@
+"""The controllers: sliding-mode control with observer (MLCC paper eq. 8–41), the paper's
+open-loop case (the inverse-dynamics torque of the desired motion) and a computed-torque
+baseline. Each has ``reset()`` and ``step(t, q_r, qd_r, q_f_meas) -> StepResult`` (one
+control sample, the controller node's path); :mod:`flexarm_control.closed_loop` runs
+whole trials.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from flexarm_sim import FlexibleArm, kernels
+from flexarm_sim.prescribed import prescribed_motion
+
+from .defaults import (DEFAULT_K, DEFAULT_LAMBDA, DEFAULT_LAMBDA_P, DEFAULT_OBSERVER_GAINS,
+                       DEFAULT_PHI, SWITCHING)
+from .law import (ControlLaw, Reference, SmcGains, control_step, controller_state,
+                  lambda_prime_matrix, mode_selection, smc_law)
+from .nominal import NominalModel
+from .observer import SlidingModeObserver
+
+
+class StepResult(NamedTuple):
+    tau: np.ndarray         # clamped torque (what the motors can deliver)
+    tau_raw: np.ndarray     # controller output before the clamp
+    s: np.ndarray           # sliding variable per joint (zeros for non-SMC controllers)
+    saturated: np.ndarray   # bool per joint: tau_raw left the envelope
+    qd_f_hat: np.ndarray    # observer estimate of q̇_f (controller modes)
+    q_f_hat: np.ndarray     # observer estimate of q_f
+    q_ref: np.ndarray
+    qd_ref: np.ndarray
+
+
+def _per_joint(value, nj, name):
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (nj,)).copy()
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return arr
+
+
+def _motor_limits(arm: FlexibleArm):
+    return (np.array(arm.params.stall_torques(), float), np.array(arm.params.no_load_speeds(), float))
+
+
+class SampledReference:
+    """A trajectory sampled once on the control grid, with an off-grid fallback.
+
+    ``grid`` is the :class:`~flexarm_control.law.Reference` at t_k = k dt.
+    ``feedforward=True``: the trajectory's feed-forward torques τ_ff(t)
+    (``trajectory.feedforward``) are sampled too; they apply while the table
+    defines them, 0 ≤ t ≤ duration (:meth:`feedforward`).
+    """
+
+    def __init__(self, trajectory, control_period, duration=None, feedforward=False):
+        self.trajectory = trajectory
+        self.dt = float(control_period)
+        T = trajectory.duration if duration is None else float(duration)
+        n = int(round(T / self.dt)) + 2
+        t = np.arange(n) * self.dt
+        q, qd, qdd = (np.ascontiguousarray(a) for a in trajectory.sample(t))
+        self.has_ff = bool(feedforward)
+        if self.has_ff:
+            tau = trajectory.feedforward(t)
+            if tau is None:
+                raise ValueError("feedforward needs a trajectory with feed-forward torques "
+                                 "(a waypoints table with tau columns)")
+            ff, ff_on = np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(t <= trajectory.duration)
+        else:
+            ff, ff_on = np.zeros_like(q), np.zeros(n, dtype=np.bool_)
+        self.grid = Reference(q, qd, qdd, ff, ff_on)
+
+    def index(self, t):
+        """The grid row of time t, or None off the grid."""
+        k = int(round(t / self.dt))
+        if 0 <= k < self.grid.q.shape[0] and abs(t - k * self.dt) <= 1e-9 * max(1.0, abs(t)):
+            return k
+        return None
+
+    def __call__(self, t):
+        """(q, q̇, q̈) of the reference at t."""
+        ref, k = self.row(t)
+        return ref.q[k], ref.qd[k], ref.qdd[k]
+
+    def feedforward(self, t):
+        """(τ_ff(t), on): on while feed-forward is enabled and 0 ≤ t ≤ duration."""
+        ref, k = self.row(t)
+        return ref.ff[k], bool(ref.ff_on[k])
+
+    def row(self, t):
+        """(reference, k): the grid and the row of t, or a one-row Reference sampled at t."""
+        k = self.index(t)
+        if k is not None:
+            return self.grid, k
+        q, qd, qdd = (np.ascontiguousarray(a, dtype=float).reshape(1, -1)
+                      for a in self.trajectory.sample(float(t)))
+        if self.has_ff:
+            ff = np.ascontiguousarray(self.trajectory.feedforward(float(t)), dtype=float).reshape(1, -1)
+            on = 0.0 <= t <= self.trajectory.duration
+        else:
+            ff, on = self.grid.ff[:1], False
+        return Reference(q, qd, qdd, ff, np.array([on])), 0
+
+    def at_times(self, t) -> Reference:
+        """The reference at every time of ``t`` (what :meth:`row` gives, one row per time)."""
+        g = self.grid
+        kk = np.round(t / self.dt).astype(np.int64)
+        ok = (kk >= 0) & (kk < g.q.shape[0])
+        kk_c = np.where(ok, kk, 0)
+        ok &= np.abs(t - kk_c * self.dt) <= 1e-9 * np.maximum(1.0, np.abs(t))
+        out = Reference(*(np.ascontiguousarray(a[kk_c]) for a in g))
+        for k in np.nonzero(~ok)[0]:
+            ref, j = self.row(float(t[k]))
+            for dst, src in zip(out, ref):
+                dst[k] = src[j]
+        return out
+
+
+class SlidingModeController:
+    """MLCC eq. 8 + 27: u = M̂[q̈_ref − λ(ė_r + Λ'ė_f) − K sat(s/Φ)] + N̂ (see flexarm_control.law);
+    with feed-forward torques, u = τ_ff + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)] (:meth:`control`).
+
+    ``arm``: the nominal model (e.g. 1 mode per link); ``payload``: a mass, or
+    ``(m_min, m_max)`` for the geometric-mean M̂ of eq. 23 (None: the arm's own).
+    ``switching='sat'`` (boundary layer) or ``'sign'`` (pure sign, chattering).
+    ``varying_phi=True``: Φ̇ = −λ(Φ − Φ_0) + k_Φ |q̈_ref| per joint (widens the
+    layer while the reference accelerates — where eq. 21's (I − M̂⁻¹M) q̈_ref
+    uncertainty is largest — and relaxes to Φ_0 at the sliding rate λ).
+    """
+
+    def __init__(self, arm: FlexibleArm, *, lam=DEFAULT_LAMBDA, K=DEFAULT_K, phi=DEFAULT_PHI,
+                 lambda_prime=DEFAULT_LAMBDA_P, payload=None, switching="sat",
+                 varying_phi=False, k_phi=0.01):
+        if switching not in SWITCHING:
+            raise ValueError(f"switching must be one of {sorted(SWITCHING)}, got {switching!r}")
+        self.model = NominalModel(arm, payload)
+        self.arm = arm
+        nj = arm.n_joints
+        phi0 = _per_joint(phi, nj, "phi")
+        if np.any(phi0 <= 0.0):
+            raise ValueError("phi must be > 0")
+        self.gains = SmcGains(_per_joint(lam, nj, "lam"), lambda_prime_matrix(lambda_prime, arm.modes_per_link),
+                              _per_joint(K, nj, "K"), phi0, _per_joint(k_phi, nj, "k_phi"),
+                              SWITCHING[switching], bool(varying_phi))
+        self.switching = switching
+        self.phi = phi0.copy()
+        nf = arm.n_modes
+        self._scratch = controller_state(self.phi, np.zeros(nf), np.zeros(nf), np.zeros(nf),
+                                         self.model.workspace())
+
+    def reset(self):
+        """Φ back to Φ_0."""
+        self.phi[:] = self.gains.phi_min
+
+    def control(self, q_r, qd_r, q_f, qd_f, q_ref, qd_ref, qdd_ref, tau_ff=None):
+        """(u, s) at one instant (no clamp, no observer; Φ not advanced).
+
+        ``tau_ff``: feed-forward torques; then u = τ_ff + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)]
+        (τ_ff in place of eq. 27's M̂ q̈_ref + N̂).
+        """
+        st, nj = self._scratch, self.arm.n_joints
+        Mhat, Nhat, _, _ = self.model.evaluate(np.concatenate([q_r, q_f]), np.concatenate([qd_r, qd_f]), st.ws)
+        st.e_r[:] = np.asarray(q_r, float) - q_ref
+        st.ed_r[:] = np.asarray(qd_r, float) - qd_ref
+        use_ff = tau_ff is not None
+        row = lambda a: np.ascontiguousarray(a, dtype=float).reshape(1, nj)  # noqa: E731
+        ref = Reference(row(q_ref), row(qd_ref), row(qdd_ref), row(tau_ff if use_ff else np.zeros(nj)),
+                        np.array([use_ff]))
+        smc_law(self.gains, st, Mhat, Nhat, np.ascontiguousarray(q_f, float),
+                np.ascontiguousarray(qd_f, float), ref, 0)
+        return st.u_raw.copy(), st.s.copy()
+
+
+class ClosedLoopController:
+    """SMC + observer + motor clamp, one call per control sample.
+
+    ``step(t, q_r, qd_r, q_f_meas)``: q_f_meas has the controller's modes, or
+    the ``measured_modes_per_link`` layout (then the first modes of each link
+    are selected, ``measured_selection``). The observer is driven by the
+    clamped torque this object commanded at the previous sample.
+
+    ``feedforward=True`` (needs a trajectory with feed-forward torques, e.g. a
+    waypoints table with tau columns; ValueError otherwise): while
+    0 ≤ t ≤ trajectory.duration the law is u = τ_ff(t) + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)]
+    (the planned torque replaces eq. 27's M̂ q̈_ref + N̂); after the motion, where
+    the table defines no torque, eq. 27 as usual.
+
+    ``law`` (constants) and ``state`` (estimates, Φ, scratch) are what the compiled
+    :func:`flexarm_control.law.control_step` takes; the trial runner passes them too.
+    """
+
+    def __init__(self, arm_ctrl: FlexibleArm, trajectory, *, control_period=1e-3,
+                 lam=DEFAULT_LAMBDA, K=DEFAULT_K, phi=DEFAULT_PHI, lambda_prime=DEFAULT_LAMBDA_P,
+                 payload=None, switching="sat", varying_phi=False, k_phi=0.01,
+                 observer_gains=None, observer=True, measured_modes_per_link=None,
+                 duration=None, feedforward=False):
+        self.arm = arm_ctrl
+        self.dt = float(control_period)
+        self.smc = SlidingModeController(arm_ctrl, lam=lam, K=K, phi=phi,
+                                         lambda_prime=lambda_prime, payload=payload,
+                                         switching=switching, varying_phi=varying_phi, k_phi=k_phi)
+        gains = dict(DEFAULT_OBSERVER_GAINS, **(observer_gains or {}))
+        self.observer = SlidingModeObserver(arm_ctrl, self.dt, payload=payload, **gains)
+        self.observer_on = bool(observer)
+        self.trajectory = trajectory
+        self.feedforward = bool(feedforward)
+        self.reference = SampledReference(trajectory, self.dt, duration, feedforward=self.feedforward)
+        self.measured_selection = (None if measured_modes_per_link is None else
+                                   mode_selection(measured_modes_per_link, arm_ctrl.modes_per_link))
+        self.law = ControlLaw(self.smc.model.data, self.smc.gains, self.observer.gains, self.observer_on,
+                              *_motor_limits(arm_ctrl), self.dt)
+        o = self.observer
+        self.state = controller_state(self.smc.phi, o.x1, o.x2, o.fhat, self.smc.model.workspace())
+        self.reset()
+
+    def reset(self, qd_f_hat=None):
+        """Back to t = 0; x̂1 starts at the first measurement, x̂2 at ``qd_f_hat`` (0)."""
+        self.smc.reset()
+        self.observer.reset(None, qd_f_hat)
+        self.state.first[0] = True
+        self.state.u[:] = 0.0
+
+    @property
+    def last_tau(self) -> np.ndarray:
+        """The clamped torque of the last sample (zeros after a reset)."""
+        return self.state.u.copy()
+
+    def step(self, t, q_r, qd_r, q_f_meas) -> StepResult:
+        q_f = np.asarray(q_f_meas, dtype=float)
+        if self.measured_selection is not None and q_f.shape[0] != self.arm.n_modes:
+            q_f = q_f[self.measured_selection]
+        ref, k = self.reference.row(t)
+        st = self.state
+        control_step(self.law, st, np.ascontiguousarray(q_r, dtype=float),
+                     np.ascontiguousarray(qd_r, dtype=float), np.ascontiguousarray(q_f), ref, k)
+        return StepResult(st.u.copy(), st.u_raw.copy(), st.s.copy(), st.saturated.copy(),
+                          st.x2.copy(), st.x1.copy(), ref.q[k], ref.qd[k])
+
+
+class ComputedTorqueController:
+    """Baseline: PD + computed torque on the rigid part of the nominal model.
+
+    u = M_rr(q_r, 0)[q̈_ref − K_d ė − K_p e] + N_r(q_r, 0, q̇_r, 0) (modes ignored).
+    """
+
+    def __init__(self, arm_ctrl: FlexibleArm, trajectory, *, control_period=1e-3, kp=100.0,
+                 kd=20.0, payload=None, duration=None):
+        self.arm = arm_ctrl
+        self.model = NominalModel(arm_ctrl, payload if payload is None or np.ndim(payload) == 0
+                                  else 0.5 * (payload[0] + payload[1]))
+        self.dt = float(control_period)
+        self.kp = _per_joint(kp, arm_ctrl.n_joints, "kp")
+        self.kd = _per_joint(kd, arm_ctrl.n_joints, "kd")
+        self.reference = SampledReference(trajectory, self.dt, duration)
+        self.trajectory = trajectory
+        self._stall, self._no_load = _motor_limits(arm_ctrl)
+
+    def reset(self):
+        pass
+
+    def step(self, t, q_r, qd_r, q_f_meas=None) -> StepResult:
+        m, nj = self.model, self.arm.n_joints
+        qref, qdref, qddref = self.reference(t)
+        n = m.nj + m.nf
+        q, qd = np.zeros(n), np.zeros(n)
+        q[:nj], qd[:nj] = q_r, qd_r
+        M, h = np.empty((n, n)), np.empty(n)
+        kernels.mass_bias(q, qd, m.data.km, m.mid_mass, m.data.i_p, M, h, np.empty(3))
+        v = qddref - self.kd * (qd[:nj] - qdref) - self.kp * (q[:nj] - qref)
+        u_raw = M[:nj, :nj] @ v + h[:nj]
+        u, sat = np.empty(nj), np.empty(nj, np.bool_)
+        kernels.clamp_torques(u_raw, qd[:nj], self._stall, self._no_load, u, sat)
+        z = np.zeros(m.nf)
+        return StepResult(u, u_raw, np.zeros(nj), sat, z, z, qref, qdref)
+
+
+class OpenLoopController:
+    """The MLCC paper's open-loop case: the inverse-dynamics torque of the desired motion
+    (:func:`flexarm_sim.prescribed.prescribed_motion`, eq. 2) on the control grid.
+
+    ``torque(t)`` (zero-order hold on the grid; the final value after the end),
+    ``torque_at(k)``; ``step(...)`` has the ClosedLoopController signature (ignores
+    measurements) and clamps to the motor envelope at the measured q̇_r.
+    """
+
+    def __init__(self, arm_ctrl: FlexibleArm, trajectory, *, control_period=1e-3, duration=None):
+        self.arm = arm_ctrl
+        self.dt = float(control_period)
+        self.trajectory = trajectory
+        T = trajectory.duration if duration is None else float(duration)
+        self.motion = prescribed_motion(arm_ctrl, trajectory, self.dt,
+                                        duration=round(T / self.dt) * self.dt)
+        self.tau = self.motion["tau"]
+        self.reference = SampledReference(trajectory, self.dt, duration)
+        self.stall, self.no_load = _motor_limits(arm_ctrl)
+
+    def reset(self):
+        pass
+
+    def torque_at(self, k: int) -> np.ndarray:
+        return self.tau[min(max(int(k), 0), self.tau.shape[0] - 1)]
+
+    def torque(self, t) -> np.ndarray:
+        return self.torque_at(int(math.floor(t / self.dt + 1e-9)))
+
+    def torque_table(self, t) -> np.ndarray:
+        """:meth:`torque` at every time of ``t``, one row per time."""
+        idx = np.clip(np.floor(t / self.dt + 1e-9).astype(np.int64), 0, self.tau.shape[0] - 1)
+        return np.ascontiguousarray(self.tau[idx], dtype=float)
+
+    def step(self, t, q_r, qd_r, q_f_meas=None) -> StepResult:
+        nj = self.arm.n_joints
+        u_raw = self.torque(t).copy()
+        u, sat = np.empty(nj), np.empty(nj, np.bool_)
+        kernels.clamp_torques(u_raw, np.ascontiguousarray(qd_r, float), self.stall, self.no_load, u, sat)
+        qref, qdref, _ = self.reference(t)
+        z = np.zeros(self.arm.n_modes)
+        return StepResult(u, u_raw, np.zeros(nj), sat, z, z, qref, qdref)

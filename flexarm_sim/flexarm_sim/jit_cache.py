@@ -1,0 +1,60 @@
+"""Keeping numba's on-disk cache (``cache=True``) correct across modules.
+
+numba keys the cache of a compiled function on its own source file only. A kernel
+that calls compiled code of another module embeds that code when it is compiled,
+so an edit to the other module would leave a stale cache behind. Every module with
+compiled kernels that call another module's compiled (or inlined) code calls
+:func:`refresh_on_change` once, at the end of its import, naming the modules it
+calls into. This is the one place that touches numba's cache internals.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+
+from numba.core.registry import CPUDispatcher
+
+#: module name -> digest of its source and of the digests of what it depends on
+_DIGESTS: dict[str, str] = {}
+
+
+def source_digest(module) -> str:
+    """Digest of a module's source and, transitively, of the modules it was registered with."""
+    name = module.__name__
+    if name not in _DIGESTS:
+        with open(module.__file__, "rb") as f:
+            _DIGESTS[name] = hashlib.sha1(f.read()).hexdigest()
+    return _DIGESTS[name]
+
+
+def refresh_on_change(module_name: str, depends_on) -> None:
+    """Flush the cache of every compiled function of ``module_name`` if a module in
+    ``depends_on`` changed since that cache was written (a stamp is kept beside it)."""
+    module = sys.modules[module_name]
+    h = hashlib.sha1()
+    h.update(source_digest(module).encode())
+    for dep in depends_on:
+        h.update(source_digest(dep).encode())
+    _DIGESTS[module_name] = digest = h.hexdigest()
+    dispatchers = [v for v in vars(module).values()
+                   if isinstance(v, CPUDispatcher) and v.py_func.__module__ == module_name
+                   and v._cache is not None and hasattr(v._cache, "_cache_path")]
+    if not dispatchers:
+        return
+    stamp = os.path.join(dispatchers[0]._cache._cache_path,
+                         module_name.rsplit(".", 1)[-1] + ".deps-stamp")
+    try:
+        with open(stamp) as f:
+            if f.read().strip() == digest:
+                return
+    except OSError:
+        pass
+    try:
+        for d in dispatchers:
+            d._cache.flush()
+        with open(stamp, "w") as f:
+            f.write(digest)
+    except OSError:  # pragma: no cover - a read-only cache only costs compile time
+        pass
