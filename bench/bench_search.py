@@ -1,8 +1,8 @@
 """Wall time of the closed-loop MLCC search on the default arm (demo parameters).
 
 * ``search_in_process_s``: ``run_search`` with the compiled closed loop
-  (flexarm_control.fastloop); baseline: the same search with the plain
-  Python closed loop ``smc.simulate_closed_loop`` per trial.
+  (flexarm_control.closed_loop); baseline: the same search with the plain
+  Python closed loop ``tests/stepwise_loop.simulate_closed_loop`` per trial.
 * ``search_graph_s``: the graph search (plant, controller, search processes,
   every trial recorded to a bag); baseline: the in-process search above.
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 
 from bench.bench_plant import Deadline, Proc, result, ros_env
 from flexarm_control.settings import build_controller
-from flexarm_control.smc import simulate_closed_loop
+from tests.stepwise_loop import simulate_closed_loop
 from flexarm_payload.cli import config_from_sections, load_params_file
 from flexarm_payload.search import in_process_trial, run_search, trial_verdict
 from flexarm_sim import FlexibleArm

@@ -10,7 +10,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from flexarm_control.settings import build_controller
-from flexarm_control.smc import simulate_closed_loop
+from stepwise_loop import simulate_closed_loop
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.ros_util import RELIABLE, stamp_ns
 from rosgraph import NodeProcess, Probe, run_lockstep_trial

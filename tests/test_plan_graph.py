@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from flexarm_control.settings import build_controller
-from flexarm_control.smc import simulate_closed_loop
+from stepwise_loop import simulate_closed_loop
 from flexarm_control.trajectories import WaypointTrajectory
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.motor import clamp_torque

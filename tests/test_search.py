@@ -196,17 +196,17 @@ def test_search_node_refuses_invalid_parameters(ros_env):
 
 
 def test_a_diverging_trial_counts_as_failed(short_config, tmp_path, monkeypatch):
-    from flexarm_control import fastloop
+    from flexarm_control import closed_loop
     from flexarm_payload import search
     from flexarm_sim.simulator import SimulationError
-    real = fastloop.run_closed_loop
+    real = closed_loop.run_closed_loop
 
     def blow_up_above_3kg(plant, *args, **kwargs):
         if plant.payload_mass > 3.0:
             raise SimulationError("non-finite state after step 17")
         return real(plant, *args, **kwargs)
 
-    monkeypatch.setattr(fastloop, "run_closed_loop", blow_up_above_3kg)
+    monkeypatch.setattr(closed_loop, "run_closed_loop", blow_up_above_3kg)
     verdict, rec = search.in_process_trial(short_config, 4.0)
     assert not verdict.passed and rec is None and "non-finite" in verdict.extra["diverged"]
     doc = run_search(short_config, tmp_path, log=lambda _: None)

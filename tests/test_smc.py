@@ -1,7 +1,8 @@
-"""Sliding-mode controller + observer (flexarm_control.smc) on the MLCC Table 1 arm.
+"""Sliding-mode controller + observer (flexarm_control.controllers, .law, .observer,
+.nominal) on the MLCC Table 1 arm.
 
 Plant: two pinned–pinned modes per link; controller/observer: one mode per
-link; default trajectory smc.DEFAULT_TRAJECTORY (3 s). Measured values are
+link; default trajectory defaults.DEFAULT_TRAJECTORY (3 s). Measured values are
 printed (pytest -s) and asserted with margin.
 """
 import time
@@ -11,11 +12,15 @@ import pytest
 
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.motor import clamp_torque, torque_envelope
-from flexarm_control import smc
+from flexarm_sim import kernels
+from flexarm_sim.prescribed import prescribed_motion
+from flexarm_control import controllers, defaults, law, observer
+from flexarm_control.nominal import NominalModel, geometric_mean_spd
+from flexarm_control.closed_loop import run_closed_loop
 from flexarm_control.trajectories import make_trajectory
 
 DT = 1e-3
-T = smc.DEFAULT_DURATION
+T = defaults.DEFAULT_DURATION
 TIP_BOUND = 0.010          # m; measured 1.7 mm nominal, ≤ 4.3 mm with ±50 % payload error
 
 
@@ -36,12 +41,12 @@ def ctrl_arm(P):
 
 @pytest.fixture(scope="module")
 def traj():
-    return make_trajectory(smc.DEFAULT_TRAJECTORY)
+    return make_trajectory(defaults.DEFAULT_TRAJECTORY)
 
 
 def run(plant, ctrl_arm, traj, q0=None, **kw):
-    c = smc.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T, **kw)
-    return smc.simulate_closed_loop(plant, c, T, DT, substeps=8, q0=q0)
+    c = controllers.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T, **kw)
+    return run_closed_loop(plant, c, T, DT, substeps=8, q0=q0)
 
 
 @pytest.fixture(scope="module")
@@ -54,12 +59,12 @@ def tv(tau):
 
 
 def test_mode_selection():
-    assert smc.mode_selection((2, 2), (1, 1)).tolist() == [0, 2]
-    assert smc.mode_selection((3, 2), (2, 0)).tolist() == [0, 1]
-    np.testing.assert_array_equal(smc.select_modes([1., 2., 3., 4.], (2, 2), (1, 1)), [1., 3.])
+    assert law.mode_selection((2, 2), (1, 1)).tolist() == [0, 2]
+    assert law.mode_selection((3, 2), (2, 0)).tolist() == [0, 1]
+    np.testing.assert_array_equal(law.select_modes([1., 2., 3., 4.], (2, 2), (1, 1)), [1., 3.])
     with pytest.raises(ValueError):
-        smc.mode_selection((1, 1), (2, 1))
-    lp = smc.lambda_prime_matrix(0.3, (1, 2))
+        law.mode_selection((1, 1), (2, 1))
+    lp = law.lambda_prime_matrix(0.3, (1, 2))
     np.testing.assert_array_equal(lp, [[0.3, 0, 0], [0, 0.3, 0.3]])
 
 
@@ -70,13 +75,13 @@ def test_schur_and_observer_model_match_eq4_eq33(ctrl_arm):
     r, f = slice(0, 2), slice(2, 4)
     Mbar = M[r, r] - M[r, f] @ np.linalg.solve(M[f, f], M[f, r])
     Nbar = N[r] - M[r, f] @ np.linalg.solve(M[f, f], N[f])
-    Mhat, Nhat, _, _ = smc._NominalModel(ctrl_arm).evaluate(q, qd)
+    Mhat, Nhat, _, _ = NominalModel(ctrl_arm).evaluate(q, qd)
     np.testing.assert_allclose(Mhat, Mbar, rtol=1e-12)
     np.testing.assert_allclose(Nhat, Nbar, rtol=1e-12)
     # eq. 33: [M_ff − M_fr M_rr⁻¹ M_rf]⁻¹[−N_f + M_fr M_rr⁻¹ N_r − M_fr M_rr⁻¹ u]
     A = M[f, f] - M[f, r] @ np.linalg.solve(M[r, r], M[r, f])
     fhat = np.linalg.solve(A, -N[f] + M[f, r] @ np.linalg.solve(M[r, r], N[r] - u))
-    obs = smc.SlidingModeObserver(ctrl_arm, DT)
+    obs = observer.SlidingModeObserver(ctrl_arm, DT)
     obs.reset(qd_f=qd[2:])
     np.testing.assert_allclose(obs.f_hat(q[:2], qd[:2], q[2:], u), fhat, rtol=1e-10)
 
@@ -84,10 +89,10 @@ def test_schur_and_observer_model_match_eq4_eq33(ctrl_arm):
 def test_geometric_mean():
     A = np.array([[2.0, 0.3], [0.3, 1.0]])
     B = np.array([[5.0, -0.4], [-0.4, 3.0]])
-    G = smc.geometric_mean_spd(A, B)
+    G = geometric_mean_spd(A, B)
     np.testing.assert_allclose(G, G.T)
     np.testing.assert_allclose(G @ np.linalg.solve(A, G), B, rtol=1e-10)   # G A⁻¹ G = B
-    np.testing.assert_allclose(smc.geometric_mean_spd(np.diag([1., 4.]), np.diag([9., 1.])),
+    np.testing.assert_allclose(geometric_mean_spd(np.diag([1., 4.]), np.diag([9., 1.])),
                                np.diag([3., 2.]))
 
 
@@ -97,7 +102,7 @@ def test_jitted_clamp_equals_motor_clamp(P):
     for _ in range(50):
         tau, qd = rng.normal(size=2) * 80, rng.normal(size=2) * 4
         out, sat = np.empty(2), np.empty(2, bool)
-        smc._motor_clamp(tau, qd, stall, nl, out, sat)
+        kernels.clamp_torques(tau, qd, stall, nl, out, sat)
         ref = clamp_torque(tau, qd, stall, nl)
         np.testing.assert_array_equal(out, ref)
         np.testing.assert_array_equal(sat, ref != tau)
@@ -108,7 +113,7 @@ def test_tip_tracking_and_sliding_layer(nominal):
     print(f"\ntip error max {e.max()*1e3:.2f} mm, RMS {np.sqrt(np.mean(e**2))*1e3:.2f} mm, "
           f"hold max {e[2000:].max()*1e3:.2f} mm; max|s| {np.abs(nominal['s']).max(0)}")
     assert e.max() < TIP_BOUND / 2
-    assert np.all(np.abs(nominal["s"]) <= smc.DEFAULT_PHI)   # starts on s = 0, never leaves
+    assert np.all(np.abs(nominal["s"]) <= defaults.DEFAULT_PHI)   # starts on s = 0, never leaves
 
 
 def test_reaching_from_offset(plant, ctrl_arm, traj):
@@ -116,7 +121,7 @@ def test_reaching_from_offset(plant, ctrl_arm, traj):
     # link 1's first mode (~2 mm, undamped plant, λ' = 0 adds no damping) and the elastic
     # term of N̄ then keeps |s| out of the layer for ~1.5 s (0.012 rad: 0.27 m tip error).
     r = run(plant, ctrl_arm, traj, q0=[0.015, -0.015])
-    inside = np.all(np.abs(r["s"]) <= smc.DEFAULT_PHI, axis=1)
+    inside = np.all(np.abs(r["s"]) <= defaults.DEFAULT_PHI, axis=1)
     out = np.flatnonzero(~inside)
     t_reach = (out.max() + 1) * DT if out.size else 0.0
     print(f"\nreaching time from s0 = {np.abs(r['s'][0])}: {t_reach*1e3:.0f} ms; "
@@ -140,8 +145,8 @@ def test_torque_inside_envelope(nominal, P):
 def test_observer_convergence(plant, ctrl_arm, traj):
     from flexarm_sim.simulator import Simulator
     res = {}
-    for name, gains in (("default", smc.DEFAULT_OBSERVER_GAINS), ("paper", smc.PAPER_OBSERVER_GAINS)):
-        c = smc.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T,
+    for name, gains in (("default", defaults.DEFAULT_OBSERVER_GAINS), ("paper", defaults.PAPER_OBSERVER_GAINS)):
+        c = controllers.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T,
                                      observer_gains=gains)
         sim = Simulator(plant, DT, substeps=8)
         sim.reset(np.zeros(2))
@@ -199,21 +204,21 @@ def test_rigid_exact_model_is_computed_torque_limit(P, traj):
 
 
 def test_open_loop_prescribed_motion(ctrl_arm, plant, traj):
-    ol = smc.OpenLoopController(ctrl_arm, traj, control_period=DT, duration=T)
+    ol = controllers.OpenLoopController(ctrl_arm, traj, control_period=DT, duration=T)
     m = ol.motion
     k = 700
     M, N = ctrl_arm.mass_bias(m["q"][k], m["qd"][k])
     np.testing.assert_allclose(M @ m["qdd"][k] + N, np.r_[m["tau"][k], 0, 0], atol=1e-9)
-    r = smc.simulate_closed_loop(ctrl_arm, ol, T, DT)        # matched plant follows it
+    r = run_closed_loop(ctrl_arm, ol, T, DT)        # matched plant follows it
     assert np.abs(r["q"] - m["q"]).max() < 2e-3
-    r = smc.simulate_closed_loop(plant, ol, T, DT)
+    r = run_closed_loop(plant, ol, T, DT)
     print(f"\nopen loop on the 2-mode plant: tip max {r['tip_error'].max()*1e3:.2f} mm")
     assert r["tip_error"].max() < 0.02
 
 
 def test_computed_torque_baseline(plant, ctrl_arm, traj):
-    ct = smc.ComputedTorqueController(ctrl_arm, traj, control_period=DT, duration=T)
-    r = smc.simulate_closed_loop(plant, ct, T, DT)
+    ct = controllers.ComputedTorqueController(ctrl_arm, traj, control_period=DT, duration=T)
+    r = run_closed_loop(plant, ct, T, DT)
     print(f"\ncomputed torque: tip max {r['tip_error'].max()*1e3:.2f} mm")
     assert r["tip_error"].max() < TIP_BOUND
 
@@ -224,7 +229,7 @@ def test_varying_boundary_layer_runs(plant, ctrl_arm, traj):
 
 
 def test_step_cost(ctrl_arm, traj):
-    c = smc.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T)
+    c = controllers.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T)
     z = np.zeros(2)
     for k in range(200):
         c.step(k * DT, z, z, z)
@@ -242,7 +247,7 @@ def inverse_dynamics_table(arm, traj_fn, t):
     """WaypointTrajectory on the knots t with τ_ff = the inverse-dynamics torque of its own spline.
 
     Rigid arm: τ = M q̈ + N at the reference; flexible arm: the torque of the prescribed
-    joint motion with the modes from eq. 2-II (smc.prescribed_motion), modes at rest at t = 0.
+    joint motion with the modes from eq. 2-II (flexarm_sim.prescribed.prescribed_motion), modes at rest at t = 0.
     """
     from flexarm_control.trajectories import WaypointTrajectory
     bare = WaypointTrajectory(t, traj_fn(t))
@@ -251,13 +256,13 @@ def inverse_dynamics_table(arm, traj_fn, t):
         tau = np.array([arm.mass_bias(q[k], qd[k])[0] @ qdd[k] + arm.mass_bias(q[k], qd[k])[1]
                         for k in range(t.size)])
     else:
-        tau = smc.prescribed_motion(arm, bare, DT, duration=bare.duration)["tau"]
+        tau = prescribed_motion(arm, bare, DT, duration=bare.duration)["tau"]
     return WaypointTrajectory(t, bare.positions, feedforward=tau)
 
 
 def test_feedforward_law_is_eq27_with_planned_model_terms(ctrl_arm):
     rng = np.random.default_rng(3)
-    c = smc.SlidingModeController(ctrl_arm, lambda_prime=0.05)
+    c = controllers.SlidingModeController(ctrl_arm, lambda_prime=0.05)
     for _ in range(20):
         q_r, qd_r = rng.normal(size=2) * 0.5, rng.normal(size=2)
         q_f, qd_f = rng.normal(size=2) * 1e-3, rng.normal(size=2) * 1e-2
@@ -268,7 +273,7 @@ def test_feedforward_law_is_eq27_with_planned_model_terms(ctrl_arm):
         np.testing.assert_allclose(u_ff, u_plain, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(s_ff, s_plain)
     # on the reference (e = 0, modes at rest): s = 0 and u is exactly the planned torque
-    c0 = smc.SlidingModeController(ctrl_arm)
+    c0 = controllers.SlidingModeController(ctrl_arm)
     tau_ff = np.array([3.25, -1.5])
     z = np.zeros(2)
     u, s = c0.control(q_r, qd_r, z, z, q_r, qd_r, rng.normal(size=2), tau_ff=tau_ff)
@@ -284,9 +289,9 @@ def test_feedforward_of_the_exact_inverse_dynamics_tracks_from_t0(P, traj, modes
     dur = traj.duration + 0.5
     runs = {}
     for name, tr in (("planned", table), ("zero", type(table)(t, table.positions, feedforward=0 * table.feedforward_table))):
-        c = smc.ClosedLoopController(arm, tr, control_period=DT, duration=dur, payload=1.0,
+        c = controllers.ClosedLoopController(arm, tr, control_period=DT, duration=dur, payload=1.0,
                                      feedforward=True)
-        runs[name] = smc.simulate_closed_loop(arm, c, dur, DT, substeps=8)
+        runs[name] = run_closed_loop(arm, c, dur, DT, substeps=8)
     r, z = runs["planned"], runs["zero"]
     q_ref = table.sample(r["t"])[0]
     err = np.abs(r["q"][:, :2] - q_ref).max(axis=1)

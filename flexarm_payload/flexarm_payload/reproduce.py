@@ -51,7 +51,8 @@ from typing import Callable, Optional
 import numpy as np
 import yaml
 
-from flexarm_control.smc import PAPER_OBSERVER_GAINS, prescribed_motion
+from flexarm_control.defaults import PAPER_OBSERVER_GAINS
+from flexarm_sim.prescribed import prescribed_motion
 from flexarm_control.trajectories import Yao1993Trajectory, yao1993_trajectory
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.params import resolve_arm_file

@@ -145,11 +145,11 @@ def trial_verdict(config: SearchConfig, payload: float, t, tip, q_ref, tau, qd_j
 
 def in_process_trial(config: SearchConfig, payload: float):
     """One closed-loop trial without ROS: (verdict, the trial's recorded arrays)."""
-    from flexarm_control import fastloop  # compiled closed loop
+    from flexarm_control import closed_loop  # the trial runner
     plant = FlexibleArm(config.plant_params(payload))
     controller = build_controller(config.controller_settings(payload), plant.modes_per_link)
     try:
-        rec = fastloop.run_closed_loop(plant, controller, config.duration, config.control_period,
+        rec = closed_loop.run_closed_loop(plant, controller, config.duration, config.control_period,
                                        config.substeps)
     except SimulationError as exc:  # the loop blew up: the tip certainly left the bound
         return diverged_verdict(config, payload, str(exc)), None

@@ -1,4 +1,4 @@
-"""flexarm_control.fastloop: the compiled closed loop equals smc.simulate_closed_loop bit for bit.
+"""flexarm_control.closed_loop: the trial runner equals the stepwise Python loop bit for bit.
 
 MLCC Table 1 plant (2 + 2 modes) with payloads 0 / 3 / 6 kg (6 kg drives the
 torques into the motor envelope), controllers from settings.build_controller.
@@ -10,7 +10,11 @@ import pytest
 
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.simulator import SimulationError
-from flexarm_control import fastloop, smc
+from flexarm_control import closed_loop
+from flexarm_control.controllers import ComputedTorqueController, OpenLoopController
+from flexarm_control.defaults import DEFAULT_TRAJECTORY
+from flexarm_sim.prescribed import prescribed_motion
+from stepwise_loop import simulate_closed_loop
 from flexarm_control.settings import build_controller
 from flexarm_control.trajectories import make_trajectory
 
@@ -36,10 +40,10 @@ def controller_state(c):
 
 
 def assert_compiled_equals_python(arm, c) -> dict:
-    """fastloop equals simulate_closed_loop bit for bit, records and final controller state."""
-    ref = smc.simulate_closed_loop(arm, c, T, DT, substeps=8)
+    """run_closed_loop equals simulate_closed_loop bit for bit, records and final controller state."""
+    ref = simulate_closed_loop(arm, c, T, DT, substeps=8)
     ref_state = controller_state(c)
-    got = fastloop.run_closed_loop(arm, c, T, DT, substeps=8)
+    got = closed_loop.run_closed_loop(arm, c, T, DT, substeps=8)
     assert_same(ref, got)
     for a, b in zip(ref_state, controller_state(c)):
         assert np.array_equal(a, b)
@@ -58,55 +62,62 @@ def test_equals_simulate_closed_loop(m, modes_known):
         assert not got["saturated"].any()
 
 
+@pytest.mark.parametrize("settings", [{"observer.enabled": False}, {"switching": "sign"},
+                                      {"switching": "sign", "observer.enabled": False, "lambda_prime": 0.05}])
+def test_without_observer_and_sign_switching(settings):
+    arm = plant(2.0)
+    assert_compiled_equals_python(arm, build_controller(dict(settings, payload_estimate=1.5)))
+
+
 def test_varying_phi_payload_range_and_q0():
     arm = plant(2.0)
     c = build_controller({"payload_estimate": 1.0, "payload_max": 3.0, "varying_phi": True})
     q0 = [0.05, -0.02]
-    assert_same(smc.simulate_closed_loop(arm, c, 0.3, DT, q0=q0),
-                fastloop.run_closed_loop(arm, c, 0.3, DT, q0=q0))
+    assert_same(simulate_closed_loop(arm, c, 0.3, DT, q0=q0),
+                closed_loop.run_closed_loop(arm, c, 0.3, DT, q0=q0))
 
 
 def test_batch_equals_single_runs():
     arm = plant(0.0)
     payloads = [0.0, 3.0, 6.0]
-    batch = fastloop.run_closed_loop_batch(arm, payloads, T, DT)
-    fixed = fastloop.run_closed_loop_batch(arm, payloads[:2], T, DT, controller_payload=1.5,
+    batch = closed_loop.run_closed_loop_batch(arm, payloads, T, DT)
+    fixed = closed_loop.run_closed_loop_batch(arm, payloads[:2], T, DT, controller_payload=1.5,
                                            workers=1)
     assert len(batch) == 3 and len(fixed) == 2
     for m, rec in zip(payloads, batch):
-        assert_same(fastloop.run_closed_loop(plant(m), build_controller({"payload_estimate": m}),
+        assert_same(closed_loop.run_closed_loop(plant(m), build_controller({"payload_estimate": m}),
                                              T, DT), rec)
     for m, rec in zip(payloads, fixed):
-        assert_same(fastloop.run_closed_loop(plant(m), build_controller({"payload_estimate": 1.5}),
+        assert_same(closed_loop.run_closed_loop(plant(m), build_controller({"payload_estimate": 1.5}),
                                              T, DT), rec)
 
 
 def test_open_loop_compiled_and_computed_torque_fallback():
     arm = plant(1.0)
-    traj = make_trajectory(smc.DEFAULT_TRAJECTORY)
+    traj = make_trajectory(DEFAULT_TRAJECTORY)
     ctrl_arm = FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_modes(1))
-    ol = smc.OpenLoopController(ctrl_arm, traj, control_period=DT, duration=T)
-    assert fastloop.is_compiled(ol)
-    assert_same(smc.simulate_closed_loop(arm, ol, 0.5, DT), fastloop.run_closed_loop(arm, ol, 0.5, DT))
-    ct = smc.ComputedTorqueController(ctrl_arm, traj, control_period=DT, duration=T)
-    assert not fastloop.is_compiled(ct)
-    assert_same(smc.simulate_closed_loop(arm, ct, 0.2, DT), fastloop.run_closed_loop(arm, ct, 0.2, DT))
+    ol = OpenLoopController(ctrl_arm, traj, control_period=DT, duration=T)
+    assert closed_loop.is_compiled(ol)
+    assert_same(simulate_closed_loop(arm, ol, 0.5, DT), closed_loop.run_closed_loop(arm, ol, 0.5, DT))
+    ct = ComputedTorqueController(ctrl_arm, traj, control_period=DT, duration=T)
+    assert not closed_loop.is_compiled(ct)
+    assert_same(simulate_closed_loop(arm, ct, 0.2, DT), closed_loop.run_closed_loop(arm, ct, 0.2, DT))
 
 
 def test_same_errors_as_python_loop():
     arm = plant(6.0)
     errors = []
-    for run in (smc.simulate_closed_loop, fastloop.run_closed_loop):
+    for run in (simulate_closed_loop, closed_loop.run_closed_loop):
         c = build_controller({"control_period": 0.005})
         with pytest.raises(SimulationError) as info:
             run(arm, c, 1.0, 0.005, substeps=1)
         errors.append(str(info.value))
     assert errors[0] == errors[1]
     with pytest.raises(ValueError):
-        fastloop.run_closed_loop(arm, build_controller({}), 0.1, 2e-3)   # period mismatch
+        closed_loop.run_closed_loop(arm, build_controller({}), 0.1, 2e-3)   # period mismatch
     with pytest.raises(ValueError):
         c = build_controller({})
-        fastloop.run_closed_loop_batch(arm, [0.0, 1.0], 0.1, controllers=[c, c])
+        closed_loop.run_closed_loop_batch(arm, [0.0, 1.0], 0.1, controllers=[c, c])
 
 
 @pytest.mark.parametrize("m", [1.0, 6.0])
@@ -116,14 +127,14 @@ def test_feedforward_equals_simulate_closed_loop(tmp_path, m):
     from flexarm_control.trajectories import WaypointTrajectory
     traj = make_trajectory({"type": "quintic", "q0": [0.0, 0.0], "qf": [0.25, 0.12], "duration": 0.8})
     ctrl_arm = FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_modes(1).with_payload(m))
-    motion = smc.prescribed_motion(ctrl_arm, traj, 0.01)
+    motion = prescribed_motion(ctrl_arm, traj, 0.01)
     path = tmp_path / "planned.csv"
     WaypointTrajectory(motion["t"], motion["q"][:, :2], feedforward=motion["tau"]).to_file(path)
     arm = plant(m)
     c = build_controller({"payload_estimate": m, "trajectory.type": "waypoints",
                           "trajectory.file": str(path), "feedforward": True})
     got = assert_compiled_equals_python(arm, c)
-    plain = fastloop.run_closed_loop(arm, build_controller({"payload_estimate": m, "trajectory.type": "waypoints",
+    plain = closed_loop.run_closed_loop(arm, build_controller({"payload_estimate": m, "trajectory.type": "waypoints",
                                                             "trajectory.file": str(path)}), T, DT, substeps=8)
     assert not np.array_equal(plain["tau_raw"][:800], got["tau_raw"][:800])   # the feed-forward acts
     assert got["saturated"].any() == (m == 6.0)
