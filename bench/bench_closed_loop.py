@@ -1,4 +1,4 @@
-"""Closed-loop benchmarks (in process, no ROS): the compiled loop of flexarm_control.fastloop.
+"""Closed-loop benchmarks (in process, no ROS): the trial runner flexarm_control.closed_loop.
 
     .venv/bin/python -m bench.bench_closed_loop
 
@@ -6,11 +6,11 @@ MLCC Table 1 plant (2 + 2 modes), controller ``build_controller({"payload_estima
 (SMC + observer, 1 + 1 modes), default trajectory, 3 s at 1 kHz, DEFAULT_SUBSTEPS RK4 substeps.
 Everything is compiled (warmed up) before timing; each figure is the best of 3 repeats.
 
-* closed_loop_rtf_in_process: simulated s per wall s of ``fastloop.run_closed_loop``;
-  baseline: ``smc.simulate_closed_loop`` (the Python loop; same result bit for bit).
+* closed_loop_rtf_in_process: simulated s per wall s of ``closed_loop.run_closed_loop``;
+  baseline: ``tests/stepwise_loop.simulate_closed_loop`` (the Python loop; same result bit for bit).
 * controller_step_us: µs per ``ClosedLoopController.step`` call (the Python API, along
   a recorded trajectory); baseline: µs per plant ``Simulator.step`` (rk4, default substeps).
-* batch_closed_loop_rtf: aggregate real-time factor of ``fastloop.run_closed_loop_batch``
+* batch_closed_loop_rtf: aggregate real-time factor of ``closed_loop.run_closed_loop_batch``
   over 8 payloads (threads, one per core); baseline: the 8 ``run_closed_loop`` calls in sequence.
 """
 
@@ -52,24 +52,26 @@ def _setup(m=0.0):
 
 
 def bench_rtf() -> list:
-    from flexarm_control import fastloop, smc
+    from flexarm_control.closed_loop import run_closed_loop
+    from tests.stepwise_loop import simulate_closed_loop
     arm, c = _setup()
-    fastloop.run_closed_loop(arm, c, 0.01, DT, SUBSTEPS)        # compile / load the cache
-    smc.simulate_closed_loop(arm, c, 0.01, DT, SUBSTEPS)
-    fast = best_of(lambda: fastloop.run_closed_loop(arm, c, DURATION, DT, SUBSTEPS))
-    slow = best_of(lambda: smc.simulate_closed_loop(arm, c, DURATION, DT, SUBSTEPS))
+    run_closed_loop(arm, c, 0.01, DT, SUBSTEPS)        # compile / load the cache
+    simulate_closed_loop(arm, c, 0.01, DT, SUBSTEPS)
+    fast = best_of(lambda: run_closed_loop(arm, c, DURATION, DT, SUBSTEPS))
+    slow = best_of(lambda: simulate_closed_loop(arm, c, DURATION, DT, SUBSTEPS))
     return [result("closed_loop_rtf_in_process", DURATION / fast, "x real time", DURATION / slow,
-                   "smc.simulate_closed_loop (Python loop)", True, wall_s=fast, baseline_wall_s=slow,
+                   "stepwise Python loop (tests/stepwise_loop.py)", True, wall_s=fast, baseline_wall_s=slow,
                    us_per_period=fast / (DURATION / DT) * 1e6, bit_exact=True)]
 
 
 def bench_controller_step() -> list:
     from flexarm_sim.simulator import Simulator
-    from flexarm_control import fastloop, smc
+    from flexarm_control.closed_loop import run_closed_loop
+    from flexarm_control.law import mode_selection
     arm, c = _setup()
-    rec = fastloop.run_closed_loop(arm, c, 2.0, DT, SUBSTEPS)   # a realistic state sequence
+    rec = run_closed_loop(arm, c, 2.0, DT, SUBSTEPS)   # a realistic state sequence
     nj = arm.n_joints
-    sel = smc.mode_selection(arm.modes_per_link, c.arm.modes_per_link)
+    sel = mode_selection(arm.modes_per_link, c.arm.modes_per_link)
     q_r = [np.ascontiguousarray(q[:nj]) for q in rec["q"]]
     qd_r = [np.ascontiguousarray(qd[:nj]) for qd in rec["qd"]]
     q_f = [np.ascontiguousarray(q[nj:][sel]) for q in rec["q"]]
@@ -99,19 +101,19 @@ def bench_controller_step() -> list:
 
 def bench_batch() -> list:
     from flexarm_sim import ArmParams, FlexibleArm
-    from flexarm_control import fastloop
+    from flexarm_control.closed_loop import run_closed_loop, run_closed_loop_batch
     from flexarm_control.settings import build_controller
     arm = FlexibleArm(ArmParams.from_yaml("mlcc_table1"))
     plants = [arm.with_payload(m) for m in BATCH_PAYLOADS]
     ctrls = [build_controller({"payload_estimate": m}) for m in BATCH_PAYLOADS]
-    fastloop.run_closed_loop_batch(arm, BATCH_PAYLOADS, 0.01, DT, SUBSTEPS, controllers=ctrls)
+    run_closed_loop_batch(arm, BATCH_PAYLOADS, 0.01, DT, SUBSTEPS, controllers=ctrls)
 
     def batch():
-        fastloop.run_closed_loop_batch(arm, BATCH_PAYLOADS, DURATION, DT, SUBSTEPS, controllers=ctrls)
+        run_closed_loop_batch(arm, BATCH_PAYLOADS, DURATION, DT, SUBSTEPS, controllers=ctrls)
 
     def sequential():
         for p, c in zip(plants, ctrls):
-            fastloop.run_closed_loop(p, c, DURATION, DT, SUBSTEPS)
+            run_closed_loop(p, c, DURATION, DT, SUBSTEPS)
 
     total = DURATION * len(BATCH_PAYLOADS)
     par = best_of(batch)

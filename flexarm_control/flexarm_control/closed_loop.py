@@ -66,14 +66,16 @@ class TrialRecord(NamedTuple):
 
 # ------------------------------------------------------------ compiled pieces
 @njit(cache=True, nogil=True)
-def _plant_step(plant, x, u, applied, ws, y, saturated):
+def _plant_step(plant, x, u, applied, ws, y):
     """``Simulator.step``: finite command → envelope clamp → RK4 → finite state; x ← new state."""
     n = x.shape[0] // 2
     nj = u.shape[0]
     for i in range(nj):
         if not np.isfinite(u[i]):
             return _BAD_COMMAND
-    kernels.clamp_torques(u, x[n:n + nj], plant.stall, plant.no_load, applied, saturated)
+    stall, no_load = plant.stall, plant.no_load
+    for i in range(nj):
+        applied[i] = kernels.clamped_torque(u[i], x[n + i], stall[i], no_load[i])
     for i in range(2 * n):
         y[i] = x[i]
     kernels.rk4_ws(y, applied, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p, ws)
@@ -89,18 +91,20 @@ def _plant_step(plant, x, u, applied, ws, y, saturated):
 def _record_sample(k, x, plant, rec, u, u_raw, s, saturated, x1, x2):
     """Row k of the record: plant state and tip at t_k, the controller's output and estimates."""
     n = x.shape[0] // 2
+    Q, QD, TAU, TAU_RAW, S, SAT, QFH, QDFH = (rec.q, rec.qd, rec.tau, rec.tau_raw, rec.s,
+                                              rec.saturated, rec.q_f_hat, rec.qd_f_hat)
     for i in range(n):
-        rec.q[k, i] = x[i]
-        rec.qd[k, i] = x[n + i]
+        Q[k, i] = x[i]
+        QD[k, i] = x[n + i]
     kernels.tip_position(x[:n], plant.km, rec.tip[k])
     for i in range(u.shape[0]):
-        rec.tau_raw[k, i] = u_raw[i]
-        rec.s[k, i] = s[i]
-        rec.saturated[k, i] = saturated[i]
-        rec.tau[k, i] = u[i]      # the applied torque replaces it after the plant step
+        TAU_RAW[k, i] = u_raw[i]
+        S[k, i] = s[i]
+        SAT[k, i] = saturated[i]
+        TAU[k, i] = u[i]      # the applied torque replaces it after the plant step
     for j in range(x1.shape[0]):
-        rec.q_f_hat[k, j] = x1[j]
-        rec.qd_f_hat[k, j] = x2[j]
+        QFH[k, j] = x1[j]
+        QDFH[k, j] = x2[j]
 
 
 @njit(cache=True, nogil=True)
@@ -110,20 +114,26 @@ def _smc_trial(plant, x, nsteps, control, state, ref, sel, rec):
     nj = ref.q.shape[1]
     ws = kernels.workspace(n)
     y = np.empty(2 * n)
+    q_r = np.empty(nj)
+    qd_r = np.empty(nj)
     q_f = np.empty(sel.shape[0])
     applied = np.empty(nj)
-    plant_sat = np.empty(nj, np.bool_)
     for k in range(nsteps + 1):
+        for i in range(nj):
+            q_r[i] = x[i]
+            qd_r[i] = x[n + i]
         for j in range(sel.shape[0]):
             q_f[j] = x[nj + sel[j]]
-        law.control_step(control, state, x[:nj], x[n:n + nj], q_f, ref, k)
+        law.control_step(control, state, q_r, qd_r, q_f, ref, k)
         _record_sample(k, x, plant, rec, state.u, state.u_raw, state.s, state.saturated,
                        state.x1, state.x2)
         if k < nsteps:
-            status = _plant_step(plant, x, state.u, applied, ws, y, plant_sat)
+            status = _plant_step(plant, x, state.u, applied, ws, y)
             if status != _OK:
                 return status, k
-            rec.tau[k] = applied
+            TAU = rec.tau
+            for i in range(nj):
+                TAU[k, i] = applied[i]
     return _OK, nsteps
 
 
@@ -143,10 +153,12 @@ def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
         kernels.clamp_torques(utab[k], x[n:n + nj], limits[0], limits[1], u, sat)
         _record_sample(k, x, plant, rec, u, utab[k], zero, sat, no_modes, no_modes)
         if k < nsteps:
-            status = _plant_step(plant, x, u, applied, ws, y, sat)
+            status = _plant_step(plant, x, u, applied, ws, y)
             if status != _OK:
                 return status, k
-            rec.tau[k] = applied
+            TAU = rec.tau
+            for i in range(nj):
+                TAU[k, i] = applied[i]
     return _OK, nsteps
 
 
@@ -186,7 +198,7 @@ def _run_python_controller(plant, x, nsteps, controller, sel, rec):
     n = x.shape[0] // 2
     nj = plant.stall.shape[0]
     ws, y = kernels.workspace(n), np.empty(2 * n)
-    applied, sat = np.empty(nj), np.empty(nj, np.bool_)
+    applied = np.empty(nj)
     for k in range(nsteps + 1):
         r = controller.step(k * plant.dt, x[:nj], x[n:n + nj], x[nj:n][sel])
         u = np.ascontiguousarray(r.tau, dtype=float)
@@ -194,7 +206,7 @@ def _run_python_controller(plant, x, nsteps, controller, sel, rec):
                        np.ascontiguousarray(r.q_f_hat, dtype=float),
                        np.ascontiguousarray(r.qd_f_hat, dtype=float))
         if k < nsteps:
-            status = _plant_step(plant, x, u, applied, ws, y, sat)
+            status = _plant_step(plant, x, u, applied, ws, y)
             if status != _OK:
                 return status, k
             rec.tau[k] = applied

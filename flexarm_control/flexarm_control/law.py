@@ -160,7 +160,7 @@ def tip_slope_coupling(arm: FlexibleArm, gain: float = 1.0) -> np.ndarray:
 
 
 # ----------------------------------------------------------------- compiled law
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def smc_law(gains, state, Mhat, Nhat, q_f, qd_f, ref, k):
     """Eq. 8 and 27: state.u_raw = M̂[q̈_ref − λ(ė_r + Λ'ė_f) − K sat(s/Φ)] + N̂, state.s = s.
 
@@ -168,65 +168,69 @@ def smc_law(gains, state, Mhat, Nhat, q_f, qd_f, ref, k):
     ``ref``. With ``ref.ff_on[k]`` the feed-forward form u = τ_ff + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)]
     (the planned torque replaces the model terms M̂ q̈_ref + N̂ of eq. 27).
     """
-    nj = state.e_r.shape[0]
-    nf = q_f.shape[0]
     lam, lamp, K, phi, s, v = gains.lam, gains.lambda_prime, gains.K, state.phi, state.s, state.v
+    e_r, ed_r, u, qdd_ref, ff = state.e_r, state.ed_r, state.u_raw, ref.qdd, ref.ff
+    nj = e_r.shape[0]
+    nf = q_f.shape[0]
+    switching = gains.switching
     use_ff = ref.ff_on[k]
     for i in range(nj):
-        yd = state.ed_r[i]
-        y = state.e_r[i]
+        yd = ed_r[i]
+        y = e_r[i]
         for j in range(nf):
             yd += lamp[i, j] * qd_f[j]
             y += lamp[i, j] * q_f[j]
         s[i] = yd + lam[i] * y
-        if gains.switching == 1:
+        if switching == 1:
             sw = 1.0 if s[i] > 0.0 else (-1.0 if s[i] < 0.0 else 0.0)
         else:
             sw = min(max(s[i] / phi[i], -1.0), 1.0)
         if use_ff:
             v[i] = -lam[i] * yd - K[i] * sw
         else:
-            v[i] = ref.qdd[k, i] - lam[i] * yd - K[i] * sw
+            v[i] = qdd_ref[k, i] - lam[i] * yd - K[i] * sw
     for i in range(nj):
-        acc = ref.ff[k, i] if use_ff else Nhat[i]
+        acc = ff[k, i] if use_ff else Nhat[i]
         for j in range(nj):
             acc += Mhat[i, j] * v[j]
-        state.u_raw[i] = acc
+        u[i] = acc
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def control_step(law, state, q_r, qd_r, q_f, ref, k):
     """One control sample at reference row k: observer update (eq. 35) → SMC law (eq. 27) →
     motor clamp (eq. 42–43) → f̂ for the next observer step → Φ (eq. 31). Results in
     state.u (clamped), state.u_raw, state.s, state.saturated; estimates in state.x1, state.x2."""
     nj = q_r.shape[0]
     nf = q_f.shape[0]
-    x1, x2, ws = state.x1, state.x2, state.ws
+    x1, x2, fhat, ws, u = state.x1, state.x2, state.fhat, state.ws, state.u
+    observer_on = law.observer_on
     if state.first[0]:
         for i in range(nf):
             x1[i] = q_f[i]
-    elif law.observer_on:
-        observer.observer_update(q_f, x1, x2, state.fhat, law.observer)
+    elif observer_on:
+        observer.observer_update(q_f, x1, x2, fhat, law.observer)
+    q, qd, e_r, ed_r, q_ref, qd_ref = ws.q, ws.qd, state.e_r, state.ed_r, ref.q, ref.qd
     for i in range(nj):
-        ws.q[i] = q_r[i]
-        ws.qd[i] = qd_r[i]
+        q[i] = q_r[i]
+        qd[i] = qd_r[i]
     for i in range(nf):
-        ws.q[nj + i] = q_f[i]
-        ws.qd[nj + i] = x2[i]
+        q[nj + i] = q_f[i]
+        qd[nj + i] = x2[i]
     nominal.model_eval(law.model, ws)
     for i in range(nj):
-        state.e_r[i] = q_r[i] - ref.q[k, i]
-        state.ed_r[i] = qd_r[i] - ref.qd[k, i]
+        e_r[i] = q_r[i] - q_ref[k, i]
+        ed_r[i] = qd_r[i] - qd_ref[k, i]
     smc_law(law.gains, state, ws.Mhat, ws.Nhat, q_f, x2, ref, k)
-    kernels.clamp_torques(state.u_raw, qd_r, law.stall, law.no_load, state.u, state.saturated)
-    if nf > 0 and law.observer_on:
-        observer.flex_accel(ws.M, ws.h, state.u, state.fhat, ws)
+    kernels.clamp_torques(state.u_raw, qd_r, law.stall, law.no_load, u, state.saturated)
+    if nf > 0 and observer_on:
+        observer.flex_accel(ws.M, ws.h, u, fhat, ws)
     g = law.gains
     if g.varying_phi:
-        phi = state.phi
+        phi, lam, phi_min, k_phi, qdd_ref, dt = state.phi, g.lam, g.phi_min, g.k_phi, ref.qdd, law.dt
         for i in range(nj):
-            a = math.exp(-law.dt * g.lam[i])
-            phi[i] = g.phi_min[i] + (phi[i] - g.phi_min[i]) * a + law.dt * g.k_phi[i] * abs(ref.qdd[k, i])
+            a = math.exp(-dt * lam[i])
+            phi[i] = phi_min[i] + (phi[i] - phi_min[i]) * a + dt * k_phi[i] * abs(qdd_ref[k, i])
     state.first[0] = False
 
 

@@ -75,7 +75,7 @@ def nominal_workspace(nj: int, nf: int) -> NominalWorkspace:
                             np.empty(n), np.empty(n))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def schur(M, h, Mbar, Nbar, ws):
     """Eq. 4: M̄ = M_rr − M_rf M_ff⁻¹ M_fr, N̄ = N_r − M_rf M_ff⁻¹ N_f (Cholesky of M_ff)."""
     nj = Mbar.shape[0]
@@ -140,7 +140,7 @@ def geometric_mean_spd(A, B) -> np.ndarray:
     return _geomean(np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(B, dtype=float))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def model_eval(model, ws):
     """Nominal M̂, N̂ (eq. 4 / eq. 23) at (ws.q, ws.qd) into ws.Mhat, ws.Nhat; ws.M, ws.h
     hold the (mid-payload) full model."""

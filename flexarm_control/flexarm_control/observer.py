@@ -55,7 +55,7 @@ class ObserverGains(NamedTuple):
     dt: float
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def flex_accel(M, h, u, out, ws):
     """f̂ of eq. 34: the flexible block of M⁻¹([u; 0] − h) (equal to the Schur form of eq. 33).
 
@@ -73,21 +73,21 @@ def flex_accel(M, h, u, out, ws):
         out[i] = x[nj + i]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def observer_update(y, xh1, xh2, fhat, gains):
     """One implicit (backward-Euler) step of eq. 35 with the measurement y⁺; updates xh1, xh2."""
-    dt = gains.dt
+    dt, k11, k12, k21, k22 = gains.dt, gains.k11, gains.k12, gains.k21, gains.k22
     for i in range(y.shape[0]):
         z = y[i] - xh1[i] - dt * xh2[i]
-        thr = dt * gains.k12
+        thr = dt * k12
         if abs(z) <= thr:
             e = 0.0
             sig = z / thr if thr > 0.0 else 0.0
         else:
             sig = 1.0 if z > 0.0 else -1.0
-            e = (z - thr * sig) / (1.0 + dt * gains.k11)
+            e = (z - thr * sig) / (1.0 + dt * k11)
         xh1[i] = y[i] - e
-        xh2[i] = xh2[i] + dt * (fhat[i] + gains.k21 * e + gains.k22 * sig)
+        xh2[i] = xh2[i] + dt * (fhat[i] + k21 * e + k22 * sig)
 
 
 class SlidingModeObserver:

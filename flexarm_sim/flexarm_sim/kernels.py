@@ -32,18 +32,24 @@ from . import jit_cache, motor
 torque_bounds = njit(cache=True, nogil=True, inline='always')(motor.torque_bounds)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
+def clamped_torque(tau, qd, stall, no_load):
+    """The torque one DC motor delivers for command τ at joint speed q̇: τ clipped into
+    [τ_L, τ_U] of :func:`torque_bounds` (MLCC eq. 42–43, as :func:`flexarm_sim.motor.clamp_torque`)."""
+    lower, upper = torque_bounds(qd, stall, stall / no_load)
+    return min(max(tau, lower), upper)
+
+
+@njit(cache=True, nogil=True, inline='always')
 def clamp_torques(tau, qd, stall, no_load, out, saturated):
-    """out = τ clipped into the DC-motor envelope at joint speed q̇ (MLCC eq. 42–43, as
-    :func:`flexarm_sim.motor.clamp_torque`); saturated[i] = out[i] != τ[i]."""
+    """out = :func:`clamped_torque` per joint; saturated[i] = out[i] != τ[i]."""
     for i in range(tau.shape[0]):
-        lower, upper = torque_bounds(qd[i], stall[i], stall[i] / no_load[i])
-        v = min(max(tau[i], lower), upper)
+        v = clamped_torque(tau[i], qd[i], stall[i], no_load[i])
         out[i] = v
         saturated[i] = v != tau[i]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def cholesky_factor(A):
     """Cholesky factor of the SPD matrix A in place: its lower triangle becomes L (A = L Lᵀ);
     only the lower triangle of A is read, the strict upper triangle is left as it was."""
@@ -61,7 +67,7 @@ def cholesky_factor(A):
             A[i, j] = v / d
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def cholesky_solve(L, b, x):
     """x = (L Lᵀ)⁻¹ b by forward and back substitution (L: the lower triangle of
     :func:`cholesky_factor`'s result); x may not alias b."""
@@ -393,13 +399,15 @@ def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states,
     ws = workspace(n)
     x = x0.copy()
     states[0] = x
-    saturated = np.empty(nj, np.bool_)
+    tau = np.empty(nj)
     for k in range(taus.shape[0]):
-        if clamp:
-            clamp_torques(taus[k], x[n:n + nj], stall, no_load, applied[k], saturated)
-        else:
-            applied[k] = taus[k]
-        rk4_ws(x, applied[k], dt, substeps, km, m_p, i_p, ws)
+        for j in range(nj):
+            t = taus[k, j]
+            if clamp:
+                t = clamped_torque(t, x[n + j], stall[j], no_load[j])
+            tau[j] = t
+            applied[k, j] = t
+        rk4_ws(x, tau, dt, substeps, km, m_p, i_p, ws)
         states[k + 1] = x
 
 
