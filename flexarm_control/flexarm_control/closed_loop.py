@@ -65,25 +65,42 @@ class TrialRecord(NamedTuple):
 
 
 # ------------------------------------------------------------ compiled pieces
+class PlantWorkspace(NamedTuple):
+    """Scratch of :func:`_plant_step`."""
+    rk4: tuple               # flexarm_sim.kernels.workspace(n_dof)
+    y: np.ndarray            # (2 n_dof,) the state being integrated
+    applied: np.ndarray      # (nj,) the clamped torque
+
+
 @njit(cache=True, nogil=True)
-def _plant_step(plant, x, u, applied, ws, y):
-    """``Simulator.step``: finite command → envelope clamp → RK4 → finite state; x ← new state."""
+def _plant_workspace(n, nj):
+    return PlantWorkspace(kernels.workspace(n), np.empty(2 * n), np.empty(nj))
+
+
+@njit(cache=True, nogil=True)
+def _plant_step(plant, x, u, ws, rec, k):
+    """``Simulator.step`` after sample k: finite command → envelope clamp → RK4 → finite
+    state; x ← the new state, rec.tau[k] ← the applied torque. Returns a status."""
     n = x.shape[0] // 2
     nj = u.shape[0]
     for i in range(nj):
         if not np.isfinite(u[i]):
             return _BAD_COMMAND
+    applied, y, rk4 = ws.applied, ws.y, ws.rk4
     stall, no_load = plant.stall, plant.no_load
     for i in range(nj):
         applied[i] = kernels.clamped_torque(u[i], x[n + i], stall[i], no_load[i])
     for i in range(2 * n):
         y[i] = x[i]
-    kernels.rk4_ws(y, applied, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p, ws)
+    kernels.rk4_ws(y, applied, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p, rk4)
     for i in range(2 * n):
         if not np.isfinite(y[i]):
             return _BAD_STATE
     for i in range(2 * n):
         x[i] = y[i]
+    TAU = rec.tau
+    for i in range(nj):
+        TAU[k, i] = applied[i]
     return _OK
 
 
@@ -112,28 +129,17 @@ def _smc_trial(plant, x, nsteps, control, state, ref, sel, rec):
     """The closed loop with :func:`law.control_step` for samples 0..nsteps; returns (status, k)."""
     n = x.shape[0] // 2
     nj = ref.q.shape[1]
-    ws = kernels.workspace(n)
-    y = np.empty(2 * n)
-    q_r = np.empty(nj)
-    qd_r = np.empty(nj)
+    ws = _plant_workspace(n, nj)
     q_f = np.empty(sel.shape[0])
-    applied = np.empty(nj)
     for k in range(nsteps + 1):
-        for i in range(nj):
-            q_r[i] = x[i]
-            qd_r[i] = x[n + i]
         for j in range(sel.shape[0]):
             q_f[j] = x[nj + sel[j]]
-        law.control_step(control, state, q_r, qd_r, q_f, ref, k)
+        law.control_step(control, state, x[:nj], x[n:n + nj], q_f, ref, k)
         _record_sample(k, x, plant, rec, state.u, state.u_raw, state.s, state.saturated,
                        state.x1, state.x2)
-        if k < nsteps:
-            status = _plant_step(plant, x, state.u, applied, ws, y)
-            if status != _OK:
-                return status, k
-            TAU = rec.tau
-            for i in range(nj):
-                TAU[k, i] = applied[i]
+        status = _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
+        if status != _OK:
+            return status, k
     return _OK, nsteps
 
 
@@ -142,23 +148,17 @@ def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
     """The loop for a torque table (one row per sample) clamped at the measured q̇_r."""
     n = x.shape[0] // 2
     nj = utab.shape[1]
-    ws = kernels.workspace(n)
-    y = np.empty(2 * n)
+    ws = _plant_workspace(n, nj)
     u = np.empty(nj)
     sat = np.empty(nj, np.bool_)
-    applied = np.empty(nj)
     zero = np.zeros(nj)
     no_modes = np.zeros(rec.q_f_hat.shape[1])
     for k in range(nsteps + 1):
         kernels.clamp_torques(utab[k], x[n:n + nj], limits[0], limits[1], u, sat)
         _record_sample(k, x, plant, rec, u, utab[k], zero, sat, no_modes, no_modes)
-        if k < nsteps:
-            status = _plant_step(plant, x, u, applied, ws, y)
-            if status != _OK:
-                return status, k
-            TAU = rec.tau
-            for i in range(nj):
-                TAU[k, i] = applied[i]
+        status = _plant_step(plant, x, u, ws, rec, k) if k < nsteps else _OK
+        if status != _OK:
+            return status, k
     return _OK, nsteps
 
 
@@ -197,19 +197,16 @@ def _run_python_controller(plant, x, nsteps, controller, sel, rec):
     """The loop skeleton of the compiled trials with ``controller.step`` in Python."""
     n = x.shape[0] // 2
     nj = plant.stall.shape[0]
-    ws, y = kernels.workspace(n), np.empty(2 * n)
-    applied = np.empty(nj)
+    ws = _plant_workspace(n, nj)
     for k in range(nsteps + 1):
         r = controller.step(k * plant.dt, x[:nj], x[n:n + nj], x[nj:n][sel])
         u = np.ascontiguousarray(r.tau, dtype=float)
         _record_sample(k, x, plant, rec, u, *(np.ascontiguousarray(a) for a in r[1:4]),
                        np.ascontiguousarray(r.q_f_hat, dtype=float),
                        np.ascontiguousarray(r.qd_f_hat, dtype=float))
-        if k < nsteps:
-            status = _plant_step(plant, x, u, applied, ws, y)
-            if status != _OK:
-                return status, k
-            rec.tau[k] = applied
+        status = _plant_step(plant, x, u, ws, rec, k) if k < nsteps else _OK
+        if status != _OK:
+            return status, k
     return _OK, nsteps
 
 

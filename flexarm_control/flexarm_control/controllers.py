@@ -187,20 +187,18 @@ class ClosedLoopController:
     (the planned torque replaces eq. 27's M̂ q̈_ref + N̂); after the motion, where
     the table defines no torque, eq. 27 as usual.
 
-    ``law`` (constants) and ``state`` (estimates, Φ, scratch) are what the compiled
-    :func:`flexarm_control.law.control_step` takes; the trial runner passes them too.
+    ``smc_gains``: the keyword arguments of :class:`SlidingModeController` (lam, K, phi,
+    lambda_prime, switching, varying_phi, k_phi). ``law`` (constants) and ``state``
+    (estimates, Φ, scratch) are what the compiled :func:`flexarm_control.law.control_step`
+    takes; the trial runner passes them too.
     """
 
-    def __init__(self, arm_ctrl: FlexibleArm, trajectory, *, control_period=1e-3,
-                 lam=DEFAULT_LAMBDA, K=DEFAULT_K, phi=DEFAULT_PHI, lambda_prime=DEFAULT_LAMBDA_P,
-                 payload=None, switching="sat", varying_phi=False, k_phi=0.01,
+    def __init__(self, arm_ctrl: FlexibleArm, trajectory, *, control_period=1e-3, payload=None,
                  observer_gains=None, observer=True, measured_modes_per_link=None,
-                 duration=None, feedforward=False):
+                 duration=None, feedforward=False, **smc_gains):
         self.arm = arm_ctrl
         self.dt = float(control_period)
-        self.smc = SlidingModeController(arm_ctrl, lam=lam, K=K, phi=phi,
-                                         lambda_prime=lambda_prime, payload=payload,
-                                         switching=switching, varying_phi=varying_phi, k_phi=k_phi)
+        self.smc = SlidingModeController(arm_ctrl, payload=payload, **smc_gains)
         gains = dict(DEFAULT_OBSERVER_GAINS, **(observer_gains or {}))
         self.observer = SlidingModeObserver(arm_ctrl, self.dt, payload=payload, **gains)
         self.observer_on = bool(observer)
