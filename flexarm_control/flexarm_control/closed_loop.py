@@ -131,10 +131,11 @@ def _smc_trial(plant, x, nsteps, control, state, ref, sel, rec):
     nj = ref.q.shape[1]
     ws = _plant_workspace(n, nj)
     q_f = np.empty(sel.shape[0])
+    law_ws = nominal.nominal_workspace(nj, sel.shape[0])
     for k in range(nsteps + 1):
         for j in range(sel.shape[0]):
             q_f[j] = x[nj + sel[j]]
-        law.control_step(control, state, x[:nj], x[n:n + nj], q_f, ref, k)
+        law.control_step(control, state, law_ws, x[:nj], x[n:n + nj], q_f, ref, k)
         _record_sample(k, x, plant, rec, state.u, state.u_raw, state.s, state.saturated,
                        state.x1, state.x2)
         status = _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK

@@ -17,7 +17,7 @@ from flexarm_sim.prescribed import prescribed_motion
 
 from .defaults import (DEFAULT_K, DEFAULT_LAMBDA, DEFAULT_LAMBDA_P, DEFAULT_OBSERVER_GAINS,
                        DEFAULT_PHI, SWITCHING)
-from .law import (ControlLaw, Reference, SmcGains, control_step, controller_state,
+from .law import (ControlLaw, Reference, SmcGains, control_sample, controller_state,
                   lambda_prime_matrix, mode_selection, smc_law)
 from .nominal import NominalModel
 from .observer import SlidingModeObserver
@@ -147,8 +147,8 @@ class SlidingModeController:
         self.switching = switching
         self.phi = phi0.copy()
         nf = arm.n_modes
-        self._scratch = controller_state(self.phi, np.zeros(nf), np.zeros(nf), np.zeros(nf),
-                                         self.model.workspace())
+        self._scratch = controller_state(self.phi, np.zeros(nf), np.zeros(nf), np.zeros(nf))
+        self._ws = self.model.workspace()
 
     def reset(self):
         """Φ back to Φ_0."""
@@ -161,15 +161,13 @@ class SlidingModeController:
         (τ_ff in place of eq. 27's M̂ q̈_ref + N̂).
         """
         st, nj = self._scratch, self.arm.n_joints
-        Mhat, Nhat, _, _ = self.model.evaluate(np.concatenate([q_r, q_f]), np.concatenate([qd_r, qd_f]), st.ws)
-        st.e_r[:] = np.asarray(q_r, float) - q_ref
-        st.ed_r[:] = np.asarray(qd_r, float) - qd_ref
+        Mhat, Nhat, _, _ = self.model.evaluate(np.concatenate([q_r, q_f]), np.concatenate([qd_r, qd_f]), self._ws)
         use_ff = tau_ff is not None
         row = lambda a: np.ascontiguousarray(a, dtype=float).reshape(1, nj)  # noqa: E731
         ref = Reference(row(q_ref), row(qd_ref), row(qdd_ref), row(tau_ff if use_ff else np.zeros(nj)),
                         np.array([use_ff]))
-        smc_law(self.gains, st, Mhat, Nhat, np.ascontiguousarray(q_f, float),
-                np.ascontiguousarray(qd_f, float), ref, 0)
+        c = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        smc_law(self.gains, st, Mhat, Nhat, c(q_r), c(qd_r), c(q_f), c(qd_f), ref, 0)
         return st.u_raw.copy(), st.s.copy()
 
 
@@ -210,7 +208,7 @@ class ClosedLoopController:
         self.law = ControlLaw(self.smc.model.data, self.smc.gains, self.observer.gains, self.observer_on,
                               *_motor_limits(arm_ctrl), self.dt)
         o = self.observer
-        self.state = controller_state(self.smc.phi, o.x1, o.x2, o.fhat, self.smc.model.workspace())
+        self.state = controller_state(self.smc.phi, o.x1, o.x2, o.fhat)
         self.reset()
 
     def reset(self, qd_f_hat=None):
@@ -231,7 +229,7 @@ class ClosedLoopController:
             q_f = q_f[self.measured_selection]
         ref, k = self.reference.row(t)
         st = self.state
-        control_step(self.law, st, np.ascontiguousarray(q_r, dtype=float),
+        control_sample(self.law, st, np.ascontiguousarray(q_r, dtype=float),
                      np.ascontiguousarray(qd_r, dtype=float), np.ascontiguousarray(q_f), ref, k)
         return StepResult(st.u.copy(), st.u_raw.copy(), st.s.copy(), st.saturated.copy(),
                           st.x2.copy(), st.x1.copy(), ref.q[k], ref.qd[k])

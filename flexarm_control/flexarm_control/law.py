@@ -43,7 +43,7 @@ from numba import njit
 from flexarm_sim import FlexibleArm, jit_cache, kernels
 
 from . import nominal, observer
-from .nominal import NominalModelData, NominalWorkspace
+from .nominal import NominalModelData
 from .observer import ObserverGains
 
 
@@ -70,20 +70,17 @@ class ControlLaw(NamedTuple):
 
 
 class ControllerState(NamedTuple):
-    """What a controller carries from sample to sample, and its preallocated scratch."""
+    """What a controller carries from sample to sample, and the outputs of the last one."""
     x1: np.ndarray            # (nf,) observer estimate of q_f
     x2: np.ndarray            # (nf,) observer estimate of q̇_f
     fhat: np.ndarray          # (nf,) f̂ for the next observer step
     phi: np.ndarray           # (nj,) boundary-layer width Φ
     first: np.ndarray         # (1,) bool: the next sample is the first after a reset
-    e_r: np.ndarray           # (nj,) e_r = q_r − q_ref
-    ed_r: np.ndarray          # (nj,) ė_r
-    v: np.ndarray             # (nj,) the bracket of eq. 27
+    v: np.ndarray             # (nj,) scratch: the bracket of eq. 27
     u_raw: np.ndarray         # (nj,) law output
     u: np.ndarray             # (nj,) clamped torque
     s: np.ndarray             # (nj,) sliding variable
     saturated: np.ndarray     # (nj,) bool: u_raw left the envelope
-    ws: NominalWorkspace
 
 
 class Reference(NamedTuple):
@@ -95,11 +92,11 @@ class Reference(NamedTuple):
     ff_on: np.ndarray         # (k,) bool: the feed-forward law applies
 
 
-def controller_state(phi, x1, x2, fhat, ws: NominalWorkspace) -> ControllerState:
+def controller_state(phi, x1, x2, fhat) -> ControllerState:
     """A :class:`ControllerState` around the given Φ and observer arrays (shared, not copied)."""
     nj = phi.shape[0]
-    return ControllerState(x1, x2, fhat, phi, np.ones(1, np.bool_), *(np.zeros(nj) for _ in range(6)),
-                           np.zeros(nj, np.bool_), ws)
+    return ControllerState(x1, x2, fhat, phi, np.ones(1, np.bool_), *(np.zeros(nj) for _ in range(4)),
+                           np.zeros(nj, np.bool_))
 
 
 # ----------------------------------------------------------------- Λ' and mode layouts
@@ -161,22 +158,22 @@ def tip_slope_coupling(arm: FlexibleArm, gain: float = 1.0) -> np.ndarray:
 
 # ----------------------------------------------------------------- compiled law
 @njit(cache=True, nogil=True, inline='always')
-def smc_law(gains, state, Mhat, Nhat, q_f, qd_f, ref, k):
+def smc_law(gains, state, Mhat, Nhat, q_r, qd_r, q_f, qd_f, ref, k):
     """Eq. 8 and 27: state.u_raw = M̂[q̈_ref − λ(ė_r + Λ'ė_f) − K sat(s/Φ)] + N̂, state.s = s.
 
-    Errors from state.e_r, state.ed_r, Φ from state.phi, q̈_ref and τ_ff from row k of
-    ``ref``. With ``ref.ff_on[k]`` the feed-forward form u = τ_ff + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)]
+    e = q − q_ref with the reference of row k of ``ref`` (also q̈_ref and τ_ff); Φ from
+    state.phi. With ``ref.ff_on[k]`` the feed-forward form u = τ_ff + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)]
     (the planned torque replaces the model terms M̂ q̈_ref + N̂ of eq. 27).
     """
     lam, lamp, K, phi, s, v = gains.lam, gains.lambda_prime, gains.K, state.phi, state.s, state.v
-    e_r, ed_r, u, qdd_ref, ff = state.e_r, state.ed_r, state.u_raw, ref.qdd, ref.ff
-    nj = e_r.shape[0]
+    u, q_ref, qd_ref, qdd_ref, ff = state.u_raw, ref.q, ref.qd, ref.qdd, ref.ff
+    nj = q_r.shape[0]
     nf = q_f.shape[0]
     switching = gains.switching
     use_ff = ref.ff_on[k]
     for i in range(nj):
-        yd = ed_r[i]
-        y = e_r[i]
+        yd = qd_r[i] - qd_ref[k, i]
+        y = q_r[i] - q_ref[k, i]
         for j in range(nf):
             yd += lamp[i, j] * qd_f[j]
             y += lamp[i, j] * q_f[j]
@@ -197,20 +194,21 @@ def smc_law(gains, state, Mhat, Nhat, q_f, qd_f, ref, k):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def control_step(law, state, q_r, qd_r, q_f, ref, k):
+def control_step(law, state, ws, q_r, qd_r, q_f, ref, k):
     """One control sample at reference row k: observer update (eq. 35) → SMC law (eq. 27) →
     motor clamp (eq. 42–43) → f̂ for the next observer step → Φ (eq. 31). Results in
-    state.u (clamped), state.u_raw, state.s, state.saturated; estimates in state.x1, state.x2."""
+    state.u (clamped), state.u_raw, state.s, state.saturated; estimates in state.x1, state.x2;
+    ws: a :class:`~flexarm_control.nominal.NominalWorkspace` of the law's model."""
     nj = q_r.shape[0]
     nf = q_f.shape[0]
-    x1, x2, fhat, ws, u = state.x1, state.x2, state.fhat, state.ws, state.u
+    x1, x2, fhat, u = state.x1, state.x2, state.fhat, state.u
     observer_on = law.observer_on
     if state.first[0]:
         for i in range(nf):
             x1[i] = q_f[i]
     elif observer_on:
         observer.observer_update(q_f, x1, x2, fhat, law.observer)
-    q, qd, e_r, ed_r, q_ref, qd_ref = ws.q, ws.qd, state.e_r, state.ed_r, ref.q, ref.qd
+    q, qd = ws.q, ws.qd
     for i in range(nj):
         q[i] = q_r[i]
         qd[i] = qd_r[i]
@@ -218,10 +216,7 @@ def control_step(law, state, q_r, qd_r, q_f, ref, k):
         q[nj + i] = q_f[i]
         qd[nj + i] = x2[i]
     nominal.model_eval(law.model, ws)
-    for i in range(nj):
-        e_r[i] = q_r[i] - q_ref[k, i]
-        ed_r[i] = qd_r[i] - qd_ref[k, i]
-    smc_law(law.gains, state, ws.Mhat, ws.Nhat, q_f, x2, ref, k)
+    smc_law(law.gains, state, ws.Mhat, ws.Nhat, q_r, qd_r, q_f, x2, ref, k)
     kernels.clamp_torques(state.u_raw, qd_r, law.stall, law.no_load, u, state.saturated)
     if nf > 0 and observer_on:
         observer.flex_accel(ws.M, ws.h, u, fhat, ws)
@@ -232,6 +227,13 @@ def control_step(law, state, q_r, qd_r, q_f, ref, k):
             a = math.exp(-dt * lam[i])
             phi[i] = phi_min[i] + (phi[i] - phi_min[i]) * a + dt * k_phi[i] * abs(qdd_ref[k, i])
     state.first[0] = False
+
+
+@njit(cache=True, nogil=True)
+def control_sample(law, state, q_r, qd_r, q_f, ref, k):
+    """:func:`control_step` with a workspace of its own (the per-sample entry from Python)."""
+    control_step(law, state, nominal.nominal_workspace(q_r.shape[0], q_f.shape[0]),
+                 q_r, qd_r, q_f, ref, k)
 
 
 jit_cache.refresh_on_change(__name__, depends_on=(kernels, nominal, observer))

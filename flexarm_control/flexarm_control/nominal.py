@@ -65,7 +65,8 @@ class NominalWorkspace(NamedTuple):
     x_n: np.ndarray    # (n,) its solution
 
 
-def nominal_workspace(nj: int, nf: int) -> NominalWorkspace:
+@njit(cache=True, nogil=True)
+def nominal_workspace(nj, nf):
     """A :class:`NominalWorkspace` for nj joints and nf modes."""
     n = nj + nf
     return NominalWorkspace(np.zeros(n), np.zeros(n), np.empty((n, n)), np.empty(n),
