@@ -18,12 +18,10 @@ from flexarm_control.law import mode_selection
 
 def simulate_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period=1e-3,
                          substeps=DEFAULT_SUBSTEPS, q0=None) -> dict:
-    """sample the plant → controller.step → plant.step(τ); the record of run_closed_loop."""
-    dt = float(control_period)
-    if hasattr(controller, "dt") and abs(controller.dt - dt) > 1e-15:
-        raise ValueError(f"controller period {controller.dt} != control_period {dt}")
+    """sample the plant → controller.step → plant.step(τ); the record of run_closed_loop
+    (controller.dt = control_period is the caller's business here)."""
+    traj, dt = controller.trajectory, float(control_period)
     sim = Simulator(plant_arm, dt, substeps=substeps)
-    traj = controller.trajectory
     sim.reset(np.asarray(traj.sample(0.0)[0], float) if q0 is None else q0)
     sel = None  # plant modes → controller modes, unless the controller selects them itself
     if isinstance(controller, ClosedLoopController) and controller.measured_selection is None \

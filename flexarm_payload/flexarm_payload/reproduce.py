@@ -52,10 +52,10 @@ import numpy as np
 import yaml
 
 from flexarm_control.defaults import PAPER_OBSERVER_GAINS
-from flexarm_sim.prescribed import prescribed_motion
 from flexarm_control.trajectories import Yao1993Trajectory, yao1993_trajectory
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.params import resolve_arm_file
+from flexarm_sim.prescribed import prescribed_motion
 
 from .mlcc import (TrialVerdict, evaluate_trial, open_loop_mlcc, open_loop_mlcc_bisection,
                    open_loop_response, search_max_payload)

@@ -150,7 +150,7 @@ def in_process_trial(config: SearchConfig, payload: float):
     controller = build_controller(config.controller_settings(payload), plant.modes_per_link)
     try:
         rec = closed_loop.run_closed_loop(plant, controller, config.duration, config.control_period,
-                                       config.substeps)
+                                          config.substeps)
     except SimulationError as exc:  # the loop blew up: the tip certainly left the bound
         return diverged_verdict(config, payload, str(exc)), None
     n, nj = int(round(config.duration / config.control_period)), plant.n_joints
