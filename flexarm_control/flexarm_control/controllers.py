@@ -24,6 +24,7 @@ from .observer import SlidingModeObserver
 
 
 class StepResult(NamedTuple):
+    """One control sample's output (what the controller node publishes)."""
     tau: np.ndarray         # clamped torque (what the motors can deliver)
     tau_raw: np.ndarray     # controller output before the clamp
     s: np.ndarray           # sliding variable per joint (zeros for non-SMC controllers)
@@ -224,6 +225,7 @@ class ClosedLoopController:
         return self.state.u.copy()
 
     def step(self, t, q_r, qd_r, q_f_meas) -> StepResult:
+        """One control sample at time t (:func:`flexarm_control.law.control_step`)."""
         q_f = np.asarray(q_f_meas, dtype=float)
         if self.measured_selection is not None and q_f.shape[0] != self.arm.n_modes:
             q_f = q_f[self.measured_selection]
@@ -254,9 +256,10 @@ class ComputedTorqueController:
         self._stall, self._no_load = _motor_limits(arm_ctrl)
 
     def reset(self):
-        pass
+        """Stateless: nothing to reset."""
 
     def step(self, t, q_r, qd_r, q_f_meas=None) -> StepResult:
+        """The clamped computed torque at t (q_f_meas ignored)."""
         m, nj = self.model, self.arm.n_joints
         qref, qdref, qddref = self.reference(t)
         n = m.nj + m.nf
@@ -293,12 +296,14 @@ class OpenLoopController:
         self.stall, self.no_load = _motor_limits(arm_ctrl)
 
     def reset(self):
-        pass
+        """Stateless: nothing to reset."""
 
     def torque_at(self, k: int) -> np.ndarray:
+        """The table's torque of sample k (the first/last row outside the table)."""
         return self.tau[min(max(int(k), 0), self.tau.shape[0] - 1)]
 
     def torque(self, t) -> np.ndarray:
+        """The torque held at time t (zero-order hold on the control grid)."""
         return self.torque_at(int(math.floor(t / self.dt + 1e-9)))
 
     def torque_table(self, t) -> np.ndarray:
@@ -307,6 +312,7 @@ class OpenLoopController:
         return np.ascontiguousarray(self.tau[idx], dtype=float)
 
     def step(self, t, q_r, qd_r, q_f_meas=None) -> StepResult:
+        """The table torque at t clamped at the measured q̇_r (q_r, q_f_meas ignored)."""
         nj = self.arm.n_joints
         u_raw = self.torque(t).copy()
         u, sat = np.empty(nj), np.empty(nj, np.bool_)
