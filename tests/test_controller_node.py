@@ -8,7 +8,7 @@ import rclpy
 from sensor_msgs.msg import JointState
 
 from flexarm_control.settings import build_controller
-from flexarm_control.smc import simulate_closed_loop
+from stepwise_loop import simulate_closed_loop
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, OBSERVER_ESTIMATE, RELIABLE,
                                STRAIN_GAUGES, TIP_POSITION, stamp_ns)

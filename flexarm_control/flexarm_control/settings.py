@@ -13,8 +13,8 @@ from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.parameter_table import Setting, validate
 from flexarm_sim.plant_settings import CONTROL_PERIOD, DEFAULT_ARM
 
-from .smc import (DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY, ClosedLoopController,
-                  ComputedTorqueController, OpenLoopController)
+from .controllers import ClosedLoopController, ComputedTorqueController, OpenLoopController
+from .defaults import DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY
 from .trajectories import TRAJECTORY_SCHEMA, make_trajectory
 
 CONTROL_MODES = ("smc", "open_loop", "computed_torque")

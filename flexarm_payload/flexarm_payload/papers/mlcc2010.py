@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from flexarm_control.smc import (DEFAULT_K, DEFAULT_LAMBDA, DEFAULT_LAMBDA_P, DEFAULT_OBSERVER_GAINS,
-                                 DEFAULT_PHI, PAPER_OBSERVER_GAINS)
+from flexarm_control.defaults import (DEFAULT_K, DEFAULT_LAMBDA, DEFAULT_LAMBDA_P, DEFAULT_OBSERVER_GAINS,
+                                      DEFAULT_PHI, PAPER_OBSERVER_GAINS)
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.params import resolve_arm_file
 

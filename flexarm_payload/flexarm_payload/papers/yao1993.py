@@ -16,7 +16,7 @@ from typing import Optional
 
 import numpy as np
 
-from flexarm_control.smc import prescribed_motion
+from flexarm_sim.prescribed import prescribed_motion
 from flexarm_control.trajectories import Yao1993Trajectory, quintic_time_scaling, yao1993_trajectory
 from flexarm_sim import ArmParams, FlexibleArm, torque_envelope
 
