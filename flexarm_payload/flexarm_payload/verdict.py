@@ -21,6 +21,10 @@ __all__ = ['CONSTRAINTS', 'TrialVerdict', 'check_accuracy_bound', 'check_constra
            'finite_float']
 
 CONSTRAINTS = ('actuator', 'accuracy')
+#: a joint is saturated at an envelope ratio >= 1 - SATURATION_TOL
+SATURATION_TOL = 1e-6
+#: a torque violates the envelope at a ratio > 1 + TORQUE_TOL (rounding of the clamp)
+TORQUE_TOL = 1e-9
 _MODES = ('open_loop', 'closed_loop')
 
 
@@ -81,7 +85,7 @@ class TrialVerdict:
     its limit (highest utilisation); None only without deciding constraints.
     ``max_torque_ratio`` = max over joints and time of ``envelope_ratio``;
     ``saturation_time`` = time (zero-order hold over the sample intervals)
-    with any joint at or over its envelope (ratio ≥ 1 − sat_tol).
+    with any joint at or over its envelope (ratio ≥ 1 − SATURATION_TOL).
     """
 
     passed: bool
@@ -122,7 +126,6 @@ def _hold_weights(t: np.ndarray) -> np.ndarray:
 def evaluate_trial(t, tip, tip_ref, tau, qd_joints, stall_torque, no_load_speed,
                    accuracy_bound, mode: str = 'open_loop',
                    constraints: Sequence[str] = CONSTRAINTS,
-                   sat_tol: float = 1e-6, torque_tol: float = 1e-9,
                    payload: Optional[float] = None) -> TrialVerdict:
     """Judge one trial from its sampled signals.
 
@@ -134,7 +137,7 @@ def evaluate_trial(t, tip, tip_ref, tau, qd_joints, stall_torque, no_load_speed,
     ``mode='open_loop'``: the requested ``constraints`` decide;
     ``mode='closed_loop'``: only the accuracy bound decides, saturation is
     reported.  A torque violates the envelope when its ratio exceeds
-    ``1 + torque_tol``; a joint is saturated when its ratio is ≥ ``1 − sat_tol``.
+    ``1 + TORQUE_TOL``; a joint is saturated when its ratio is ≥ ``1 − SATURATION_TOL``.
     """
     if mode not in _MODES:
         raise ValueError(f'mode must be one of {_MODES}, got {mode!r}')
@@ -162,8 +165,8 @@ def evaluate_trial(t, tip, tip_ref, tau, qd_joints, stall_torque, no_load_speed,
     dev = np.linalg.norm(tip - tip_ref, axis=1)
     ratio = envelope_ratio(tau, qd, ts, wn)             # (k, n)
     w = _hold_weights(t)
-    sat = ratio >= 1.0 - sat_tol
-    over = ratio > 1.0 + torque_tol
+    sat = ratio >= 1.0 - SATURATION_TOL
+    over = ratio > 1.0 + TORQUE_TOL
     acc_bad = dev > r_p
 
     i_dev = int(np.argmax(dev))
