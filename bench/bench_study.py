@@ -44,7 +44,7 @@ def run() -> list:
     warm_up()
     t0 = time.perf_counter()
     for cell in study.cells:
-        run_cell(cell.sections, cell.coordinates)
+        run_cell(cell.config.to_dict(), cell.coordinates)
     serial = time.perf_counter() - t0
     one = _timed_study(study, 1)
     two = _timed_study(study, 2)

@@ -108,3 +108,17 @@ def test_mlcc_config_uses_the_same_arm_for_plant_and_nominal_model():
     assert config.arm == "mlcc_table2" and config.controller["arm"] == "mlcc_table2"
     assert config.controller["modes_per_link"] == 1
     assert config.duration == pytest.approx(mlcc2010.MLCC_T + mlcc2010.MLCC_HOLD)
+
+
+@pytest.mark.slow
+def test_the_sensitivity_grid_runs_as_a_study_with_the_serial_searches_results(tmp_path):
+    grid = mlcc2010.run_grid(QUICK, tmp_path / "grid")
+    cells = [(a, r, t) for a in mlcc2010.MLCC_PAPER for r in QUICK.rp_grid for t in QUICK.t_grid
+             if not (r == mlcc2010.MLCC_RP and t == mlcc2010.MLCC_T)]
+    assert sorted(grid) == sorted(cells)
+    arm, r_p, T = cells[-1]
+    serial = run_search(mlcc2010.mlcc_config(arm, QUICK, r_p=r_p, T=T, payload_max=mlcc2010.GRID_PAYLOAD_MAX),
+                        tmp_path / "serial", log=lambda _m: None)
+    assert grid[cells[-1]]["open"] == serial["mlcc_open_loop_kg"]
+    assert grid[cells[-1]]["closed"] == serial["mlcc_closed_loop_kg"]
+    assert grid[cells[-1]]["n_trials"] == len(serial["trials"])

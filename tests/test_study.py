@@ -10,6 +10,7 @@ import time
 import pytest
 import yaml
 
+from flexarm_payload.search import SearchConfig
 from flexarm_payload.study import load_study, run_cell, run_study, study_from_dict, write_study_report
 from flexarm_payload.study.table import read_table
 
@@ -34,7 +35,7 @@ def test_two_workers_give_the_serial_loops_results(tmp_path):
     study = study_from_dict(small_study())
     assert len(study.cells) == 4
     rows = run_study(study, tmp_path, workers=2, log=lambda _m: None)
-    serial = [run_cell(c.sections, c.coordinates) for c in study.cells]
+    serial = [run_cell(c.config.to_dict(), c.coordinates) for c in study.cells]
     assert [r["status"] for r in rows] == ["complete"] * 4
     assert len({r["worker"] for r in rows}) == 2                    # both workers took cells
     for row, ref, cell in zip(rows, serial, study.cells):
@@ -118,3 +119,5 @@ def test_axes_ranges_and_exclusions_make_the_cells():
     coords = [tuple(c.coordinates.values()) for c in study.cells]
     assert len(coords) == 4 * 3 - 1 and (40.0, 0.03) not in coords and (10.0, 0.01) in coords
     assert len({c.digest for c in study.cells}) == len(coords)
+    # a task ships the configuration as a dict: the worker's rebuilt search is the same search
+    assert all(SearchConfig.from_dict(c.config.to_dict()).digest() == c.digest for c in study.cells)

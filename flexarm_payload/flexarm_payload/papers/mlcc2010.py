@@ -9,6 +9,7 @@ observer and the unmodelled modes (Figs. 6-7), and the same search through the R
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import time
@@ -27,6 +28,7 @@ from flexarm_payload.demo import graph_env, run_graph_search
 from flexarm_payload.openloop import open_loop_trial
 from flexarm_payload.report import write_report
 from flexarm_payload.search import SearchConfig, in_process_trial, run_search
+from flexarm_payload.study import run_study, study_from_configs
 
 from .common import (Budget, closed_text, closed_trial_at, kg, log, mm, pct, rel_diff, rel_path, search,
                      summarise, table)
@@ -119,15 +121,29 @@ def run_tables(budget: Budget, scratch: Path, plots: Path) -> dict:
         log(f"MLCC paper, {arm}: closed loop with lambda' = +0.05")
         lp = mlcc_config(arm, budget, open_loop=False, lambda_prime=0.05)
         out["lambda_p"][arm] = summarise(search(lp, scratch / f"{arm}_lambda_p"))
-        for r_p in budget.rp_grid:
-            for T in budget.t_grid:
-                if r_p == MLCC_RP and T == MLCC_T:
-                    out["grid"][arm, r_p, T] = s          # the main case
-                    continue
-                log(f"MLCC paper, {arm}: sensitivity R_p = {r_p * 1e3:g} mm, T = {T:g} s")
-                g = mlcc_config(arm, budget, r_p=r_p, T=T, payload_max=GRID_PAYLOAD_MAX)
-                out["grid"][arm, r_p, T] = summarise(search(g, scratch / f"{arm}_grid_{r_p * 1e3:g}mm_{T:g}s"))
+        out["grid"][arm, MLCC_RP, MLCC_T] = s                 # the main case
+    out["grid"].update(run_grid(budget, scratch / "grid"))
     return out
+
+
+def run_grid(budget: Budget, folder: Path) -> dict:
+    """The R_p × T sensitivity grid of both arms (less the main cases) as one parameter study
+    on Dask (:mod:`flexarm_payload.study`, a LocalCluster of one worker per core)."""
+    configs = {(arm, r_p, T): mlcc_config(arm, budget, r_p=r_p, T=T, payload_max=GRID_PAYLOAD_MAX)
+               for arm in MLCC_PAPER for r_p in budget.rp_grid for T in budget.t_grid
+               if not (r_p == MLCC_RP and T == MLCC_T)}
+    log(f"MLCC paper: sensitivity grid, {len(configs)} searches on {os.cpu_count()} Dask workers")
+    if folder.exists():
+        shutil.rmtree(folder)
+    study = study_from_configs("mlcc_rp_T_grid", ("arm", "accuracy_bound", "motion_time"), configs)
+    rows = run_study(study, folder, workers=os.cpu_count() or 1, log=lambda _msg: None)
+    grid = {}
+    for key, cell, row in zip(configs, study.cells, rows):
+        if row["status"] != "complete":
+            raise RuntimeError(f"grid cell {key} failed: {row['error']}")
+        doc = json.loads((folder / "cells" / cell.digest / "results.json").read_text())
+        grid[key] = summarise(dict(doc, _seconds=row["wall_s"], _diverged=[]))
+    return grid
 
 
 # ============================================================== 3. observer and unmodelled modes

@@ -7,6 +7,7 @@ runs its cells as tasks on Dask distributed (a ``LocalCluster`` or any scheduler
 
 from .report import write_study_report
 from .run import run_cell, run_study
-from .spec import Study, load_study, study_from_dict
+from .spec import Study, load_study, study_from_configs, study_from_dict
 
-__all__ = ["Study", "load_study", "run_cell", "run_study", "study_from_dict", "write_study_report"]
+__all__ = ["Study", "load_study", "run_cell", "run_study", "study_from_configs", "study_from_dict",
+           "write_study_report"]

@@ -1,7 +1,7 @@
 """Running a study: every cell is one in-process MLCC search, a task on Dask distributed.
 
-The client ships each cell's parameter sections (configuration, not arrays) to a worker,
-which rebuilds the :class:`~flexarm_payload.search.SearchConfig`, runs
+The client ships each cell's search configuration (``SearchConfig.to_dict()``: settings,
+not arrays) to a worker, which rebuilds the :class:`~flexarm_payload.search.SearchConfig`, runs
 :func:`~flexarm_payload.search.run_search` into a scratch folder and returns the search's
 ``results.json`` document and the cell's row. The client writes them under the study folder,
 so workers need no shared file system. A ``LocalCluster`` on this machine is the default;
@@ -30,9 +30,8 @@ from typing import Callable, Optional
 
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 
-from ..cli import config_from_sections
 from ..results import atomic_write
-from ..search import run_search
+from ..search import SearchConfig, run_search
 from .spec import Cell, Study
 from .table import write_table
 
@@ -44,7 +43,7 @@ STUDY_FILE = "study.json"
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the trial kernels: one short closed-loop trial."""
-    from ..search import SearchConfig, in_process_trial
+    from ..search import in_process_trial
     in_process_trial(SearchConfig(controller={"run_duration": 0.01}), 0.0)
 
 
@@ -57,7 +56,7 @@ class WarmUp(WorkerPlugin):
         warm_up()
 
 
-def run_cell(sections: dict, coordinates: dict) -> dict:
+def run_cell(config_values: dict, coordinates: dict) -> dict:
     """One cell (the Dask task): its row, with the search's results document under ``results``.
 
     Never raises: a failing search is a row with ``status: failed`` and the error.
@@ -66,7 +65,7 @@ def run_cell(sections: dict, coordinates: dict) -> dict:
     row = dict(coordinates)
     row.update(worker=f"{socket.gethostname()}:{os.getpid()}")
     try:
-        config = config_from_sections(sections)
+        config = SearchConfig.from_dict(config_values)
         with tempfile.TemporaryDirectory(prefix="flexarm-cell-") as scratch:
             doc = run_search(config, scratch, log=lambda _msg: None)
         row.update(_summary_of(doc), status="complete", error=None)
@@ -139,7 +138,7 @@ def _run_on_dask(study, todo, out, rows, scheduler, workers, log) -> None:
     try:
         with Client(scheduler or cluster) as client:
             client.register_plugin(WarmUp())
-            futures = [client.submit(run_cell, cell.sections, cell.coordinates, pure=False,
+            futures = [client.submit(run_cell, cell.config.to_dict(), cell.coordinates, pure=False,
                                      key=f"cell-{cell.digest}") for cell in todo]
             by_key = {f.key: cell for f, cell in zip(futures, todo)}
             _collect(as_completed(futures), by_key, study, out, rows, len(todo), log)

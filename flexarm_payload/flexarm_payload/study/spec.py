@@ -44,7 +44,7 @@ from ..cli import config_from_sections
 from ..search import SearchConfig
 from ..search_settings import PLANT_CONFIG_SETTINGS
 
-__all__ = ["Axis", "Cell", "Study", "load_study", "study_from_dict"]
+__all__ = ["Axis", "Cell", "Study", "load_study", "study_from_configs", "study_from_dict"]
 
 SECTIONS = ("plant", "controller", "search")
 #: search settings a study may not vary: where the results go is the study's business
@@ -69,7 +69,6 @@ class Cell:
     """One search of the study: its axis values and its configuration."""
 
     coordinates: Dict[str, object]     # axis name -> value label
-    sections: dict                     # plant / controller / search parameter sections
     config: SearchConfig
 
     @property
@@ -129,6 +128,18 @@ def study_from_dict(data, default_name: str = "study") -> Study:
     if not cells:
         raise ValueError("every cell is excluded")
     return Study(str(data.get("name") or default_name), axes, tuple(cells))
+
+
+def study_from_configs(name: str, axis_names, configs: dict) -> Study:
+    """A study of given search configurations: ``configs`` maps each cell's axis values
+    (a tuple, in the order of ``axis_names``) to its :class:`SearchConfig`."""
+    names = tuple(str(a) for a in axis_names)
+    levels = [list(dict.fromkeys(key[j] for key in configs)) for j in range(len(names))]
+    axes = tuple(Axis(n, (n,), tuple((v,) for v in lv)) for n, lv in zip(names, levels))
+    cells = tuple(Cell(dict(zip(names, key)), config) for key, config in configs.items())
+    if not cells:
+        raise ValueError("a study needs at least one cell")
+    return Study(str(name), axes, cells)
 
 
 def _list(value, what) -> list:
@@ -259,4 +270,4 @@ def _cell(base: dict, assignment: dict, coords: dict) -> Cell:
         config = config_from_sections(sections)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"cell {coords}: {exc}") from None
-    return Cell(coords, sections, config)
+    return Cell(coords, config)
