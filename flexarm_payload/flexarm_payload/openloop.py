@@ -82,7 +82,7 @@ from flexarm_sim.params import ArmParams
 from flexarm_sim.prescribed import prescribed_motion
 
 from .verdict import (CONSTRAINTS, TrialVerdict, check_accuracy_bound, check_constraints,
-                      evaluate_trial, finite_float)
+                      evaluate_trial, finite_float, positive_float)
 
 __all__ = [
     'OpenLoopResponse',
@@ -280,12 +280,8 @@ def open_loop_mlcc(arm_params, trajectory, accuracy_bound, m_init: float = 0.1,
     """
     if stop_rule not in ('fixed_point', 'paper'):
         raise ValueError(f"stop_rule must be 'fixed_point' or 'paper', got {stop_rule!r}")
-    m = finite_float('m_init', m_init)
-    if m <= 0:
-        raise ValueError(f'm_init must be > 0, got {m_init!r}')
-    tol = finite_float('tol', tol)
-    if tol <= 0:
-        raise ValueError(f'tol must be > 0, got {tol!r}')
+    m = positive_float('m_init', m_init)
+    tol = positive_float('tol', tol)
     if int(max_iter) < 1:
         raise ValueError(f'max_iter must be >= 1, got {max_iter!r}')
     prob = _OpenLoopProblem(arm_params, trajectory, accuracy_bound, constraints, n_points, dt,
@@ -352,12 +348,8 @@ def open_loop_mlcc_bisection(arm_params, trajectory, accuracy_bound, m_init: flo
     same digitised points as :func:`open_loop_mlcc`, assuming the pass/fail
     boundary is a single threshold.  ``mlcc_kg`` is the last passing payload.
     """
-    m0 = finite_float('m_init', m_init)
-    if m0 <= 0:
-        raise ValueError(f'm_init must be > 0, got {m_init!r}')
-    tol = finite_float('tol', tol)
-    if tol <= 0:
-        raise ValueError(f'tol must be > 0, got {tol!r}')
+    m0 = positive_float('m_init', m_init)
+    tol = positive_float('tol', tol)
     prob = _OpenLoopProblem(arm_params, trajectory, accuracy_bound, constraints, n_points, dt,
                             finite_float('inertia_init', inertia_init) / m0)
     no_load = prob.verdict(prob.base)

@@ -18,7 +18,7 @@ import numpy as np
 from flexarm_sim.motor import envelope_ratio
 
 __all__ = ['CONSTRAINTS', 'TrialVerdict', 'check_accuracy_bound', 'check_constraints', 'evaluate_trial',
-           'finite_float']
+           'finite_float', 'positive_float']
 
 CONSTRAINTS = ('actuator', 'accuracy')
 #: a joint is saturated at an envelope ratio >= 1 - SATURATION_TOL
@@ -38,11 +38,17 @@ def finite_float(name: str, value) -> float:
     return v
 
 
+def positive_float(name: str, value) -> float:
+    """``value`` as a float; ValueError unless it is finite and > 0."""
+    v = finite_float(name, value)
+    if v <= 0:
+        raise ValueError(f'{name} must be > 0, got {value!r}')
+    return v
+
+
 def check_accuracy_bound(accuracy_bound) -> float:
-    r = finite_float('accuracy_bound (R_p)', accuracy_bound)
-    if r <= 0.0:
-        raise ValueError(f'accuracy_bound (R_p) must be > 0, got {accuracy_bound!r}')
-    return r
+    """R_p as a float (> 0, finite)."""
+    return positive_float('accuracy_bound (R_p)', accuracy_bound)
 
 
 def check_constraints(constraints) -> Tuple[str, ...]:
