@@ -28,6 +28,7 @@ import traceback
 from pathlib import Path
 from typing import Callable, Optional
 
+import dask
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 
 from ..results import atomic_write
@@ -35,7 +36,7 @@ from ..search import SearchConfig, run_search
 from .spec import Cell, Study
 from .table import write_table
 
-__all__ = ["run_cell", "run_study", "warm_up"]
+__all__ = ["WORKER_CONFIG", "WarmUp", "local_cluster", "run_cell", "run_study", "warm_up"]
 
 CELL_FILE = "cell.json"
 STUDY_FILE = "study.json"
@@ -54,6 +55,22 @@ class WarmUp(WorkerPlugin):
 
     def setup(self, worker):
         warm_up()
+
+
+#: Dask settings for workers that run long CPU-bound cells: the sampling profiler and the
+#: fast event-loop ticks and monitors take the GIL from the cell every few milliseconds
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "2s",
+                 "distributed.worker.memory.monitor-interval": "1s"}
+
+
+def local_cluster(workers: int) -> LocalCluster:
+    """The default cluster: ``workers`` single-threaded worker processes on 127.0.0.1,
+    configured with :data:`WORKER_CONFIG`."""
+    with dask.config.set(WORKER_CONFIG):
+        return LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                            host="127.0.0.1", dashboard_address=None)
 
 
 def run_cell(config_values: dict, coordinates: dict) -> dict:
@@ -131,10 +148,7 @@ def run_study(study: Study, out_dir, *, scheduler: Optional[str] = None, workers
 
 
 def _run_on_dask(study, todo, out, rows, scheduler, workers, log) -> None:
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None)
+    cluster = local_cluster(workers) if scheduler is None else None
     try:
         with Client(scheduler or cluster) as client:
             client.register_plugin(WarmUp())
