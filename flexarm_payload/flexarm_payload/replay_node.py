@@ -19,7 +19,7 @@ a fresh controller computes its own commands for the recorded measurements.  The
 commands are not republished; the answers are compared with them at the end (and written,
 with the samples, to ``--output`` if given).  Samples the recording left unanswered (the one
 at ``run_duration``) get a short grace period instead of the answer timeout.  An unanswered
-sample is republished every 0.5 s (the plant's heartbeat; the controller answers a stamp once).
+sample is republished every heartbeat period (the plant's; the controller answers a stamp once).
 
 Exit status: 0 done (or interrupted), 1 lockstep without a consumer, 2 bad arguments or a
 missing / truncated / corrupt bag (one ``[replay] error: ...`` line on stderr, no traceback).

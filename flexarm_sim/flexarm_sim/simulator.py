@@ -15,8 +15,8 @@ from .model import FlexibleArm
 from .motor import clamp_torque
 
 INTEGRATORS = ("rk4", "dop853")
-#: RK4 steps per 1 ms control period: tip within 1 µm of a DOP853 (rtol 1e-11) reference on the
-#: Table 1 arm (make bench: plant_accuracy_tip_mm), ≥ 100× real time in-process
+#: RK4 steps per control period (accuracy and speed against a DOP853 reference: README,
+#: make bench's plant_accuracy_tip_mm_* and plant_rtf_in_process)
 DEFAULT_SUBSTEPS = 4
 
 
