@@ -17,6 +17,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- also numba (the compiled kernels) and casadi (flexarm_sim.symbolic, used by the planner):
+       no rosdep keys here; pip install them (requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 
