@@ -15,7 +15,7 @@ import pytest
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_control.trajectories import yao1993_trajectory
 from flexarm_payload.openloop import (
-    open_loop_mlcc, open_loop_mlcc_bisection, open_loop_response, open_loop_trial)
+    IterationRule, open_loop_mlcc, open_loop_mlcc_bisection, open_loop_response, open_loop_trial)
 from flexarm_payload.sweep import search_max_payload
 from flexarm_payload.verdict import evaluate_trial
 
@@ -233,6 +233,20 @@ def test_open_loop_validation(yao):
         open_loop_mlcc_bisection(params, traj, R_P, tol=float('nan'))
     with pytest.raises(ValueError, match='constraint'):
         open_loop_mlcc(params, traj, R_P, constraints=())
+    with pytest.raises(ValueError, match='stop_rule'):
+        IterationRule(stop_rule='printed')
+    with pytest.raises(ValueError, match='tol'):
+        IterationRule(tol=0.0)
+    with pytest.raises(ValueError, match='max_iter'):
+        IterationRule(max_iter=0)
+
+
+def test_paper_stop_rule_stops_no_later_than_the_fixed_point_rule(yao):
+    params, traj = yao
+    fixed = open_loop_mlcc(params, traj, R_P, m_init=M_E, dt=DT)
+    paper = open_loop_mlcc(params, traj, R_P, m_init=M_E, dt=DT, rule=IterationRule(stop_rule='paper'))
+    assert len(paper.iterations) <= len(fixed.iterations)
+    assert paper.mlcc_kg == pytest.approx(fixed.mlcc_kg, rel=0.05)
 
 
 # --------------------------------------------------------------------------

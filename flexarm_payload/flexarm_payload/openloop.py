@@ -59,12 +59,12 @@ Step 11 is read as a fixed-point iteration ``m_p ← C·m_p``: since ``C`` is th
 total allowable load in units of ``m_p``, the iteration has converged when the
 trial load *is* the allowable one, ``|C − 1| ≤ tol`` (``converged=True``,
 result ``C·m_p`` as printed).  The printed test ``|C^{i+1} − C^i| ≤ tol`` is
-available as ``stop_rule='paper'`` but is not the default: it also fires when
+available as ``IterationRule(stop_rule="paper")`` but is not the default: it also fires when
 the iteration merely creeps (seen on a stiff arm where the binding point
 switches between iterations, stopping 0.6 % short).  When the deviation and
 torques are affine in the load the iteration is exact after one step;
 otherwise it is a secant iteration through the no-load point, safeguarded
-(``accelerate=True``) by Illinois false position on ``C(m) − 1`` once two
+(``IterationRule.accelerate``) by Illinois false position on ``C(m) − 1`` once two
 iterates bracket the fixed point.
 """
 
@@ -87,6 +87,7 @@ from .verdict import (CONSTRAINTS, TrialVerdict, check_accuracy_bound, check_con
 __all__ = [
     'OpenLoopResponse',
     'open_loop_response',
+    'IterationRule',
     'MLCCResult',
     'open_loop_mlcc',
     'open_loop_mlcc_bisection',
@@ -254,36 +255,50 @@ def open_loop_trial(arm_params, trajectory, accuracy_bound, payload,
     return prob.trial(m)
 
 
+@dataclass(frozen=True)
+class IterationRule:
+    """How the load-coefficient iteration of :func:`open_loop_mlcc` steps and stops.
+
+    Step 11: ``m_p ← C·m_p`` (C clipped to ``[0, max_growth]``) until
+    ``|C − 1| ≤ tol`` (``stop_rule='fixed_point'``, default) or also when
+    ``|C^{i+1} − C^i| ≤ tol`` (``stop_rule='paper'``, the printed test; it
+    can stop early when the iteration creeps), at most ``max_iter`` steps.
+    ``accelerate``: once two iterates bracket the fixed point (C − 1 changes
+    sign) the next trial load is the Illinois false-position root of
+    ``C(m) − 1`` instead of ``C·m_p`` (the plain step can creep or cycle when
+    the binding point or joint switches between iterations).
+    """
+
+    tol: float = 1e-3
+    max_iter: int = 30
+    max_growth: float = 10.0
+    stop_rule: str = 'fixed_point'
+    accelerate: bool = True
+
+    def __post_init__(self):
+        if self.stop_rule not in ('fixed_point', 'paper'):
+            raise ValueError(f"stop_rule must be 'fixed_point' or 'paper', got {self.stop_rule!r}")
+        positive_float('tol', self.tol)
+        if int(self.max_iter) < 1:
+            raise ValueError(f'max_iter must be >= 1, got {self.max_iter!r}')
+
+
 def open_loop_mlcc(arm_params, trajectory, accuracy_bound, m_init: float = 0.1,
-                   tol: float = 1e-3, max_iter: int = 30,
                    constraints: Sequence[str] = CONSTRAINTS, n_points: Optional[int] = 64,
-                   dt: float = 1e-3, max_growth: float = 10.0,
-                   inertia_init: float = 0.0, stop_rule: str = 'fixed_point',
-                   accelerate: bool = True) -> MLCCResult:
+                   dt: float = 1e-3, inertia_init: float = 0.0,
+                   rule: IterationRule = IterationRule()) -> MLCCResult:
     """Open-loop MLCC by the load-coefficient iteration (MLCC steps 1–11).
 
     ``m_init`` is the initial end-effector mass m_e (step 5); the load's
     rotary inertia scales with the mass (Yao eq. 17c), starting at
     ``inertia_init``.  Constraints are checked at ``n_points`` digitised
     points (uniform over [0, T], nearest integration nodes; None = every
-    step).  See the module docstring for C_a, C_p.
-
-    Step 11: ``m_p ← C·m_p`` (C clipped to ``[0, max_growth]``) until
-    ``|C − 1| ≤ tol`` (``stop_rule='fixed_point'``, default) or also when
-    ``|C^{i+1} − C^i| ≤ tol`` (``stop_rule='paper'``, the printed test; it
-    can stop early when the iteration creeps); the result is ``C·m_p``.
-    ``accelerate``: once two iterates bracket the fixed point (C − 1 changes
-    sign) the next trial load is the Illinois false-position root of
-    ``C(m) − 1`` instead of ``C·m_p`` (the plain step can creep or cycle when
-    the binding point or joint switches between iterations).  The result is
-    the linearised fixed point: the final trial may exceed a bound by O(tol).
+    step).  See the module docstring for C_a, C_p, and :class:`IterationRule`
+    for step 11.  The result is ``C·m_p``, the linearised fixed point: the
+    final trial may exceed a bound by O(tol).
     """
-    if stop_rule not in ('fixed_point', 'paper'):
-        raise ValueError(f"stop_rule must be 'fixed_point' or 'paper', got {stop_rule!r}")
     m = positive_float('m_init', m_init)
-    tol = positive_float('tol', tol)
-    if int(max_iter) < 1:
-        raise ValueError(f'max_iter must be >= 1, got {max_iter!r}')
+    tol, max_growth, stop_rule = float(rule.tol), rule.max_growth, rule.stop_rule
     prob = _OpenLoopProblem(arm_params, trajectory, accuracy_bound, constraints, n_points, dt,
                             finite_float('inertia_init', inertia_init) / m)
     no_load = prob.verdict(prob.base)
@@ -294,7 +309,7 @@ def open_loop_mlcc(arm_params, trajectory, accuracy_bound, m_init: float = 0.1,
     binding = None
     lo = hi = None            # bracketing iterates (m, C − 1): C > 1 at lo, C < 1 at hi
     side = 0                  # Illinois: which end was kept last
-    for _ in range(int(max_iter)):
+    for _ in range(int(rule.max_iter)):
         loaded = prob.points(m)
         ca = float(prob.c_actuator(loaded).min()) if 'actuator' in prob.constraints else math.inf
         cp = float(prob.c_accuracy(loaded).min()) if 'accuracy' in prob.constraints else math.inf
@@ -325,7 +340,7 @@ def open_loop_mlcc(arm_params, trajectory, accuracy_bound, m_init: float = 0.1,
             if side == -1 and lo is not None:
                 lo[1] *= 0.5
             side = -1
-        if accelerate and lo is not None and hi is not None:
+        if rule.accelerate and lo is not None and hi is not None:
             m = lo[0] - lo[1] * (hi[0] - lo[0]) / (hi[1] - lo[1])
         else:
             m = c * m
