@@ -10,7 +10,8 @@ import numpy as np
 from flexarm_sim.kinematics import planar_fk
 
 
-def _check_duration(duration) -> float:
+def check_duration(duration) -> float:
+    """A motion duration as a float; ValueError unless it is finite and > 0."""
     try:
         d = float(duration)
     except (TypeError, ValueError):
@@ -20,7 +21,8 @@ def _check_duration(duration) -> float:
     return d
 
 
-def _as_vector(v, name: str, n: Optional[int] = None) -> np.ndarray:
+def finite_vector(v, name: str, n: Optional[int] = None) -> np.ndarray:
+    """``v`` as a finite 1-D float array (of ``n`` entries if given); ValueError otherwise."""
     try:
         a = np.array(v, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -34,7 +36,8 @@ def _as_vector(v, name: str, n: Optional[int] = None) -> np.ndarray:
     return a
 
 
-def _readonly(a: np.ndarray) -> np.ndarray:
+def readonly(a: np.ndarray) -> np.ndarray:
+    """A read-only float copy of ``a`` (trajectory parameters cannot be changed in place)."""
     a = np.array(a, dtype=float)
     a.flags.writeable = False
     return a
@@ -83,8 +86,8 @@ class JointTrajectory:
     def _finish(self) -> None:
         q0 = self._eval(np.array([0.0]))[0][0]
         qf = self._eval(np.array([self._duration]))[0][0]
-        self._q_start = _readonly(q0)
-        self._q_end = _readonly(qf)
+        self._q_start = readonly(q0)
+        self._q_end = readonly(qf)
 
     @property
     def q_start(self) -> np.ndarray:

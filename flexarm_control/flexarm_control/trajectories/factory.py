@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from typing import NamedTuple
 
-from .base import JointTrajectory, _as_vector
+from .base import JointTrajectory, finite_vector
 from .quintic import QuinticTrajectory
 from .tip_paths import CartesianQuinticTrajectory, Yao1993Trajectory
 from .waypoints import WaypointTrajectory
@@ -70,7 +70,7 @@ def make_trajectory(spec: dict, lengths=None, base_dir=None) -> JointTrajectory:
 
     L = None
     if lengths is not None:
-        L = _as_vector(lengths, 'lengths')
+        L = finite_vector(lengths, 'lengths')
     if typ in _NEEDS_LENGTHS and (L is None or L.size != 2):
         raise ValueError(
             f'trajectory type {typ!r} needs the two link lengths (L1, L2), got {lengths!r}')

@@ -21,14 +21,15 @@ _REACH_RTOL = 1e-12
 _ELBOW_SIGN = {'down': 1.0, 'up': -1.0}
 
 
-def _wrap_angle(a):
+def wrap_angle(a):
     """Wrap angle(s) to (-pi, pi]."""
     w = np.mod(np.asarray(a, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
     # map -pi to +pi so the range is (-pi, pi]
     return np.where(w <= -math.pi, w + 2.0 * math.pi, w)
 
 
-def _elbow_sign(elbow) -> float:
+def elbow_sign(elbow) -> float:
+    """+1 for elbow 'down' (q2 >= 0), -1 for 'up' (q2 <= 0); ValueError otherwise."""
     try:
         return _ELBOW_SIGN[elbow]
     except (KeyError, TypeError):
@@ -37,7 +38,8 @@ def _elbow_sign(elbow) -> float:
         ) from None
 
 
-def _check_lengths(L1, L2) -> Tuple[float, float]:
+def check_lengths(L1, L2) -> Tuple[float, float]:
+    """The two link lengths as floats; ValueError unless both are finite and > 0."""
     L1 = float(L1)
     L2 = float(L2)
     if not (math.isfinite(L1) and math.isfinite(L2) and L1 > 0 and L2 > 0):
@@ -45,7 +47,7 @@ def _check_lengths(L1, L2) -> Tuple[float, float]:
     return L1, L2
 
 
-def _ik_core(x, y, L1, L2, sign, phi_ref=None):
+def ik_core(x, y, L1, L2, sign, phi_ref=None):
     """IK without wrapping q1; optional continuous unwrapping of atan2(y, x).
 
     Returns arrays ``(q1, q2)``.  Raises ValueError if any point is out of reach.
@@ -75,7 +77,7 @@ def _ik_core(x, y, L1, L2, sign, phi_ref=None):
     q2 = np.arctan2(sign * np.sqrt(1.0 - D * D), D)
     phi = np.arctan2(y, x)
     if phi_ref is not None:
-        phi = phi_ref + _wrap_angle(phi - phi_ref)
+        phi = phi_ref + wrap_angle(phi - phi_ref)
     q1 = phi - np.arctan2(L2 * np.sin(q2), L1 + L2 * np.cos(q2))
     return q1, q2
 
@@ -91,9 +93,9 @@ def planar_2link_ik(x, y, L1, L2, elbow: str = 'down'):
     Raises ValueError when the point is outside the annulus
     ``|L1 - L2| <= r <= L1 + L2``.  Works elementwise on arrays.
     """
-    L1, L2 = _check_lengths(L1, L2)
-    q1, q2 = _ik_core(x, y, L1, L2, _elbow_sign(elbow))
-    q1 = _wrap_angle(q1)
+    L1, L2 = check_lengths(L1, L2)
+    q1, q2 = ik_core(x, y, L1, L2, elbow_sign(elbow))
+    q1 = wrap_angle(q1)
     if q1.ndim == 0:
         return float(q1), float(q2)
     return q1, q2
@@ -131,7 +133,7 @@ def planar_2link_jacobian_dot(q1, q2, qd1, qd2, L1, L2) -> np.ndarray:
     return Jd
 
 
-def _solve_jacobian(q, rhs, L1, L2) -> np.ndarray:
+def solve_jacobian(q, rhs, L1, L2) -> np.ndarray:
     """Solve ``J(q) v = rhs`` in closed form; raise at singularities."""
     q = np.asarray(q, dtype=float)
     rhs = np.asarray(rhs, dtype=float)
@@ -157,18 +159,18 @@ def planar_2link_ik_velocity(q, pd, L1, L2) -> np.ndarray:
     ``q`` and ``pd`` have shape (..., 2).  Raises ValueError if
     ``|sin q2| < 1e-9`` (singular configuration).
     """
-    L1, L2 = _check_lengths(L1, L2)
-    return _solve_jacobian(q, pd, L1, L2)
+    L1, L2 = check_lengths(L1, L2)
+    return solve_jacobian(q, pd, L1, L2)
 
 
 def planar_2link_ik_acceleration(q, qd, pdd, L1, L2) -> np.ndarray:
     """Joint accelerations from tip acceleration:
     ``qdd = J(q)^-1 (pdd - Jdot(q, qd) qd)``.  Raises at singularities.
     """
-    L1, L2 = _check_lengths(L1, L2)
+    L1, L2 = check_lengths(L1, L2)
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
     Jd = planar_2link_jacobian_dot(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1], L1, L2)
     rhs = np.asarray(pdd, dtype=float) - np.einsum('...ij,...j->...i', Jd, qd)
-    return _solve_jacobian(q, rhs, L1, L2)
+    return solve_jacobian(q, rhs, L1, L2)
 

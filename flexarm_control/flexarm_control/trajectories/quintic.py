@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import JointTrajectory, _as_vector, _check_duration, _readonly, quintic_time_scaling
+from .base import JointTrajectory, finite_vector, check_duration, readonly, quintic_time_scaling
 from .planar_ik import planar_2link_ik
 
 
@@ -14,10 +14,10 @@ class QuinticTrajectory(JointTrajectory):
     (zero velocity and acceleration at both ends)."""
 
     def __init__(self, q0, qf, duration):
-        self.q0 = _readonly(_as_vector(q0, 'q0'))
-        self.qf = _readonly(_as_vector(qf, 'qf', self.q0.size))
+        self.q0 = readonly(finite_vector(q0, 'q0'))
+        self.qf = readonly(finite_vector(qf, 'qf', self.q0.size))
         self._n = self.q0.size
-        self._duration = _check_duration(duration)
+        self._duration = check_duration(duration)
         self._finish()
 
     @classmethod
@@ -26,8 +26,8 @@ class QuinticTrajectory(JointTrajectory):
         and pf (same elbow branch; q1 values as returned by
         :func:`planar_2link_ik`, i.e. in (-pi, pi], no shortest-way
         unwrapping).  The tip does *not* move on a straight line."""
-        p0 = _as_vector(p0, 'p0', 2)
-        pf = _as_vector(pf, 'pf', 2)
+        p0 = finite_vector(p0, 'p0', 2)
+        pf = finite_vector(pf, 'pf', 2)
         q0 = planar_2link_ik(p0[0], p0[1], L1, L2, elbow)
         qf = planar_2link_ik(pf[0], pf[1], L1, L2, elbow)
         return cls(q0, qf, duration)

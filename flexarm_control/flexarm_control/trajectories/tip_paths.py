@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 
-from .base import JointTrajectory, _as_vector, _check_duration, _readonly, quintic_time_scaling
-from .planar_ik import (_check_lengths, _elbow_sign, _ik_core, _solve_jacobian, _wrap_angle,
+from .base import JointTrajectory, finite_vector, check_duration, readonly, quintic_time_scaling
+from .planar_ik import (check_lengths, elbow_sign, ik_core, solve_jacobian, wrap_angle,
                         planar_2link_ik_acceleration)
 
 
@@ -27,16 +27,16 @@ class TipPathTrajectory(JointTrajectory):
     """
 
     def _setup(self, L1, L2, elbow, duration, candidate_times=()):
-        self.L1, self.L2 = _check_lengths(L1, L2)
-        self._sign = _elbow_sign(elbow)
+        self.L1, self.L2 = check_lengths(L1, L2)
+        self._sign = elbow_sign(elbow)
         self.elbow = elbow
-        self._duration = _check_duration(duration)
+        self._duration = check_duration(duration)
         self._n = 2
         self.lengths = (self.L1, self.L2)
         p0 = self._tip(np.array([0.0]))[0][0]
         self._phi0 = math.atan2(p0[1], p0[0])
-        q1_raw0, _ = _ik_core(p0[0], p0[1], self.L1, self.L2, self._sign)
-        self._q1_offset = float(_wrap_angle(q1_raw0) - q1_raw0)
+        q1_raw0, _ = ik_core(p0[0], p0[1], self.L1, self.L2, self._sign)
+        self._q1_offset = float(wrap_angle(q1_raw0) - q1_raw0)
         times = np.concatenate([np.linspace(0.0, self._duration, 201),
                                 np.asarray(candidate_times, dtype=float).reshape(-1)])
         times = times[(times >= 0.0) & (times <= self._duration)]
@@ -64,10 +64,10 @@ class TipPathTrajectory(JointTrajectory):
 
     def _eval(self, t):
         p, pd, pdd = self._tip(t)
-        q1, q2 = _ik_core(p[:, 0], p[:, 1], self.L1, self.L2, self._sign,
+        q1, q2 = ik_core(p[:, 0], p[:, 1], self.L1, self.L2, self._sign,
                           phi_ref=self._phi0)
         q = np.stack([q1 + getattr(self, '_q1_offset', 0.0), q2], axis=-1)
-        qd = _solve_jacobian(q, pd, self.L1, self.L2)
+        qd = solve_jacobian(q, pd, self.L1, self.L2)
         qdd = planar_2link_ik_acceleration(q, qd, pdd, self.L1, self.L2)
         return q, qd, qdd
 
@@ -98,7 +98,7 @@ class Yao1993Trajectory(TipPathTrajectory):
         L1, L2 = (self.L, self.L) if lengths is None else tuple(lengths)
         # r^2(u) = 2L^2 + 2L(b - a) u + (a^2 + b^2) u^2 with u = t^2: extremum
         # at u* = L (a - b) / (a^2 + b^2)
-        cands = [0.0, _check_duration(duration)]
+        cands = [0.0, check_duration(duration)]
         den = self.a ** 2 + self.b ** 2
         if den > 0:
             u = self.L * (self.a - self.b) / den
@@ -134,9 +134,9 @@ class CartesianQuinticTrajectory(TipPathTrajectory):
     fixed elbow branch and differential kinematics."""
 
     def __init__(self, p0, pf, duration, L1, L2, elbow='down'):
-        self.p0 = _readonly(_as_vector(p0, 'p0', 2))
-        self.pf = _readonly(_as_vector(pf, 'pf', 2))
-        T = _check_duration(duration)
+        self.p0 = readonly(finite_vector(p0, 'p0', 2))
+        self.pf = readonly(finite_vector(pf, 'pf', 2))
+        T = check_duration(duration)
         # distance from the base is extremal at the ends or at the foot of the
         # perpendicular from the base onto the segment
         d = self.pf - self.p0

@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from .base import JointTrajectory, _readonly
+from .base import JointTrajectory, readonly
 
 
 class WaypointTrajectory(JointTrajectory):
@@ -65,10 +65,10 @@ class WaypointTrajectory(JointTrajectory):
         from scipy.interpolate import CubicHermiteSpline, CubicSpline  # lazy: keep import light
 
         self.t0 = float(t[0])
-        self.times = _readonly(t - t[0])
-        self.positions = _readonly(Q)
-        self.feedforward_table = None if tau is None else _readonly(tau)
-        self.velocities_table = None if QD is None else _readonly(QD)
+        self.times = readonly(t - t[0])
+        self.positions = readonly(Q)
+        self.feedforward_table = None if tau is None else readonly(tau)
+        self.velocities_table = None if QD is None else readonly(QD)
         self.joint_names = joint_names
         self._n = n
         self._duration = float(self.times[-1])
