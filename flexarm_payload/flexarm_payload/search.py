@@ -18,7 +18,6 @@ folder resumes it: finished trials are reused.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 import math
@@ -104,12 +103,7 @@ class SearchConfig:
     def digest(self) -> str:
         """Hash of the configuration and of the files it names: the plant's arm file, the
         controller's arm file and a waypoints trajectory file (an edited arm or a re-planned
-        trajectory in the same place is another search, never resumed). The files are read
-        once, at the first call."""
-        return self._digest
-
-    @functools.cached_property
-    def _digest(self) -> str:
+        trajectory in the same place is another search, never resumed)."""
         h = hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode())
         for path in self.input_files():
             h.update(path.read_bytes())
