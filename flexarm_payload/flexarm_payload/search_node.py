@@ -22,7 +22,6 @@ import rclpy
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -33,8 +32,8 @@ from std_srvs.srv import Trigger
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
 from flexarm_sim.graph import (CLOCK, CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
                                PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET, RESET_SETTLE, SEARCH_NODE, STREAM,
-                               TIP_POSITION, TRIAL_TOPICS, LockstepGate, cdr_stamp_ns, declare_settings,
-                               service_name, spin, subscription)
+                               TIP_POSITION, TRIAL_TOPICS, LockstepGate, cdr_stamp_ns, create_node,
+                               declare_settings, service_name, spin, subscription)
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
 from .bag import BagWriter, is_finished
@@ -282,10 +281,8 @@ class SearchNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    try:
-        node = SearchNode()
-    except (ValueError, ParameterException) as exc:
-        print(f"[flexarm] refused configuration: {exc}", file=sys.stderr, flush=True)
+    node = create_node(SearchNode)
+    if node is None:
         rclpy.try_shutdown()
         raise SystemExit(2)
     executor = SingleThreadedExecutor()  # hands out message info (source timestamps)

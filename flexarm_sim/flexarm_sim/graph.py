@@ -208,15 +208,22 @@ def spin(executor) -> None:
         pass
 
 
+def create_node(factory):
+    """``factory()``; a refused configuration prints its reason and gives None."""
+    try:
+        return factory()
+    except (ValueError, ParameterException) as exc:
+        print(f"[flexarm] refused configuration: {exc}", file=sys.stderr, flush=True)
+        return None
+
+
 def run_node(factory, args=None) -> int:
     """rclpy.init, build the node (a refused configuration exits with status 2), spin, shut down."""
     rclpy.init(args=args)
     node = None
     try:
-        try:
-            node = factory()
-        except (ValueError, ParameterException) as exc:
-            print(f"[flexarm] refused configuration: {exc}", file=sys.stderr, flush=True)
+        node = create_node(factory)
+        if node is None:
             return 2
         executor = make_executor()
         executor.add_node(node)
