@@ -78,7 +78,8 @@ def test_resume_after_the_study_process_is_killed(tmp_path):
     proc.communicate()
     finished = len(list(out.glob("cells/*/cell.json")))
     assert 2 <= finished < 6, finished
-    assert len(read_table(out)) >= 2                                 # the table is readable
+    # the table is readable; it is rewritten just after each cell.json, so the kill may land between
+    assert finished - 1 <= len(read_table(out)) <= finished
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stdout + again.stderr
     assert f"{finished} finished, {6 - finished} to run" in again.stdout
