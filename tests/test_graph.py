@@ -38,10 +38,10 @@ def test_stamps_round_trip_and_the_cdr_stamp_is_read_from_the_bytes():
 
 
 def test_names_and_types_on_the_wire():
-    assert PLANT_RESET == "/plant/reset" and CONTROLLER_RESET == "/controller/reset"
-    assert service_name("controller", "set_parameters") == "/controller/set_parameters"
+    assert PLANT_RESET == "plant/reset" and CONTROLLER_RESET == "controller/reset"
+    assert service_name("controller", "set_parameters") == "controller/set_parameters"
     assert JOINT_STATES.type_name == "sensor_msgs/msg/JointState"
     assert EFFORT_COMMANDS.type_name == "std_msgs/msg/Float64MultiArray" and not EFFORT_COMMANDS.stamped
     assert [t.name for t in TRIAL_TOPICS] == [
-        "/clock", "/joint_states", "/strain_gauges", "/tip_position", "/effort_controller/commands",
-        "/observer/estimate", "/controller/diagnostics"]
+        "clock", "joint_states", "strain_gauges", "tip_position", "effort_controller/commands",
+        "observer/estimate", "controller/diagnostics"]

@@ -29,12 +29,12 @@ from rosgraph import BIN, NodeProcess, Probe
 pytestmark = pytest.mark.ros
 DURATION = 0.3  # s of trial
 N = int(round(DURATION / 1e-3))  # commands per trial; N + 1 plant samples
-CMD = EFFORT_COMMANDS.name
-DIAG = CONTROLLER_DIAGNOSTICS.name
-JOINTS = JOINT_STATES.name
+CMD = EFFORT_COMMANDS.in_namespace()
+DIAG = CONTROLLER_DIAGNOSTICS.in_namespace()
+JOINTS = JOINT_STATES.in_namespace()
 RECORDED = (*PLANT_SAMPLE_TOPICS, EFFORT_COMMANDS, OBSERVER_ESTIMATE, CONTROLLER_DIAGNOSTICS)
-TOPICS = {topic.name: topic for topic in RECORDED}
-TYPE_NAMES = {topic.name: topic.type_name for topic in RECORDED}
+TOPICS = {topic.in_namespace(): topic for topic in RECORDED}
+TYPE_NAMES = {topic.in_namespace(): topic.type_name for topic in RECORDED}
 
 
 class Recorder:
@@ -113,7 +113,7 @@ def trial(ros_env_factory, tmp_path_factory, probe):
         recorded = {t: list(m) for t, m in rec.messages.items()}
     for topic in PLANT_TOPICS:
         assert len(recorded[topic]) == N + 1, topic
-    for topic in (CMD, OBSERVER_ESTIMATE.name, DIAG):
+    for topic in (CMD, OBSERVER_ESTIMATE.in_namespace(), DIAG):
         assert len(recorded[topic]) == N, topic
     diag_t = [int(round(deserialize_message(d, Float64MultiArray).data[0] * 1e9)) for _, _, d in recorded[DIAG]]
     assert diag_t == [k * 1_000_000 for k in range(N)]

@@ -77,12 +77,12 @@ def test_recorder_keeps_each_sample_once_from_t0(tmp_path):
         sent_ms = (900, 0, 0, 1, 1, 1, 2, 3)
         for t_ms in sent_ms:
             publisher.publish(JointState(header=Header(stamp=stamp(t_ms * 1_000_000)), position=[float(t_ms)]))
-        probe.wait_until(lambda: recorder.counts()["/joint_states"] == 4, what="four distinct samples")
+        probe.wait_until(lambda: recorder.counts()[JOINT_STATES.name] == 4, what="four distinct samples")
         messages = recorder.stop()
     finally:
         probe.close()
     expected = [t * 1_000_000 for t in (0, 1, 2, 3)]
-    assert [t for t, _ in messages["/joint_states"]] == expected
+    assert [t for t, _ in messages[JOINT_STATES.name]] == expected
     assert [m.t_ns for m in read_bag(tmp_path / "bag") if m.topic == "/joint_states"] == expected
 
 

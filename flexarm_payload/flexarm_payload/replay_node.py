@@ -48,10 +48,10 @@ from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 from .bag import BagError, BagMessage, BagWriter, bag_info, read_bag
 
 #: the plant's per-sample topics, in the order a lockstep replay publishes them
-PLANT_TOPICS = tuple(topic.name for topic in PLANT_SAMPLE_TOPICS)
-COMMAND_TOPIC = EFFORT_COMMANDS.name
+PLANT_TOPICS = tuple(topic.in_namespace() for topic in PLANT_SAMPLE_TOPICS)
+COMMAND_TOPIC = EFFORT_COMMANDS.in_namespace()
 #: what a lockstep consumer (the controller) subscribes
-CONSUMER_INPUTS = tuple(topic.name for topic in CONTROLLER_INPUTS)
+CONSUMER_INPUTS = tuple(topic.in_namespace() for topic in CONTROLLER_INPUTS)
 #: message types whose CDR payload starts with a builtin_interfaces/Time (a header or the clock)
 _STAMP_FIRST = frozenset({
     "rosgraph_msgs/msg/Clock", "std_msgs/msg/Header", "sensor_msgs/msg/JointState",
@@ -225,8 +225,8 @@ class ReplayNode(Node):
             commands = recorded_commands(cfg.bag)
             self.expected = expected_answers(self.samples, commands)
             self.recorded = commands
-            types.setdefault(CLOCK.name, CLOCK.type_name)
-            self.pub_topics = [CLOCK.name] + [t for t in plant if t != CLOCK.name]
+            types.setdefault(CLOCK.in_namespace(), CLOCK.type_name)
+            self.pub_topics = [CLOCK.in_namespace()] + [t for t in plant if t != CLOCK.in_namespace()]
             self.total = len(self.samples)
         else:
             self.messages = [m for m in read_bag(cfg.bag) if m.topic in selected]
@@ -338,7 +338,7 @@ class ReplayNode(Node):
         for topic in self.pub_topics:
             if topic in sample:
                 self.pubs[topic].publish(sample[topic].data)
-            elif topic == CLOCK.name:
+            elif topic == CLOCK.in_namespace():
                 self.pubs[topic].publish(CLOCK.msg_type(clock=stamp(t_ns)))
 
     def _lockstep_pass(self):

@@ -74,6 +74,7 @@ class TrialRecorder:
         self.last_command = self.last_news = time.monotonic()
         self._news = {topic.name: LockstepGate(from_zero=False) for topic in TRIAL_TOPICS if topic.stamped}
         self._since_ns = 0
+        self.bag_names = {topic.name: topic.in_namespace(node.get_namespace()) for topic in TRIAL_TOPICS}
         for topic in TRIAL_TOPICS:
             subscription(node, topic, self._callback(topic), STREAM, raw=True)
 
@@ -95,12 +96,12 @@ class TrialRecorder:
             if topic.stamped and not self._trial[topic.name].accept(t_ns):
                 return  # before the trial's t = 0, or a heartbeat republish
             self.messages[topic.name].append((t_ns, data))
-            self._writer.write_serialized(topic.name, data, t_ns)
+            self._writer.write_serialized(self.bag_names[topic.name], data, t_ns)
 
     def start(self, bag_path: Path, custom_data: dict):
         writer = BagWriter(bag_path, overwrite=True, custom_data=custom_data)
         for topic in TRIAL_TOPICS:
-            writer.add_topic(topic.name, topic.type_name, "reliable")
+            writer.add_topic(self.bag_names[topic.name], topic.type_name, "reliable")
         with self._lock:
             self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
             self._trial = {topic.name: LockstepGate() for topic in TRIAL_TOPICS if topic.stamped}

@@ -7,11 +7,17 @@ declaration from a settings table, executor, spin, run), it holds the lockstep
 rules as one plain-Python class, :class:`LockstepGate`. The only module
 besides the ``*_node.py`` modules that imports rclpy.
 
-Lockstep: the plant publishes a sample (``/strain_gauges``, ``/joint_states``,
-``/clock``, ``/tip_position``, one stamp), the controller answers it with one
-command on ``/effort_controller/commands``, the plant steps one control period
-and publishes the next sample. After ``/controller/reset`` then
-``/plant/reset`` a trial starts at stamp 0; each stamp is answered once (a
+Names are relative (ROS convention): in the root namespace the topics are
+``/joint_states``, ``/effort_controller/commands`` ..., started in a namespace
+(``--ros-args -r __ns:=/arm1``) ``/arm1/joint_states`` ..., so that several arms
+run side by side. ``clock`` too: a namespaced node with ``use_sim_time`` remaps
+``/clock:=/arm1/clock``.
+
+Lockstep: the plant publishes a sample (``clock``, ``strain_gauges``,
+``tip_position``, ``joint_states``, one stamp, in this order), the controller
+answers it with one command on ``effort_controller/commands``, the plant steps
+one control period and publishes the next sample. After ``controller/reset``
+then ``plant/reset`` a trial starts at stamp 0; each stamp is answered once (a
 heartbeat republish of an unanswered sample is not answered again).
 """
 
@@ -50,19 +56,23 @@ class Topic(NamedTuple):
     qos: QoSProfile = STREAM
     stamped: bool = True
 
+    def in_namespace(self, namespace: str = "/") -> str:
+        """The absolute name of the topic in ``namespace``, e.g. ``/arm1/joint_states``."""
+        return f"{namespace.rstrip('/')}/{self.name}"
+
     @property
     def type_name(self) -> str:
         """The ROS type name, e.g. ``sensor_msgs/msg/JointState``."""
         return f"{self.msg_type.__module__.split('.')[0]}/msg/{self.msg_type.__name__}"
 
 
-CLOCK = Topic("/clock", Clock)
-JOINT_STATES = Topic("/joint_states", JointState)
-STRAIN_GAUGES = Topic("/strain_gauges", JointState)
-TIP_POSITION = Topic("/tip_position", PointStamped)
-EFFORT_COMMANDS = Topic("/effort_controller/commands", Float64MultiArray, stamped=False)
-OBSERVER_ESTIMATE = Topic("/observer/estimate", JointState)
-CONTROLLER_DIAGNOSTICS = Topic("/controller/diagnostics", Float64MultiArray, stamped=False)
+CLOCK = Topic("clock", Clock)
+JOINT_STATES = Topic("joint_states", JointState)
+STRAIN_GAUGES = Topic("strain_gauges", JointState)
+TIP_POSITION = Topic("tip_position", PointStamped)
+EFFORT_COMMANDS = Topic("effort_controller/commands", Float64MultiArray, stamped=False)
+OBSERVER_ESTIMATE = Topic("observer/estimate", JointState)
+CONTROLLER_DIAGNOSTICS = Topic("controller/diagnostics", Float64MultiArray, stamped=False)
 
 #: every topic of a trial
 TRIAL_TOPICS = (CLOCK, JOINT_STATES, STRAIN_GAUGES, TIP_POSITION, EFFORT_COMMANDS, OBSERVER_ESTIMATE,
@@ -79,8 +89,9 @@ RESET = "~/reset"
 
 
 def service_name(node: str, service: str) -> str:
-    """The absolute name of a node's service, e.g. ``/plant/reset`` or ``/controller/set_parameters``."""
-    return f"/{node}/{service.removeprefix('~/')}"
+    """The name of a node's service relative to the caller's namespace, e.g. ``plant/reset``
+    or ``controller/set_parameters`` (the node and its caller share a namespace)."""
+    return f"{node}/{service.removeprefix('~/')}"
 
 
 def publisher(node, topic: Topic):
@@ -96,7 +107,7 @@ def subscription(node, topic: Topic, callback, qos: QoSProfile = RELIABLE, **kwa
 
 PLANT_RESET = service_name(PLANT_NODE, RESET)
 CONTROLLER_RESET = service_name(CONTROLLER_NODE, RESET)
-#: after /controller/reset, wait this long (s) before /plant/reset: commands the controller sent
+#: after controller/reset, wait this long (s) before plant/reset: commands the controller sent
 #: before its reset reach the plant before the new trial's sample 0
 RESET_SETTLE = 0.05
 
