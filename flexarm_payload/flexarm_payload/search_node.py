@@ -33,7 +33,7 @@ from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
 from flexarm_sim.graph import (CLOCK, CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
                                PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET, RESET_SETTLE, SEARCH_NODE, STREAM,
                                TIP_POSITION, TRIAL_TOPICS, LockstepGate, cdr_stamp_ns, create_node,
-                               declare_settings, service_name, spin, subscription)
+                               declare_settings, init, service_name, spin, subscription)
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
 from .bag import BagWriter, is_finished
@@ -281,8 +281,8 @@ class SearchNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = create_node(SearchNode)
+    note = init(args)
+    node = create_node(SearchNode, note)
     if node is None:
         rclpy.try_shutdown()
         raise SystemExit(2)

@@ -23,6 +23,8 @@ heartbeat republish of an unanswered sample is not answered again).
 
 from __future__ import annotations
 
+import os
+import signal
 import struct
 import sys
 from typing import NamedTuple
@@ -34,6 +36,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -200,6 +203,33 @@ def declare_settings(node, table, arm=None) -> dict:
 
 
 # ------------------------------------------------------------------ running a node
+#: the discovery range a node takes when ROS_AUTOMATIC_DISCOVERY_RANGE is not set (this machine only)
+DEFAULT_DISCOVERY_RANGE = "LOCALHOST"
+
+
+def _raise_interrupt(signum, _frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def init(args=None) -> str | None:
+    """rclpy.init for a flexarm process; returns a line for the node's log, or None.
+
+    Discovery stays on this machine unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise
+    (it is set to LOCALHOST when unset, before rcl reads it). rclpy's signal handlers are not
+    installed: SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, so that the
+    process stops its executor and destroys its node while the context is still valid (rclpy's
+    own handler shuts the context down under a running callback: "publisher's context is invalid").
+    """
+    note = None
+    if not os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DEFAULT_DISCOVERY_RANGE
+        note = (f"ROS_AUTOMATIC_DISCOVERY_RANGE not set: using {DEFAULT_DISCOVERY_RANGE} discovery "
+                "(set it to SUBNET to reach other machines)")
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGINT raises KeyboardInterrupt already
+    return note
+
+
 def make_executor():
     """The events executor (more round trips per second than the default one), else single-threaded."""
     try:
@@ -219,21 +249,26 @@ def spin(executor) -> None:
         pass
 
 
-def create_node(factory):
-    """``factory()``; a refused configuration prints its reason and gives None."""
+def create_node(factory, note: str | None = None):
+    """``factory()``, logging ``note`` (from :func:`init`); a refused configuration prints its
+    reason and gives None."""
     try:
-        return factory()
+        node = factory()
     except (ValueError, ParameterException) as exc:
         print(f"[flexarm] refused configuration: {exc}", file=sys.stderr, flush=True)
         return None
+    if note:
+        node.get_logger().info(note)
+    return node
 
 
 def run_node(factory, args=None) -> int:
-    """rclpy.init, build the node (a refused configuration exits with status 2), spin, shut down."""
-    rclpy.init(args=args)
+    """:func:`init`, build the node (a refused configuration exits with status 2), spin until
+    SIGINT/SIGTERM or shutdown, destroy the node, shut down: status 0."""
+    note = init(args)
     node = None
     try:
-        node = create_node(factory)
+        node = create_node(factory, note)
         if node is None:
             return 2
         executor = make_executor()
