@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import os
 import sys
 from dataclasses import dataclass, field
@@ -24,18 +25,35 @@ class ParameterError(ValueError):
     """A parameter value or file that cannot describe a physical arm."""
 
 
-def _positive(name: str, value: float) -> float:
-    value = float(value)
+#: more assumed modes per link than any model of the seeds uses by far (their cost grows as n^2 per step)
+MAX_MODES_PER_LINK = 20
+
+
+def _number(name: str, value) -> float:
+    """``value`` as a float: a real number (not a bool, not a string)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
+def _positive(name: str, value) -> float:
+    value = _number(name, value)
     if not math.isfinite(value) or value <= 0.0:
         raise ParameterError(f"{name} must be a finite number > 0, got {value!r}")
     return value
 
 
-def _non_negative(name: str, value: float) -> float:
-    value = float(value)
+def _non_negative(name: str, value) -> float:
+    value = _number(name, value)
     if not math.isfinite(value) or value < 0.0:
         raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
     return value
+
+
+def _check_fields(record, checks: dict) -> None:
+    """Replace each field of a frozen dataclass by its checked value (``checks``: name -> check)."""
+    for name, check in checks.items():
+        object.__setattr__(record, name, check(name, getattr(record, name)))
 
 
 @dataclass(frozen=True)
@@ -56,16 +74,14 @@ class LinkParams:
     thickness: float = 0.0
 
     def __post_init__(self):
-        _positive("link length", self.length)
-        _positive("link linear_density", self.linear_density)
-        _positive("link flexural_rigidity (EI)", self.flexural_rigidity)
-        _non_negative("link modal_damping", self.modal_damping)
-        _non_negative("link thickness", self.thickness)
-        if isinstance(self.n_modes, bool) or int(self.n_modes) != self.n_modes or self.n_modes < 0:
-            raise ParameterError(f"link n_modes must be an integer >= 0, got {self.n_modes!r}")
-        if self.mode_shape not in MODE_SHAPES:
-            raise ParameterError(
-                f"link mode_shape must be one of {MODE_SHAPES}, got {self.mode_shape!r}")
+        _check_fields(self, {"length": _positive, "linear_density": _positive, "flexural_rigidity": _positive,
+                             "modal_damping": _non_negative, "thickness": _non_negative})
+        if (isinstance(self.n_modes, bool) or not isinstance(self.n_modes, numbers.Integral)
+                or not 0 <= self.n_modes <= MAX_MODES_PER_LINK):
+            raise ParameterError(f"n_modes must be an integer in [0, {MAX_MODES_PER_LINK}], got {self.n_modes!r}")
+        object.__setattr__(self, "n_modes", int(self.n_modes))
+        if not isinstance(self.mode_shape, str) or self.mode_shape not in MODE_SHAPES:
+            raise ParameterError(f"mode_shape must be one of {MODE_SHAPES}, got {self.mode_shape!r}")
 
 
 @dataclass(frozen=True)
@@ -84,11 +100,8 @@ class JointParams:
     viscous_friction: float = 0.0
 
     def __post_init__(self):
-        _positive("joint stall_torque", self.stall_torque)
-        _positive("joint no_load_speed", self.no_load_speed)
-        _non_negative("joint mass", self.mass)
-        _non_negative("joint hub_inertia", self.hub_inertia)
-        _non_negative("joint viscous_friction", self.viscous_friction)
+        _check_fields(self, {"stall_torque": _positive, "no_load_speed": _positive, "mass": _non_negative,
+                             "hub_inertia": _non_negative, "viscous_friction": _non_negative})
 
 
 @dataclass(frozen=True)
@@ -99,8 +112,7 @@ class PayloadParams:
     inertia: float = 0.0
 
     def __post_init__(self):
-        _non_negative("payload mass", self.mass)
-        _non_negative("payload inertia", self.inertia)
+        _check_fields(self, {"mass": _non_negative, "inertia": _non_negative})
 
 
 @dataclass(frozen=True)
@@ -116,14 +128,17 @@ class ArmParams:
     def __post_init__(self):
         object.__setattr__(self, "links", tuple(self.links))
         object.__setattr__(self, "joints", tuple(self.joints))
-        object.__setattr__(self, "gravity", tuple(float(g) for g in self.gravity))
         if not self.links:
-            raise ParameterError("an arm needs at least one link")
+            raise ParameterError("links: an arm needs at least one link")
         if len(self.joints) != len(self.links):
             raise ParameterError(
-                f"one joint per link: got {len(self.links)} links and {len(self.joints)} joints")
-        if len(self.gravity) != 2 or not all(math.isfinite(g) for g in self.gravity):
+                f"joints: one joint per link, got {len(self.links)} links and {len(self.joints)} joints")
+        if (not isinstance(self.gravity, (list, tuple)) or len(self.gravity) != 2
+                or not all(math.isfinite(_number("gravity", g)) for g in self.gravity)):
             raise ParameterError(f"gravity must be two finite numbers (x, y), got {self.gravity!r}")
+        object.__setattr__(self, "gravity", tuple(float(g) for g in self.gravity))
+        if not isinstance(self.name, str):
+            raise ParameterError(f"name must be a string, got {self.name!r}")
 
     @property
     def n_joints(self) -> int:
@@ -149,24 +164,18 @@ class ArmParams:
     # ----------------------------------------------------------------- YAML
     @classmethod
     def from_dict(cls, data: dict) -> "ArmParams":
+        """An arm from its description (the arm-file layout); ParameterError names the field."""
         if not isinstance(data, dict):
             raise ParameterError(f"an arm description is a mapping, got {type(data).__name__}")
         known = {"name", "source", "notes", "links", "joints", "payload", "gravity"}
         unknown = set(data) - known
         if unknown:
             raise ParameterError(f"unknown arm keys {sorted(unknown)}; known: {sorted(known)}")
-        try:
-            links = [_build(LinkParams, d, f"links[{i}]") for i, d in enumerate(data["links"])]
-            joints = [_build(JointParams, d, f"joints[{i}]") for i, d in enumerate(data["joints"])]
-        except KeyError as exc:
-            raise ParameterError(f"arm description lacks {exc.args[0]!r}") from None
+        links = [_build(LinkParams, d, f"links[{i}]") for i, d in enumerate(_records(data, "links"))]
+        joints = [_build(JointParams, d, f"joints[{i}]") for i, d in enumerate(_records(data, "joints"))]
         payload = _build(PayloadParams, data.get("payload") or {}, "payload")
-        gravity = _value(data.get("gravity", (0.0, 0.0)))
-        try:
-            return cls(links=links, joints=joints, payload=payload, gravity=tuple(gravity),
-                       name=str(data.get("name", "arm")))
-        except (TypeError, ValueError) as exc:
-            raise ParameterError(f"gravity: {exc}") from None
+        return cls(links=links, joints=joints, payload=payload, gravity=_value(data.get("gravity", (0.0, 0.0))),
+                   name=_value(data.get("name", "arm")))
 
     @classmethod
     def from_yaml(cls, path) -> "ArmParams":
@@ -182,10 +191,24 @@ class ArmParams:
             raise ParameterError(f"{path}: {exc}") from None
 
 
+def _records(data: dict, key: str) -> list:
+    """The list of mappings under ``key`` (links or joints)."""
+    if key not in data:
+        raise ParameterError(f"arm description lacks {key!r}")
+    records = data[key]
+    if not isinstance(records, list):
+        raise ParameterError(f"{key} must be a list of mappings, got {records!r}")
+    return records
+
+
 def _build(kind, data, where):
     if not isinstance(data, dict):
         raise ParameterError(f"{where} must be a mapping, got {data!r}")
     names = {f.name for f in dataclasses.fields(kind)}
+    required = [f.name for f in dataclasses.fields(kind) if f.default is dataclasses.MISSING]
+    missing = [name for name in required if name not in data]
+    if missing:
+        raise ParameterError(f"{where} lacks {missing}")
     values = {}
     for key, value in data.items():
         if key not in names:
@@ -193,8 +216,6 @@ def _build(kind, data, where):
         values[key] = _value(value)
     try:
         return kind(**values)
-    except TypeError as exc:
-        raise ParameterError(f"{where}: {exc}") from None
     except ParameterError as exc:
         raise ParameterError(f"{where}: {exc}") from None
 
