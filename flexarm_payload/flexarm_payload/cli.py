@@ -15,34 +15,24 @@ from pathlib import Path
 import yaml
 
 from flexarm_sim import ArmParams
-from flexarm_sim.plant_settings import DEFAULT_ARM, validate_plant_settings
+from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
+from flexarm_sim.graph import CONTROLLER_NODE, NODE_BUILTIN_PARAMETERS, PLANT_NODE, SEARCH_NODE, read_params_file
+from flexarm_sim.plant_settings import DEFAULT_ARM, PLANT_SETTINGS, validate_plant_settings
 
 from .search import SearchConfig, run_search
-from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, validate_search_settings
+from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
 
 
 def load_params_file(path) -> dict:
-    """{node: parameters} from a ROS 2 parameters file (``node: {ros__parameters: ...}``)."""
-    try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"cannot read parameters file {path}: {exc}") from None
-    sections = {}
-    for node, body in data.items():
-        params = (body or {}).get("ros__parameters", {})
-        sections[node.strip("/")] = _flatten(params)
+    """{section: parameters} of a ROS 2 parameters file for the plant, controller and search
+    nodes: what each node started with ``--params-file`` takes (wildcard sections included)."""
+    declared = {PLANT_NODE: {s.name for s in PLANT_SETTINGS}, CONTROLLER_NODE: {s.name for s in CONTROLLER_SETTINGS},
+                SEARCH_NODE: {s.name for s in SEARCH_SETTINGS}}
+    sections = read_params_file(path, declared)
+    for values in sections.values():
+        for name in NODE_BUILTIN_PARAMETERS:
+            values.pop(name, None)  # simulated time: the in-process search has no clock of its own
     return sections
-
-
-def _flatten(params: dict, prefix: str = "") -> dict:
-    flat = {}
-    for key, value in params.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            flat.update(_flatten(value, name + "."))
-        else:
-            flat[name] = value
-    return flat
 
 
 def config_from_sections(sections: dict) -> SearchConfig:

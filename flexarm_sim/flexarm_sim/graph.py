@@ -24,16 +24,20 @@ heartbeat republish of an unanswered sample is not answered again).
 from __future__ import annotations
 
 import os
+import re
 import signal
 import struct
 import sys
+from pathlib import Path
 from typing import NamedTuple
 
 import rclpy
+import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
+from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -200,6 +204,52 @@ def declare_settings(node, table, arm=None) -> dict:
         if s.name in values:
             node.declare_parameter(s.name, values[s.name], describe(s, values[s.name]))
     return {s.name: node.get_parameter(s.name).value for s in table}
+
+
+def _matches(key: str, node_fqn: str) -> bool:
+    """Whether a parameters-file key (``plant``, ``/plant``, ``/**``, ``/*/plant``, ``/**/plant``)
+    names the node ``node_fqn`` (rcl's rules: ``*`` one name token, ``**`` any number)."""
+    key = key if key.startswith("/") else "/" + key
+    tokens = [re.escape(t) if t not in ("*", "**") else t for t in key.strip("/").split("/")]
+    pattern = "".join("(/[^/]+)*" if t == "**" else "/[^/]+" if t == "*" else "/" + t for t in tokens)
+    return re.fullmatch(pattern, node_fqn) is not None
+
+
+#: parameters rclpy declares on every node itself
+NODE_BUILTIN_PARAMETERS = ("use_sim_time",)
+
+
+def read_params_file(path, declared: dict, namespace: str = "/") -> dict:
+    """{node name: {parameter: value}} that a ROS 2 parameters file gives each node of
+    ``declared`` ({node name: names of the parameters it declares}; nodes in ``namespace``),
+    read with rclpy's parser. As a node does, wildcard sections (``/**``, ``/*/plant``) come
+    first and give only declared parameters; the node's own sections follow in file order and
+    give every name (an unknown one is left for the settings table to refuse). Nested names
+    are flattened (``trajectory.type``); ValueError with the reason for a bad file."""
+    try:
+        keys = [str(k) for k in (yaml.safe_load(Path(path).read_text()) or {})]
+    except (OSError, yaml.YAMLError, TypeError) as exc:
+        raise ValueError(f"cannot read parameters file {path}: {exc}") from None
+    sections = {}
+    for name, names in declared.items():
+        fqn = f"{namespace.rstrip('/')}/{name}"
+        matching = [k for k in keys if _matches(k, fqn)]
+        wildcard = _params_of(path, [k for k in matching if "*" in k])
+        own = _params_of(path, [k for k in matching if "*" not in k])
+        sections[name] = {**{k: v for k, v in wildcard.items() if k in names or k in NODE_BUILTIN_PARAMETERS},
+                          **own}
+    return sections
+
+
+def _params_of(path, keys) -> dict:
+    """{name: python value} of the sections ``keys`` of a parameters file (rclpy's parser)."""
+    if not keys:
+        return {}
+    try:
+        params = parameter_dict_from_yaml_file(str(path), target_nodes=keys)
+    except (RuntimeError, TypeError, ValueError, AttributeError) as exc:
+        raise ValueError(f"parameters file {path}: {exc}") from None
+    return {n: parameter_value_to_python(p.value) for n, p in params.items()}
 
 
 # ------------------------------------------------------------------ running a node
