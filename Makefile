@@ -19,9 +19,10 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 COLCON := $(abspath $(VENV))/bin/colcon
 STAMP  := $(VENV)/.stamp
+TEST_STAMP := $(VENV)/.test-stamp
 PKGS   := flexarm_sim flexarm_control flexarm_payload
 
-.PHONY: help venv demo test bench reproduce colcon clean distclean
+.PHONY: help venv demo test bench soak reproduce colcon clean distclean
 
 help:
 	@echo "flexarm make targets:"
@@ -29,6 +30,7 @@ help:
 	@echo "  demo       run the end-to-end demo (python -m flexarm_payload.demo), ROS_DOMAIN_ID=$(ROS_DOMAIN_ID)"
 	@echo "  test       run the test suite (pytest tests)"
 	@echo "  bench      run the benchmarks (bench/run.py)"
+	@echo "  soak       run the soak benchmark (bench/soak.py: RSS of plant and controller over many trials)"
 	@echo "  reproduce  regenerate the reported results (python -m flexarm_payload.papers)"
 	@echo "  colcon     colcon build of ros_ws (plain install, no --symlink-install)"
 	@echo "  clean      remove build products, caches and outputs (keeps .venv)"
@@ -49,11 +51,19 @@ $(STAMP): requirements.txt $(foreach p,$(PKGS),$(p)/setup.py)
 demo: $(STAMP)
 	$(PY) -m flexarm_payload.demo
 
-test: $(STAMP)
+# the test-only tools (requirements-test.txt) on top of the run-time venv
+$(TEST_STAMP): requirements-test.txt $(STAMP)
+	$(PIP) install -r requirements-test.txt
+	touch $@
+
+test: $(TEST_STAMP)
 	$(PY) -m pytest -q -p no:cacheprovider tests
 
 bench: $(STAMP)
 	$(PY) bench/run.py
+
+soak: $(STAMP)
+	$(PY) bench/soak.py
 
 reproduce: $(STAMP)
 	$(PY) -m flexarm_payload.papers

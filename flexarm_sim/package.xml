@@ -8,17 +8,21 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- also numba (the compiled kernels) and casadi (flexarm_sim.symbolic, used by the planner):
-       no rosdep keys here; pip install them (requirements.txt) -->
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-casadi</exec_depend>
+  <!-- python3-* keys without a rosdep rule on a distribution (numba, casadi, mcap, rosbags, dask,
+       pyarrow on some): pip install -r requirements.txt, which pins every one -->
 
   <test_depend>python3-pytest</test_depend>
 

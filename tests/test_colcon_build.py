@@ -111,10 +111,12 @@ def test_sim_config_installed(colcon_ws):
 
 
 def _installed_env(colcon_ws, ros_env_factory):
-    site = colcon_ws / 'install' / 'flexarm_sim' / PY_SITE
+    """The environment ``source install/setup.bash`` gives: the packages' site folders first on
+    PYTHONPATH, their prefixes on AMENT_PREFIX_PATH."""
     env = ros_env_factory()
-    env['PYTHONPATH'] = os.pathsep.join(
-        [str(site)] + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
+    sites = [str(colcon_ws / 'install' / pkg / PY_SITE) for pkg in PACKAGES]
+    env['PYTHONPATH'] = os.pathsep.join(sites + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(str(colcon_ws / 'install' / pkg) for pkg in PACKAGES)
     env['PATH'] = os.pathsep.join([str(Path(sys.executable).parent), env.get('PATH', '')])
     return env
 
@@ -168,3 +170,34 @@ def test_installed_plant_starts(colcon_ws, ros_env_factory, tmp_path):
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(timeout=10)
         t.join(5)
+
+
+def _launch_constants(path: Path) -> dict:
+    """The module-level literal constants of a launch file (read with ast: launch is not installed here)."""
+    import ast
+    tree = ast.parse(path.read_text())
+    return {target.id: ast.literal_eval(node.value) for node in tree.body if isinstance(node, ast.Assign)
+            for target in node.targets if isinstance(target, ast.Name) and target.id.isupper()}
+
+
+def test_launch_file_names_installed_executables_and_parameters(colcon_ws):
+    install = colcon_ws / 'install'
+    launch = install / 'flexarm_payload' / 'share' / 'flexarm_payload' / 'launch' / 'flexarm.launch.py'
+    assert launch.is_file(), 'launch file not installed'
+    constants = _launch_constants(launch)
+    assert len(constants['NODES']) == 3
+    for package, executable in constants['NODES']:
+        exe = install / package / 'lib' / package / executable
+        assert exe.is_file() and os.access(exe, os.X_OK), f'the launch file starts {exe}, which is not installed'
+    params = install / 'flexarm_payload' / 'share' / 'flexarm_payload' / constants['PARAMS_FILE']
+    assert params.is_file(), f'the launch file takes {params}, which is not installed'
+
+
+def test_installed_demo_finds_its_parameters_file(colcon_ws, ros_env_factory, tmp_path):
+    env = _installed_env(colcon_ws, ros_env_factory)
+    code = 'from flexarm_payload.demo import params_file; print(params_file())'
+    proc = subprocess.run([sys.executable, '-c', code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == str(colcon_ws / 'install' / 'flexarm_payload' / 'share' / 'flexarm_payload'
+                                      / 'config' / 'demo.yaml')

@@ -15,14 +15,18 @@ import subprocess
 import sys
 from pathlib import Path
 
-CONFIG = Path(__file__).resolve().parent.parent / "config" / "demo.yaml"
+#: the demo's parameters file, relative to the package's source folder or its installed share folder
+PARAMS_FILE = Path("config") / "demo.yaml"
 
 
-def _params_file() -> Path:
-    if CONFIG.exists():
-        return CONFIG
-    share = Path(sys.prefix) / "share" / "flexarm_payload" / "config" / "demo.yaml"
-    return share
+def params_file() -> Path:
+    """The demo's parameters file: in the source tree (editable install), else in the package's
+    share folder of the ament index (colcon install)."""
+    source = Path(__file__).resolve().parent.parent / PARAMS_FILE
+    if source.exists():
+        return source
+    from ament_index_python.packages import get_package_share_directory
+    return Path(get_package_share_directory("flexarm_payload")) / PARAMS_FILE
 
 
 def graph_env(domain_id: str) -> dict:
@@ -69,7 +73,7 @@ def run_graph_search(params: Path, out: Path, logs: Path, env: dict, search_log=
 def main() -> int:
     env = graph_env(os.environ.get("ROS_DOMAIN_ID", "42"))
     out = Path(os.environ.get("FLEXARM_DEMO_OUT", "out/demo"))
-    params = _params_file()
+    params = params_file()
     logs = out / "logs"
     print(f"flexarm demo: plant + controller + search on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
           f"(localhost only), parameters {params}, output {out}", flush=True)

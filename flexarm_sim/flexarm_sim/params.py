@@ -11,8 +11,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-import os
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -226,18 +224,17 @@ def _value(entry):
 
 
 def config_dir() -> Path:
-    """The folder of built-in arm files: in the source tree, or <prefix>/share/flexarm_sim/config
-    of the install this module runs from (colcon: install/flexarm_sim/lib/python3.x/site-packages)."""
+    """The folder of built-in arm files: in the source tree (editable install), else
+    share/flexarm_sim/config of the package in the ament index (colcon install)."""
     here = Path(__file__).resolve().parent.parent / "config"
     if here.is_dir():
         return here
-    install_prefixes = [str(p) for p in Path(__file__).resolve().parents]
-    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + install_prefixes + [sys.prefix]
-    for prefix in prefixes:
-        candidate = Path(prefix) / "share" / "flexarm_sim" / "config"
-        if prefix and candidate.is_dir():
-            return candidate
-    raise ParameterError("cannot find flexarm_sim's config folder")
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    try:
+        return Path(get_package_share_directory("flexarm_sim")) / "config"
+    except PackageNotFoundError:
+        raise ParameterError("cannot find flexarm_sim's config folder (source tree or ament index: "
+                             "is the install's setup script sourced?)") from None
 
 
 def resolve_arm_file(name_or_path) -> Path:
