@@ -9,7 +9,14 @@ metadata record with the serialized bag metadata).  ``ros2 bag play``,
 
 This is a plain library: it creates no ROS node or context.  rclpy is imported
 only lazily, for its CDR (de)serialisation in :meth:`BagWriter.write` and
-:meth:`BagMessage.decode`.
+:meth:`BagMessage.decode`; :func:`message_class` imports the class of a message
+type only from an installed interface package (an allow-list, see there).
+
+Order: :class:`BagWriter` writes the messages in non-decreasing log time (a bounded
+reorder buffer, see there); :func:`check_message_order` checks a bag as
+``mcap doctor --strict-message-order`` does.  Reading (:func:`read_bag`,
+:func:`bag_info`) goes through ``rosbags.rosbag2.Reader`` (module :mod:`.reader`
+says what it adds); the files of a bag are merged in log-time order.
 
 Crash safety: :class:`BagWriter` writes into ``<name>.partial/`` and only on
 :meth:`BagWriter.close` finalises the MCAP summary, writes ``metadata.yaml``
@@ -33,20 +40,26 @@ re-encoded bytes are the exact payload with zero padding; rclpy decodes them to 
 """
 
 
+from .check import check_message_order
 from .format import (METADATA_FILE, METADATA_VERSION, PARTIAL_SUFFIX, BagError,
-                     UnfinishedBagError)
-from .reader import BagMessage, bag_info, is_finished, read_bag
-from .writer import BagWriter
+                     UnfinishedBagError, message_class)
+from .reader import BagMessage, bag_files, bag_info, is_finished, read_bag
+from .writer import DEFAULT_REORDER_WINDOW_NS, BagWriter, LogTimeOrderError
 
 __all__ = [
     'BagError',
     'BagMessage',
     'BagWriter',
+    'DEFAULT_REORDER_WINDOW_NS',
+    'LogTimeOrderError',
     'METADATA_FILE',
     'METADATA_VERSION',
     'PARTIAL_SUFFIX',
     'UnfinishedBagError',
+    'bag_files',
     'bag_info',
+    'check_message_order',
     'is_finished',
+    'message_class',
     'read_bag',
 ]

@@ -243,10 +243,36 @@ def type_info(msg_type: str) -> Tuple[str, str, bool]:
     return definition, type_hash, canonical
 
 
+#: the ament resource type under which every installed interface package lists its interfaces
+INTERFACES_RESOURCE = 'rosidl_interfaces'
+
+
+def _interfaces(pkg: str) -> Optional[frozenset]:
+    """The interface files (``msg/Clock.msg`` ...) that the ament index lists for ``pkg``."""
+    for share in _share_dirs():
+        f = share / 'ament_index' / 'resource_index' / INTERFACES_RESOURCE / pkg
+        if f.is_file():
+            return frozenset(f.read_text(encoding='utf-8').split())
+    return None
+
+
 @functools.lru_cache(maxsize=None)
 def message_class(msg_type: str):
+    """The rclpy class of an installed message type; never imports anything else.
+
+    Allow-list: ``pkg/msg/Name`` is imported only if the ament index (``share/ament_index`` of
+    the prefixes in ``AMENT_PREFIX_PATH``, this Python's prefix and ``/opt/ros/jazzy``) lists
+    ``msg/Name.msg`` or ``msg/Name.idl`` for ``pkg`` under the ``rosidl_interfaces`` resource
+    type, as every installed interface package does.  Anything else (``this/msg/Zen``,
+    ``os/msg/system``) raises ``ValueError`` before an import.
+    """
     pkg, ns, name = _split_type(msg_type)
-    return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
+    listed = _interfaces(pkg) if ns == 'msg' else None
+    if not listed or not {f'msg/{name}.msg', f'msg/{name}.idl'} & listed:
+        raise ValueError(f'{msg_type!r} is not a message type of an installed interface package '
+                         f'(none lists it under the ament index resource {INTERFACES_RESOURCE!r}); '
+                         'refused, nothing imported')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
 
 
 def type_of_message(msg: Any) -> str:

@@ -1,16 +1,27 @@
-"""Reading bags: :func:`read_bag`, :func:`bag_info`, :func:`is_finished` (finished bags only)."""
+"""Reading bags through rosbags: :func:`read_bag`, :func:`bag_info`, :func:`is_finished`.
+
+Each MCAP file is read with ``rosbags.rosbag2.Reader``, which checks the magic, the
+footer, the summary offsets and every chunk's CRC (when its chunk is read), and takes the
+counts and time range from the summary's statistics.  What it does not check, this module
+adds: the footer's summary CRC (mcap's ``Writer`` writes one), that the message counts of
+``metadata.yaml`` and of the MCAP summaries agree, and that every file named in
+``metadata.yaml`` is a file of the bag directory.  The files of a bag are merged in log-time
+order (rosbags reads a directory's files one after the other).
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import io
+import operator
 import struct
 import zlib
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any, Dict, Iterator, List, Optional, Tuple
 
 import yaml
-from mcap.reader import SeekingReader
+from rosbags.rosbag2 import Reader
 
 from .format import (FOOTER_LEN, MCAP_MAGIC, METADATA_FILE, PARTIAL_SUFFIX, BagError, PathLike,
                      UnfinishedBagError, message_class)
@@ -26,12 +37,11 @@ class BagMessage:
     data: bytes
 
     def decode(self) -> Any:
-        """Deserialise ``data`` into the rclpy message object."""
+        """Deserialise ``data`` into the rclpy message object (an installed interface type only)."""
         try:
             cls = message_class(self.msg_type)
         except (ImportError, AttributeError, ValueError) as exc:
-            raise BagError(None, f'cannot decode {self.topic} ({self.msg_type}): message '
-                                 f'class not importable: {exc}') from exc
+            raise BagError(None, f'cannot decode {self.topic} ({self.msg_type}): {exc}') from exc
         from rclpy.serialization import deserialize_message
         try:
             return deserialize_message(self.data, cls)
@@ -64,7 +74,23 @@ def _load_metadata(bag_dir: Path) -> Dict[str, Any]:
     files = info.get('relative_file_paths')
     if not isinstance(files, list) or not files or not all(isinstance(f, str) for f in files):
         raise BagError(meta_path, 'relative_file_paths is missing or empty')
+    listed = [f.get('path') for f in info.get('files') or [] if isinstance(f, dict)]
+    for name in files + listed:
+        _inside(bag_dir, name)
     return info
+
+
+def _inside(bag_dir: Path, name: Any) -> Path:
+    """``bag_dir / name`` if ``name`` is a plain file name that stays in ``bag_dir``."""
+    if not isinstance(name, str) or not name or PurePath(name).name != name \
+            or name in ('.', '..'):
+        raise BagError(bag_dir / METADATA_FILE, f'file {name!r} is not a file name in the bag '
+                                                'directory (refused)')
+    path = bag_dir / name
+    if not path.resolve().is_relative_to(bag_dir.resolve()):
+        raise BagError(bag_dir / METADATA_FILE, f'file {name!r} resolves to {path.resolve()}, '
+                                                'outside the bag directory (refused)')
+    return path
 
 
 def _resolve(path: PathLike) -> Tuple[Path, List[Path], Optional[Dict[str, Any]]]:
@@ -89,85 +115,61 @@ def _resolve(path: PathLike) -> Tuple[Path, List[Path], Optional[Dict[str, Any]]
     return p, [p], None
 
 
-class _McapFile:
-    """An MCAP file whose framing and summary were checked."""
+def _diagnose(path: Path, exc: Exception) -> BagError:
+    """A one-line BagError for an MCAP file rosbags refused (or failed on)."""
+    try:
+        with open(path, 'rb') as fh:
+            head = fh.read(len(MCAP_MAGIC))
+            size = fh.seek(0, io.SEEK_END)
+            fh.seek(max(0, size - len(MCAP_MAGIC)))
+            tail = fh.read()
+    except OSError as err:
+        return BagError(path, f'cannot open: {err.strerror or err}')
+    if head != MCAP_MAGIC:
+        return BagError(path, 'not an MCAP file (bad magic at start)')
+    if tail != MCAP_MAGIC or size < 2 * len(MCAP_MAGIC) + FOOTER_LEN:
+        return BagError(path, f'truncated or unfinished MCAP file ({size} bytes, no footer and end '
+                              'magic: it was cut or its writer did not finish)')
+    return BagError(path, f'corrupt MCAP file ({exc})')
 
-    def __init__(self, path: Path):
-        self.path = path
-        try:
-            self.fh = open(path, 'rb')
-        except OSError as exc:
-            raise BagError(path, f'cannot open: {exc.strerror or exc}') from None
-        try:
-            self._check()
-            self.fh.seek(0)
-            self.reader = SeekingReader(self.fh, validate_crcs=True)
-            self.header = self.reader.get_header()
-            self.summary = self.reader.get_summary()
-        except BagError:
-            self.fh.close()
-            raise
-        except Exception as exc:  # noqa: BLE001 - any parse failure means a corrupt file
-            self.fh.close()
-            raise BagError(path, f'corrupt MCAP file ({type(exc).__name__}: {exc})') from None
-        if self.summary is None or self.summary.statistics is None:
-            self.fh.close()
-            raise BagError(path, 'MCAP file has no summary/statistics (not finalised)')
 
-    def _check(self) -> None:
-        fh = self.fh
-        size = fh.seek(0, io.SEEK_END)
-        fh.seek(0)
-        head = fh.read(len(MCAP_MAGIC))
-        if head != MCAP_MAGIC:
-            raise BagError(self.path, 'not an MCAP file (bad magic at start)')
-        if size < 2 * len(MCAP_MAGIC) + FOOTER_LEN:
-            raise BagError(self.path, f'truncated MCAP file ({size} bytes)')
-        fh.seek(size - len(MCAP_MAGIC) - FOOTER_LEN)
-        tail = fh.read()
-        footer, magic = tail[:FOOTER_LEN], tail[FOOTER_LEN:]
-        if magic != MCAP_MAGIC or footer[0] != 0x02 or \
-                struct.unpack_from('<Q', footer, 1)[0] != FOOTER_LEN - 9:
-            raise BagError(self.path, 'truncated or unfinished MCAP file (no footer and '
-                                      'end magic: it was cut or its writer did not finish)')
+def _check_summary_crc(path: Path) -> None:
+    """The footer's summary CRC (neither rosbags nor mcap's reader checks it)."""
+    with open(path, 'rb') as fh:
+        footer_pos = fh.seek(0, io.SEEK_END) - len(MCAP_MAGIC) - FOOTER_LEN
+        fh.seek(footer_pos)
+        footer = fh.read(FOOTER_LEN)
         summary_start, _, summary_crc = struct.unpack_from('<QQI', footer, 9)
-        if summary_start == 0:
-            raise BagError(self.path, 'MCAP file has no summary section')
-        footer_pos = size - len(MCAP_MAGIC) - FOOTER_LEN
-        if not len(MCAP_MAGIC) < summary_start < footer_pos:
-            raise BagError(self.path, 'corrupt MCAP footer (summary offset out of range)')
         if summary_crc:
             fh.seek(summary_start)
-            crc = zlib.crc32(fh.read(footer_pos - summary_start) + footer[:FOOTER_LEN - 4])
-            if crc != summary_crc:
-                raise BagError(self.path, 'corrupt MCAP summary (CRC mismatch)')
-
-    def topics(self) -> Dict[str, Tuple[str, int]]:
-        """topic -> (type, message count) from the summary."""
-        s = self.summary
-        out: Dict[str, Tuple[str, int]] = {}
-        for cid, ch in s.channels.items():
-            schema = s.schemas.get(ch.schema_id)
-            msg_type = schema.name if schema is not None else ''
-            n = s.statistics.channel_message_counts.get(cid, 0)
-            prev = out.get(ch.topic)
-            out[ch.topic] = (msg_type, n + (prev[1] if prev else 0))
-        return out
-
-    def close(self) -> None:
-        self.fh.close()
+            if zlib.crc32(fh.read(footer_pos - summary_start) + footer[:-4]) != summary_crc:
+                raise BagError(path, 'corrupt MCAP summary (CRC mismatch)')
 
 
-def _open_all(files: List[Path]) -> List[_McapFile]:
-    opened: List[_McapFile] = []
+def _open(path: Path) -> Reader:
+    """A rosbags reader of one finished MCAP file, open."""
     try:
-        for f in files:
-            opened.append(_McapFile(f))
+        reader = Reader(path)
+        reader.open()
+    except Exception as exc:  # noqa: BLE001 - rosbags' ReaderError, or a parse failure
+        raise _diagnose(path, exc) from None
+    try:
+        _check_summary_crc(path)
     except BaseException:
-        for o in opened:
-            o.close()
+        reader.close()
         raise
-    return opened
+    return reader
+
+
+def bag_files(path: PathLike) -> List[Path]:
+    """The MCAP files of a finished bag (directory or bare .mcap), each checked readable.
+
+    Raises :class:`BagError` for a missing, unfinished, truncated or corrupt bag.
+    """
+    _, files, _ = _resolve(path)
+    for f in files:
+        _open(f).close()
+    return files
 
 
 def bag_info(path: PathLike) -> Dict[str, Any]:
@@ -178,23 +180,21 @@ def bag_info(path: PathLike) -> Dict[str, Any]:
     start/end are None for a bag without messages.
     """
     root, files, info = _resolve(path)
-    opened = _open_all(files)
-    try:
-        topics: Dict[str, Dict[str, Any]] = {}
-        count, start, end = 0, None, None
-        for f in opened:
-            st = f.summary.statistics
-            count += st.message_count
-            if st.message_count:
-                t0, t1 = st.message_start_time, st.message_end_time
+    topics: Dict[str, Dict[str, Any]] = {}
+    count, start, end = 0, None, None
+    for f in files:
+        reader = _open(f)
+        try:
+            count += reader.message_count
+            if reader.message_count:
+                t0, t1 = reader.start_time, reader.end_time - 1  # rosbags: end is exclusive
                 start = t0 if start is None else min(start, t0)
                 end = t1 if end is None else max(end, t1)
-            for name, (msg_type, n) in f.topics().items():
-                entry = topics.setdefault(name, {'type': msg_type, 'count': 0})
-                entry['count'] += n
-    finally:
-        for f in opened:
-            f.close()
+            for conn in reader.connections:
+                entry = topics.setdefault(conn.topic, {'type': conn.msgtype, 'count': 0})
+                entry['count'] += conn.msgcount
+        finally:
+            reader.close()
     custom: Dict[str, str] = {}
     if info is not None:
         if info.get('message_count') != count:
@@ -219,28 +219,22 @@ def bag_info(path: PathLike) -> Dict[str, Any]:
 
 
 def read_bag(path: PathLike) -> Iterator[BagMessage]:
-    """Iterate over the messages of a finished bag in log-time order.
+    """Iterate over the messages of a finished bag in log-time order (ties in file order).
 
     The bag (directory or bare .mcap) is checked before the first message is
     returned; :class:`BagError` is raised for a missing, unfinished, truncated
     or corrupt bag (also mid-iteration if a chunk turns out corrupt).
     """
-    _, files, _ = _resolve(path)
-    for f in _open_all(files):
-        f.close()
-    return _iter_messages(files)
+    files = bag_files(path)
+    return heapq.merge(*(_messages(f) for f in files), key=operator.attrgetter('t_ns'))
 
 
-def _iter_messages(files: List[Path]) -> Iterator[BagMessage]:
-    for path in files:
-        f = _McapFile(path)
-        try:
-            for schema, channel, message in f.reader.iter_messages(log_time_order=True):
-                yield BagMessage(channel.topic, schema.name if schema else '',
-                                 message.log_time, bytes(message.data))
-        except BagError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - any failure here means corrupt data
-            raise BagError(path, f'corrupt MCAP data ({type(exc).__name__}: {exc})') from None
-        finally:
-            f.close()
+def _messages(path: Path) -> Iterator[BagMessage]:
+    reader = _open(path)
+    try:
+        for conn, t_ns, data in reader.messages():
+            yield BagMessage(conn.topic, conn.msgtype, t_ns, bytes(data))
+    except Exception as exc:  # noqa: BLE001 - any failure here means corrupt data
+        raise BagError(path, f'corrupt MCAP data ({exc})') from None
+    finally:
+        reader.close()

@@ -1,8 +1,9 @@
-"""Writing bags: :class:`BagWriter` (crash-safe: ``<name>.partial/`` until closed)."""
+"""Writing bags: :class:`BagWriter` (crash-safe: ``<name>.partial/`` until closed, in log-time order)."""
 
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import operator
 import os
 import shutil
@@ -14,6 +15,14 @@ from mcap.writer import CompressionType, IndexType, Writer
 from .format import (INT64_MAX, LIBRARY, METADATA_FILE, METADATA_VERSION, PARTIAL_SUFFIX, ROS_DISTRO,
                      PathLike, canonical_cdr, dump_yaml, normalize_type, qos_profile, type_info,
                      type_of_message)
+
+#: how far (ns of log time) a message may lag the newest one written before it (see BagWriter)
+DEFAULT_REORDER_WINDOW_NS = 1_000_000_000
+
+
+class LogTimeOrderError(ValueError):
+    """A message came later than the writer's reorder window allows: its log time is older
+    than a message already written to the file."""
 
 
 def _fsync_dir(path: Path) -> None:
@@ -56,11 +65,21 @@ class BagWriter:
     ``overwrite=True`` (the old bag is then replaced on close).  ``custom_data``
     (str -> str) goes into ``metadata.yaml``; ``compression`` is ``None``,
     ``'zstd'`` or ``'lz4'`` (MCAP chunk compression).  Not thread-safe.
+
+    Log-time order: the file holds its messages in non-decreasing log time (what
+    ``mcap doctor --strict-message-order`` and ``ros2 bag play`` expect), ties in write
+    order, whatever small disorder the caller has.  A written message is held in a
+    reorder buffer until a message at least ``reorder_window_ns`` newer has been
+    written (or :meth:`close`), so a message may lag the newest one written before it
+    by up to ``reorder_window_ns``; one that lags more, i.e. is older than a message
+    already in the file, raises :class:`LogTimeOrderError` (nothing is written out
+    of order).  The buffer holds at most ``reorder_window_ns`` of log time.
     """
 
     def __init__(self, path: PathLike, *, overwrite: bool = False,
                  custom_data: Optional[Mapping[str, str]] = None,
-                 compression: Optional[str] = None, chunk_size: int = 1 << 20):
+                 compression: Optional[str] = None, chunk_size: int = 1 << 20,
+                 reorder_window_ns: int = DEFAULT_REORDER_WINDOW_NS):
         self.path = Path(path)
         if not self.path.name or self.path.name.endswith(PARTIAL_SUFFIX):
             raise ValueError(f'bad bag path {str(path)!r}')
@@ -75,6 +94,9 @@ class BagWriter:
             raise ValueError(f'compression must be None, "zstd" or "lz4", not {compression!r}')
         self._compression = comp[compression]
         self._chunk_size = int(chunk_size)
+        self._window = operator.index(reorder_window_ns)
+        if self._window < 0:
+            raise ValueError(f'reorder_window_ns must be >= 0, not {self._window}')
         self._overwrite = overwrite
         if not overwrite:
             for p in (self.path, self.partial_path):
@@ -92,6 +114,9 @@ class BagWriter:
         self._start = INT64_MAX
         self._end = 0
         self._count = 0
+        # the reorder buffer: a heap of (log time, write index, channel id, data, sequence)
+        self._held: List[tuple] = []
+        self._flushed = -1  # log time of the last message written to the file
         self._state = 'open'
         self._fh = open(self.partial_path / self.mcap_name, 'xb')
         self._writer = self._new_writer(self._fh, chunked=True, have_topics=True)
@@ -182,12 +207,26 @@ class BagWriter:
         t = operator.index(t_ns)
         if not 0 <= t <= INT64_MAX:
             raise ValueError(f't_ns={t} is outside [0, 2**63)')
+        if t < self._flushed:
+            raise LogTimeOrderError(
+                f'{top.name}: log time {t} is older than {self._flushed}, already written to '
+                f'{self.path}: a message may lag the newest one by at most reorder_window_ns='
+                f'{self._window}')
         top.count += 1
-        self._writer.add_message(top.channel_id, log_time=t, data=data, publish_time=t,
-                                 sequence=top.count & 0xFFFFFFFF)
+        heapq.heappush(self._held, (t, self._count, top.channel_id, data, top.count & 0xFFFFFFFF))
         self._count += 1
         self._start = min(self._start, t)
         self._end = max(self._end, t)
+        self._flush(self._end - self._window)
+
+    def _flush(self, until_ns: int) -> None:
+        """Write the held messages with log time <= ``until_ns`` to the file, oldest first."""
+        held = self._held
+        while held and held[0][0] <= until_ns:
+            t, _, channel_id, data, sequence = heapq.heappop(held)
+            self._writer.add_message(channel_id, log_time=t, data=data, publish_time=t,
+                                     sequence=sequence)
+            self._flushed = t
 
     def _metadata(self) -> Dict[str, Any]:
         start = self._start if self._count else INT64_MAX
@@ -223,6 +262,7 @@ class BagWriter:
         self._check_open()
         self._state = 'closing'
         try:
+            self._flush(INT64_MAX)
             if self._count == 0:
                 # Nothing in a chunk: rewrite the (header-only) file unchunked so that
                 # no empty ChunkIndex/Schema/Channel groups get SummaryOffsets.
