@@ -24,6 +24,7 @@ sys.path.insert(0, str(PAYLOAD_PKG))
 from flexarm_payload.bag import (  # noqa: E402
     PARTIAL_SUFFIX,
     BagError,
+    BagMessage,
     BagWriter,
     UnfinishedBagError,
     bag_info,
@@ -538,3 +539,105 @@ def test_qos_dict_and_short_type_name(tmp_path):
 def test_library_created_no_ros_context():
     import rclpy
     assert not rclpy.ok()  # nothing here called rclpy.init()
+
+
+# ------------------------------------------- what the reader adds to rosbags
+
+
+def test_corrupt_summary_detected(written, tmp_path):
+    """rosbags does not check the footer's summary CRC: the reader does."""
+    path, _ = written
+    shutil.copytree(path, tmp_path / 'bad')
+    f = tmp_path / 'bad' / 'trial_0001_0.mcap'
+    data = bytearray(f.read_bytes())
+    summary_start = struct.unpack_from('<Q', data, len(data) - 8 - 29 + 9)[0]
+    pos = data.index(b'/payload_estimate', summary_start)  # a channel record of the summary
+    data[pos + 1] ^= 0x01  # '/qayload_estimate'
+    f.write_bytes(bytes(data))
+    for call in (bag_info, lambda p: list(read_bag(p))):
+        with pytest.raises(BagError, match=r'corrupt MCAP summary \(CRC mismatch\)'):
+            call(tmp_path / 'bad')
+
+
+def test_metadata_count_must_match_the_mcap_summary(written, tmp_path):
+    path, messages = written
+    shutil.copytree(path, tmp_path / 'bad')
+    meta = tmp_path / 'bad' / 'metadata.yaml'
+    meta.write_text(meta.read_text().replace(f'message_count: {len(messages)}\n',
+                                             f'message_count: {len(messages) + 1}\n', 1))
+    with pytest.raises(BagError, match=f'metadata.yaml says {len(messages) + 1} messages but the MCAP '
+                                       f'summary counts {len(messages)}'):
+        bag_info(tmp_path / 'bad')
+
+
+def test_files_of_a_bag_are_merged_in_log_time_order(tmp_path):
+    """A bag of two MCAP files whose times interleave reads as one log-time ordered stream."""
+    def clock(t):
+        c = Clock()
+        _stamp(c.clock, t)
+        return c
+    for name, times in (('a', [1, 4, 5]), ('b', [2, 3, 6])):
+        with BagWriter(tmp_path / name) as w:
+            w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+            for t in times:
+                w.write('/clock', clock(t), t)
+    bag = tmp_path / 'split'
+    shutil.copytree(tmp_path / 'a', bag)
+    shutil.copy(tmp_path / 'b' / 'b_0.mcap', bag / 'b_0.mcap')
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    info = meta['rosbag2_bagfile_information']
+    info['relative_file_paths'] = ['a_0.mcap', 'b_0.mcap']
+    info['message_count'] = 6
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+    assert [m.t_ns for m in read_bag(bag)] == [1, 2, 3, 4, 5, 6]
+    assert [m.decode().clock.nanosec for m in read_bag(bag)] == [1, 2, 3, 4, 5, 6]
+    got = bag_info(bag)
+    assert (got['message_count'], got['start_ns'], got['end_ns']) == (6, 1, 6)
+    assert got['topics'] == {'/clock': {'type': 'rosgraph_msgs/msg/Clock', 'count': 6}}
+
+
+def _point_metadata_at(bag, name):
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    meta['rosbag2_bagfile_information']['relative_file_paths'] = [name]
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+
+
+@pytest.mark.parametrize('kind', ['dotdot', 'absolute', 'subdir', 'symlink_out', 'files_entry'])
+def test_file_names_outside_the_bag_directory_are_refused(written, tmp_path, kind):
+    path, _ = written
+    outside = tmp_path / 'outside_0.mcap'
+    shutil.copy(path / 'trial_0001_0.mcap', outside)
+    bag = tmp_path / 'deep' / 'er' / 'bag'
+    shutil.copytree(path, bag)
+    if kind == 'dotdot':
+        _point_metadata_at(bag, '../../../outside_0.mcap')
+    elif kind == 'absolute':
+        _point_metadata_at(bag, str(outside))
+    elif kind == 'subdir':
+        _point_metadata_at(bag, 'sub/trial_0001_0.mcap')
+    elif kind == 'symlink_out':
+        (bag / 'trial_0001_0.mcap').unlink()
+        (bag / 'trial_0001_0.mcap').symlink_to(outside)
+    else:  # the files: list names a path outside too
+        meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
+        meta['rosbag2_bagfile_information']['files'][0]['path'] = '../outside_0.mcap'
+        (bag / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+    for call in (bag_info, read_bag):
+        with pytest.raises(BagError, match=r'(outside the bag directory|not a file name in the bag '
+                                           r'directory) \(refused\)') as err:
+            call(bag)
+        assert str(bag / 'metadata.yaml') in str(err.value)
+
+
+@pytest.mark.parametrize('msg_type', ['this/msg/Zen', 'os/msg/system', 'antigravity/msg/Fly',
+                                      'std_msgs/msg/NoSuchType', 'std_srvs/srv/Trigger'])
+def test_message_class_imports_only_installed_interfaces(msg_type):
+    from flexarm_payload.bag import message_class
+    module = msg_type.split('/')[0]
+    before = module in sys.modules
+    with pytest.raises(ValueError, match='not a message type of an installed interface package'):
+        message_class(msg_type)
+    assert (module in sys.modules) == before  # nothing imported
+    with pytest.raises(BagError, match='refused, nothing imported'):
+        BagMessage('/x', msg_type, 0, b'\x00\x01\x00\x00').decode()
+    assert message_class('std_msgs/msg/Float64MultiArray') is Float64MultiArray
