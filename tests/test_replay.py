@@ -245,3 +245,40 @@ def test_a_bad_bag_exits_2_with_the_bag_error(trial, tmp_path, ros_env, make_bag
     assert out.returncode == 2, out.stdout + out.stderr
     assert f"[replay] error: {err.value}" in out.stderr
     assert "Traceback" not in out.stdout + out.stderr
+
+
+def _in_namespace(trial, namespace):
+    """The trial bag as recorded from an arm in ``namespace`` (topics /arm1/clock ...)."""
+    bag = trial["tmp"] / namespace.strip("/")
+    if not bag.exists():
+        with BagWriter(bag) as w:
+            for topic in TOPICS:
+                w.add_topic(namespace + topic, TYPE_NAMES[topic])
+            for m in read_bag(trial["bag"]):
+                w.write_serialized(namespace + m.topic, m.data, m.t_ns)
+    return bag
+
+
+def test_lockstep_replay_in_a_namespace_drives_the_controller_of_that_namespace(trial, ros_env, tmp_path):
+    bag, answers = _in_namespace(trial, "/arm1"), tmp_path / "answers"
+    with NodeProcess("flexarm-controller", "--ros-args", "-r", "__ns:=/arm1", "-p", f"run_duration:={DURATION}",
+                     env=ros_env, log_dir=tmp_path) as controller:
+        out = run_replay(str(bag), "--lockstep", "--reset", "--output", str(answers),
+                         "--ros-args", "-r", "__ns:=/arm1", env=ros_env)
+        assert controller.alive()
+    log = out.stdout + out.stderr
+    assert out.returncode == 0, log
+    assert "/arm1/controller/reset: " in log  # the relative reset service, in the replay's namespace
+    assert f"{N} answers (0 missed, 0 beyond the recording)" in log and "max |diff| = 0" in log, log
+    counts = {t: v["count"] for t, v in bag_info(answers)["topics"].items()}
+    assert counts == {**{"/arm1" + t: N + 1 for t in PLANT_TOPICS}, "/arm1" + CMD: N}
+    written = [m for m in read_bag(answers) if m.topic == "/arm1" + CMD]
+    assert np.array_equal(commands_of(m.data for m in written), trial["commands"])
+
+
+def test_lockstep_replay_of_a_namespaced_bag_outside_its_namespace_says_where(trial, ros_env):
+    bag = _in_namespace(trial, "/arm1")
+    out = run_replay(str(bag), "--lockstep", env=ros_env, timeout=30)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert ("no plant samples to replay in lockstep (none of /clock, /strain_gauges, /tip_position, "
+            "/joint_states); the bag has /arm1/clock: run the replay in that namespace") in out.stderr

@@ -9,26 +9,35 @@ Usage::
 -p topics:="[/a, /b]" -p loop:=true``; a command-line argument wins over a parameter).
 
 Timed mode (default): every recorded message of the selected topics is published with its
-recorded type, as the recorded CDR bytes (rclpy's ``Publisher.publish(bytes)`` publishes a
-serialized message as is), spaced by the recorded log times divided by ``rate``.
+recorded type, on its recorded (absolute) name, as the recorded CDR bytes (rclpy's
+``Publisher.publish(bytes)`` publishes a serialized message as is), spaced by the recorded log
+times divided by ``rate``.
 
-Lockstep mode: the recorded plant samples (``/clock``, ``/strain_gauges``, ``/tip_position``,
-``/joint_states`` of one stamp, see :func:`lockstep_samples`) are published one at a time, and
-the next one only after the consumer's command on ``/effort_controller/commands`` arrived, so
-a fresh controller computes its own commands for the recorded measurements.  The recorded
+Lockstep mode: the recorded plant samples (``clock``, ``strain_gauges``, ``tip_position``,
+``joint_states`` of one stamp, see :func:`lockstep_samples`) are published one at a time, and
+the next one only after the consumer's command on ``effort_controller/commands`` arrived, so
+a fresh controller computes its own commands for the recorded measurements.  These names are
+resolved in the replay's namespace: a bag recorded from an arm in ``/arm1`` (topics
+``/arm1/clock`` ...) is replayed in lockstep with ``--ros-args -r __ns:=/arm1``, against a
+controller in ``/arm1`` (its ``controller/reset`` is ``/arm1/controller/reset``); no names are
+mapped.  The recorded
 commands are not republished; the answers are compared with them at the end (and written,
 with the samples, to ``--output`` if given).  Samples the recording left unanswered (the one
 at ``run_duration``) get a short grace period instead of the answer timeout.  An unanswered
 sample is republished every heartbeat period (the plant's; the controller answers a stamp once).
 
-Exit status: 0 done (or interrupted), 1 lockstep without a consumer, 2 bad arguments or a
-missing / truncated / corrupt bag (one ``[replay] error: ...`` line on stderr, no traceback).
+Safety: a recorded message type is imported only from an installed interface package
+(:func:`flexarm_payload.bag.message_class`: an allow-list from the ament index), and the bag's
+files must lie in the bag directory; anything else is refused before an import.
+
+Exit status: 0 done (or interrupted), 1 lockstep without a consumer, 2 bad arguments, a
+refused message type or a missing / truncated / corrupt bag (one ``[replay] error: ...`` line
+on stderr, no traceback).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 from pathlib import Path
@@ -40,18 +49,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, PLANT_SAMPLE_TOPICS,
-                               REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, stamp,
+                               REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init, stamp,
                                subscription)
 from flexarm_sim.parameter_table import Setting
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
-from .bag import BagError, BagMessage, BagWriter, bag_info, read_bag
+from .bag import BagError, BagMessage, BagWriter, bag_info, message_class, read_bag
 
-#: the plant's per-sample topics, in the order a lockstep replay publishes them
+#: the plant's per-sample topics in the root namespace, in the order a lockstep replay publishes them
 PLANT_TOPICS = tuple(topic.in_namespace() for topic in PLANT_SAMPLE_TOPICS)
-COMMAND_TOPIC = EFFORT_COMMANDS.in_namespace()
-#: what a lockstep consumer (the controller) subscribes
-CONSUMER_INPUTS = tuple(topic.in_namespace() for topic in CONTROLLER_INPUTS)
 #: message types whose CDR payload starts with a builtin_interfaces/Time (a header or the clock)
 _STAMP_FIRST = frozenset({
     "rosgraph_msgs/msg/Clock", "std_msgs/msg/Header", "sensor_msgs/msg/JointState",
@@ -105,9 +111,9 @@ def lockstep_samples(bag_path, topics: Iterable[str] = PLANT_TOPICS
     return sorted(groups.items())
 
 
-def recorded_commands(bag_path) -> List[BagMessage]:
-    """The recorded ``/effort_controller/commands`` in log-time order."""
-    return [m for m in read_bag(bag_path) if m.topic == COMMAND_TOPIC]
+def recorded_commands(bag_path, topic: str = EFFORT_COMMANDS.in_namespace()) -> List[BagMessage]:
+    """The recorded commands (``/effort_controller/commands`` unless ``topic``) in log-time order."""
+    return [m for m in read_bag(bag_path) if m.topic == topic]
 
 
 def expected_answers(samples, commands: Sequence[BagMessage]) -> Dict[int, Optional[BagMessage]]:
@@ -128,11 +134,6 @@ def expected_answers(samples, commands: Sequence[BagMessage]) -> Dict[int, Optio
     return {t: (commands[k] if k < len(commands) else None) for k, t in enumerate(stamps)}
 
 
-def _message_class(msg_type: str):
-    pkg, ns, name = msg_type.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
-
-
 # ------------------------------------------------------------------------ arguments
 
 
@@ -144,7 +145,7 @@ def _parser() -> argparse.ArgumentParser:
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--rate", type=float, help="speed factor of the timed replay (default 1.0)")
     mode.add_argument("--lockstep", action="store_true",
-                      help="publish one plant sample per consumer command (and /clock)")
+                      help="publish one plant sample per consumer command (and clock)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics")
     p.add_argument("--loop", action="store_true", default=None, help="replay again and again")
     p.add_argument("--wait-timeout", type=float, default=None,
@@ -153,7 +154,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="lockstep: seconds to wait for the command answering a sample (5)")
     p.add_argument("--output", help="lockstep: write the samples and the answers to this bag")
     p.add_argument("--reset", action="store_true",
-                   help="lockstep: call /controller/reset before the first pass too "
+                   help="lockstep: call controller/reset before the first pass too "
                         "(it is always called between --loop passes)")
     return p
 
@@ -188,6 +189,12 @@ class _Stop(Exception):
 class ReplayNode(Node):
     def __init__(self, cli: argparse.Namespace):
         super().__init__(REPLAY_NODE)
+        # lockstep names, resolved in the replay's namespace (a timed replay uses the recorded ones)
+        namespace = self.get_namespace()
+        self.plant_topics = tuple(topic.in_namespace(namespace) for topic in PLANT_SAMPLE_TOPICS)
+        self.clock_topic = CLOCK.in_namespace(namespace)
+        self.command_topic = EFFORT_COMMANDS.in_namespace(namespace)
+        self.consumer_inputs = tuple(topic.in_namespace(namespace) for topic in CONTROLLER_INPUTS)
         declare_settings(self, REPLAY_SETTINGS)
         self.declare_parameter("topics", Parameter.Type.STRING_ARRAY,
                                describe(_TOPICS_SETTING, None))  # no default: every topic
@@ -218,15 +225,25 @@ class ReplayNode(Node):
                 raise ValueError(f"topics not in the bag: {unknown} (it has {sorted(types)})")
         selected = set(cfg.topics or types)
         if cfg.mode == "lockstep":
-            plant = [t for t in PLANT_TOPICS if t in types and t in selected]
+            types.setdefault(self.clock_topic, CLOCK.type_name)
+            selected = {t for t in self.plant_topics if t in types and t in selected} | {self.clock_topic}
+        try:  # before anything is read: only installed interface types, nothing else imported
+            self.classes = {t: message_class(types[t]) for t in selected | {self.command_topic} if t in types}
+        except (ImportError, AttributeError, ValueError) as exc:
+            raise BagError(cfg.bag, f"a recorded message type is refused: {exc}") from None
+        if cfg.mode == "lockstep":
+            plant = [t for t in self.plant_topics if t in selected]
             self.samples = lockstep_samples(cfg.bag, plant)
             if not self.samples:
-                raise BagError(cfg.bag, f"no plant samples to replay in lockstep (none of {PLANT_TOPICS})")
-            commands = recorded_commands(cfg.bag)
+                recorded = sorted(t for t in types if t.endswith(f"/{CLOCK.name}") and t != self.clock_topic)
+                hint = (f"; the bag has {', '.join(recorded)}: run the replay in that namespace "
+                        "(--ros-args -r __ns:=/...)" if recorded else "")
+                raise BagError(cfg.bag, f"no plant samples to replay in lockstep (none of "
+                                        f"{', '.join(self.plant_topics)}){hint}")
+            commands = recorded_commands(cfg.bag, self.command_topic)
             self.expected = expected_answers(self.samples, commands)
             self.recorded = commands
-            types.setdefault(CLOCK.in_namespace(), CLOCK.type_name)
-            self.pub_topics = [CLOCK.in_namespace()] + [t for t in plant if t != CLOCK.in_namespace()]
+            self.pub_topics = [self.clock_topic] + [t for t in plant if t != self.clock_topic]
             self.total = len(self.samples)
         else:
             self.messages = [m for m in read_bag(cfg.bag) if m.topic in selected]
@@ -235,11 +252,6 @@ class ReplayNode(Node):
             self.pub_topics = sorted({m.topic for m in self.messages})
             self.total = len(self.messages)
         self.types = types
-        try:
-            self.classes = {t: _message_class(types[t]) for t in set(self.pub_topics) | {COMMAND_TOPIC}
-                            if t in types}
-        except (ImportError, AttributeError, ValueError) as exc:
-            raise BagError(cfg.bag, f"a recorded message type is not importable: {exc}") from None
         self.pubs = {t: self.create_publisher(self.classes[t], t, STREAM) for t in self.pub_topics}
         self.answers: List[bytes] = []
         if cfg.mode == "lockstep":
@@ -270,14 +282,14 @@ class ReplayNode(Node):
     def _wait_for_matches(self) -> bool:
         """Wait (up to wait_timeout) for subscribers on the topics before the first publish.
 
-        Timed: all published topics. Lockstep: the consumer's inputs (/joint_states,
-        /strain_gauges) and a publisher on the command topic; the other topics are not waited
+        Timed: all published topics. Lockstep: the consumer's inputs (joint_states,
+        strain_gauges) and a publisher on the command topic; the other topics are not waited
         for (a controller does not subscribe them).
         """
         timeout = self.cfg.wait_timeout
         deadline = time.monotonic() + timeout
         lockstep = self.cfg.mode == "lockstep"
-        needed = [t for t in self.pubs if not lockstep or t in CONSUMER_INPUTS] or list(self.pubs)
+        needed = [t for t in self.pubs if not lockstep or t in self.consumer_inputs] or list(self.pubs)
         while True:
             missing = [t for t in needed if self.pubs[t].get_subscription_count() == 0]
             no_consumer = lockstep and self.sub_cmd.get_publisher_count() == 0
@@ -285,7 +297,7 @@ class ReplayNode(Node):
                 others = [t for t in self.pubs if t not in needed and self.pubs[t].get_subscription_count() == 0]
                 self.get_logger().info(
                     f"matched subscribers on {', '.join(needed)}"
-                    + (f" and a publisher on {COMMAND_TOPIC}" if lockstep else "")
+                    + (f" and a publisher on {self.command_topic}" if lockstep else "")
                     + (f" (none yet on {', '.join(others)})" if others else ""))
                 return True
             if time.monotonic() >= deadline:
@@ -295,7 +307,7 @@ class ReplayNode(Node):
                         + ("" if no_consumer else "; publishing anyway"))
                 if no_consumer:
                     self.get_logger().error(
-                        f"no publisher on {COMMAND_TOPIC} after {timeout:g} s: lockstep needs a "
+                        f"no publisher on {self.command_topic} after {timeout:g} s: lockstep needs a "
                         "consumer (start a controller)")
                 return not no_consumer
             self._spin_for(0.02)
@@ -338,18 +350,18 @@ class ReplayNode(Node):
         for topic in self.pub_topics:
             if topic in sample:
                 self.pubs[topic].publish(sample[topic].data)
-            elif topic == CLOCK.in_namespace():
+            elif topic == self.clock_topic:
                 self.pubs[topic].publish(CLOCK.msg_type(clock=stamp(t_ns)))
 
     def _lockstep_pass(self):
         from rclpy.serialization import deserialize_message
-        cmd_cls = self.classes.get(COMMAND_TOPIC)
+        cmd_cls = self.classes.get(self.command_topic)
         if cmd_cls is None:
             cmd_cls = EFFORT_COMMANDS.msg_type
         writer = None
         if self.cfg.output:
             writer = BagWriter(self.cfg.output, custom_data={"replayed_from": str(self.cfg.bag)})
-            for topic in self.pub_topics + [COMMAND_TOPIC]:
+            for topic in self.pub_topics + [self.command_topic]:
                 writer.add_topic(topic, self.types.get(topic, EFFORT_COMMANDS.type_name))
         answered: List[Tuple[int, bytes]] = []
         missed, extra, last_pct = 0, 0, -1
@@ -372,7 +384,7 @@ class ReplayNode(Node):
                     data = self.answers[before]
                     answered.append((t_ns, data))
                     if writer is not None:
-                        writer.write_serialized(COMMAND_TOPIC, data, t_ns)
+                        writer.write_serialized(self.command_topic, data, t_ns)
                     if not expect:
                         extra += 1
                 elif expect:
@@ -402,21 +414,22 @@ class ReplayNode(Node):
     def _reset_consumer(self) -> bool:
         from std_srvs.srv import Trigger
         client = self.create_client(Trigger, CONTROLLER_RESET)
+        name = client.service_name  # resolved in the replay's namespace
         try:
             deadline = time.monotonic() + max(self.cfg.wait_timeout, 1.0)
             while not client.service_is_ready():
                 if time.monotonic() > deadline:
-                    self.get_logger().error(f"{CONTROLLER_RESET} is not available")
+                    self.get_logger().error(f"{name} is not available")
                     return False
                 self._spin_for(0.05)
             future = client.call_async(Trigger.Request())
             deadline = time.monotonic() + self.cfg.answer_timeout
             while not future.done():
                 if time.monotonic() > deadline:
-                    self.get_logger().error(f"{CONTROLLER_RESET} did not answer")
+                    self.get_logger().error(f"{name} did not answer")
                     return False
                 self._spin_for(0.01)
-            self.get_logger().info(f"{CONTROLLER_RESET}: {future.result().message}")
+            self.get_logger().info(f"{name}: {future.result().message}")
             return True
         finally:
             self.destroy_client(client)
@@ -430,7 +443,7 @@ def _error(text: str) -> int:
 def main(args=None) -> int:
     argv = list(sys.argv if args is None else args)
     cli = _parser().parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    note = init(argv)
     node = None
     try:
         try:
@@ -438,6 +451,8 @@ def main(args=None) -> int:
         except (ValueError, rclpy.exceptions.ParameterException,
                 rclpy.exceptions.InvalidTopicNameException) as exc:  # BagError is a ValueError
             return _error(str(exc))
+        if note:
+            node.get_logger().info(note)
         return node.run()
     except BagError as exc:
         return _error(str(exc))
