@@ -13,7 +13,7 @@ from mcap.writer import Writer
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from flexarm_payload.bag import (DEFAULT_REORDER_WINDOW_NS, BagWriter, LogTimeOrderError, bag_info,
+from flexarm_payload.bag import (DEFAULT_REORDER_DEPTH, BagWriter, LogTimeOrderError, bag_info,
                                  check_message_order, read_bag)
 
 MS = 1_000_000
@@ -68,10 +68,10 @@ def test_writer_puts_a_trial_with_late_answers_in_log_time_order(tmp_path):
     assert got == want
 
 
-def test_writer_sorts_shuffled_input_within_the_window(tmp_path):
+def test_writer_sorts_shuffled_input_within_the_buffer(tmp_path):
     rng = random.Random(10)
     base = [('/a' if i % 3 else '/b', 1_700_000_000 * 10**9 + i * MS) for i in range(2000)]
-    # every message moved by up to 50 ms of log time: well inside the default 1 s window
+    # every message moved by up to 50 ms (50 places): well inside the default buffer
     shuffled = sorted(base, key=lambda r: r[1] + rng.uniform(-50, 50) * MS)
     assert shuffled != base
     bag = _write_rows(tmp_path / 'shuffled', shuffled, compression='zstd')
@@ -84,29 +84,39 @@ def test_writer_sorts_shuffled_input_within_the_window(tmp_path):
 
 
 def test_a_message_older_than_one_already_written_is_refused(tmp_path):
-    with BagWriter(tmp_path / 'late', reorder_window_ns=10 * MS) as w:
+    with BagWriter(tmp_path / 'late', reorder_depth=2) as w:
         w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
-        w.write_serialized('/clock', CLOCK_CDR, 100 * MS)
-        w.write_serialized('/clock', CLOCK_CDR, 95 * MS)  # 5 ms late: reordered
-        w.write_serialized('/clock', CLOCK_CDR, 200 * MS)  # writes 95 and 100 ms to the file
-        w.write_serialized('/clock', CLOCK_CDR, 190 * MS)  # lags the newest by 10 ms: fine, written
-        with pytest.raises(LogTimeOrderError, match=r'/clock: log time 99000000 is older than 190000000'):
-            w.write_serialized('/clock', CLOCK_CDR, 99 * MS)
-        w.write_serialized('/clock', CLOCK_CDR, 190 * MS)  # a tie with the last one written is fine
-    assert [m.t_ns for m in read_bag(tmp_path / 'late')] == [95 * MS, 100 * MS, 190 * MS, 190 * MS, 200 * MS]
+        for t in (100, 95, 200, 190):  # the buffer holds two: 95 and 100 go to the file
+            w.write_serialized('/clock', CLOCK_CDR, t * MS)
+        with pytest.raises(LogTimeOrderError, match=r'/clock: log time 99000000 is older than 100000000'):
+            w.write_serialized('/clock', CLOCK_CDR, 99 * MS)  # three later ones came before it
+        w.write_serialized('/clock', CLOCK_CDR, 100 * MS)  # a tie with the last one written is fine
+    assert [m.t_ns for m in read_bag(tmp_path / 'late')] == [95 * MS, 100 * MS, 100 * MS, 190 * MS, 200 * MS]
     assert bag_info(tmp_path / 'late')['message_count'] == 5  # the refused one is not counted
     assert check_message_order(tmp_path / 'late') == []
 
 
-def test_window_zero_writes_at_once_and_refuses_any_disorder(tmp_path):
-    with BagWriter(tmp_path / 'strict', reorder_window_ns=0) as w:
+def test_a_stray_far_future_log_time_does_not_flush_the_buffer(tmp_path):
+    """E.g. a command logged at the previous trial's last /clock (the demo's trial_006 on main):
+    it takes one place in the buffer, the messages after it are still put in order."""
+    stray = 3_000 * MS
+    with BagWriter(tmp_path / 'stray', reorder_depth=3) as w:
+        w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+        for t in (stray, 1, 3, 2, 5, 4, 6):
+            w.write_serialized('/clock', CLOCK_CDR, t)
+    assert [m.t_ns for m in read_bag(tmp_path / 'stray')] == [1, 2, 3, 4, 5, 6, stray]
+    assert check_message_order(tmp_path / 'stray') == []
+
+
+def test_depth_zero_writes_at_once_and_refuses_any_disorder(tmp_path):
+    with BagWriter(tmp_path / 'strict', reorder_depth=0) as w:
         w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
         w.write_serialized('/clock', CLOCK_CDR, 2)
         with pytest.raises(LogTimeOrderError):
             w.write_serialized('/clock', CLOCK_CDR, 1)
-    with pytest.raises(ValueError, match='reorder_window_ns'):
-        BagWriter(tmp_path / 'negative', reorder_window_ns=-1)
-    assert DEFAULT_REORDER_WINDOW_NS == 10**9
+    with pytest.raises(ValueError, match='reorder_depth'):
+        BagWriter(tmp_path / 'negative', reorder_depth=-1)
+    assert DEFAULT_REORDER_DEPTH == 10_000
 
 
 def test_the_writer_still_types_checks_and_sorts_rclpy_messages(tmp_path):

@@ -12,7 +12,7 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from flexarm_payload.bag import bag_info, is_finished, read_bag
+from flexarm_payload.bag import bag_info, check_message_order, is_finished, read_bag
 from flexarm_payload.cli import config_from_sections, load_params_file, mlcc_main
 from flexarm_payload.search import SearchConfig, run_search
 from flexarm_payload.search_node import TrialRecorder
@@ -144,6 +144,7 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
     n = 1000
     for trial in graph["trials"]:
         assert is_finished(trial["bag"])
+        assert check_message_order(trial["bag"]) == [], trial["index"]  # as `mcap doctor --strict-message-order`
         with Reader(trial["bag"]) as reader:
             types = {c.topic: c.msgtype for c in reader.connections}
             counts = {c.topic: c.msgcount for c in reader.connections}

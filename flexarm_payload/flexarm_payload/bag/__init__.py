@@ -44,13 +44,13 @@ from .check import check_message_order
 from .format import (METADATA_FILE, METADATA_VERSION, PARTIAL_SUFFIX, BagError,
                      UnfinishedBagError, message_class)
 from .reader import BagMessage, bag_files, bag_info, is_finished, read_bag
-from .writer import DEFAULT_REORDER_WINDOW_NS, BagWriter, LogTimeOrderError
+from .writer import DEFAULT_REORDER_DEPTH, BagWriter, LogTimeOrderError
 
 __all__ = [
     'BagError',
     'BagMessage',
     'BagWriter',
-    'DEFAULT_REORDER_WINDOW_NS',
+    'DEFAULT_REORDER_DEPTH',
     'LogTimeOrderError',
     'METADATA_FILE',
     'METADATA_VERSION',

@@ -16,12 +16,12 @@ from .format import (INT64_MAX, LIBRARY, METADATA_FILE, METADATA_VERSION, PARTIA
                      PathLike, canonical_cdr, dump_yaml, normalize_type, qos_profile, type_info,
                      type_of_message)
 
-#: how far (ns of log time) a message may lag the newest one written before it (see BagWriter)
-DEFAULT_REORDER_WINDOW_NS = 1_000_000_000
+#: how many messages the reorder buffer holds (see BagWriter)
+DEFAULT_REORDER_DEPTH = 10_000
 
 
 class LogTimeOrderError(ValueError):
-    """A message came later than the writer's reorder window allows: its log time is older
+    """A message came later than the writer's reorder buffer allows: its log time is older
     than a message already written to the file."""
 
 
@@ -68,18 +68,19 @@ class BagWriter:
 
     Log-time order: the file holds its messages in non-decreasing log time (what
     ``mcap doctor --strict-message-order`` and ``ros2 bag play`` expect), ties in write
-    order, whatever small disorder the caller has.  A written message is held in a
-    reorder buffer until a message at least ``reorder_window_ns`` newer has been
-    written (or :meth:`close`), so a message may lag the newest one written before it
-    by up to ``reorder_window_ns``; one that lags more, i.e. is older than a message
-    already in the file, raises :class:`LogTimeOrderError` (nothing is written out
-    of order).  The buffer holds at most ``reorder_window_ns`` of log time.
+    order, whatever small disorder the caller has.  Written messages are held in a
+    reorder buffer of ``reorder_depth`` messages; when it is full, the oldest (by log time,
+    ties in write order) goes to the file, and :meth:`close` writes the rest.  So a message
+    is accepted if fewer than ``reorder_depth`` of the messages written before it have a
+    later log time, whatever their log times are (a stray far-future log time takes one
+    place in the buffer, it does not flush it).  A message older than one already in the
+    file raises :class:`LogTimeOrderError`, and nothing is written out of order.
     """
 
     def __init__(self, path: PathLike, *, overwrite: bool = False,
                  custom_data: Optional[Mapping[str, str]] = None,
                  compression: Optional[str] = None, chunk_size: int = 1 << 20,
-                 reorder_window_ns: int = DEFAULT_REORDER_WINDOW_NS):
+                 reorder_depth: int = DEFAULT_REORDER_DEPTH):
         self.path = Path(path)
         if not self.path.name or self.path.name.endswith(PARTIAL_SUFFIX):
             raise ValueError(f'bad bag path {str(path)!r}')
@@ -94,9 +95,9 @@ class BagWriter:
             raise ValueError(f'compression must be None, "zstd" or "lz4", not {compression!r}')
         self._compression = comp[compression]
         self._chunk_size = int(chunk_size)
-        self._window = operator.index(reorder_window_ns)
-        if self._window < 0:
-            raise ValueError(f'reorder_window_ns must be >= 0, not {self._window}')
+        self._depth = operator.index(reorder_depth)
+        if self._depth < 0:
+            raise ValueError(f'reorder_depth must be >= 0, not {self._depth}')
         self._overwrite = overwrite
         if not overwrite:
             for p in (self.path, self.partial_path):
@@ -210,19 +211,19 @@ class BagWriter:
         if t < self._flushed:
             raise LogTimeOrderError(
                 f'{top.name}: log time {t} is older than {self._flushed}, already written to '
-                f'{self.path}: a message may lag the newest one by at most reorder_window_ns='
-                f'{self._window}')
+                f'{self.path}: {self._depth} or more messages with later log times came before '
+                f'it (reorder_depth={self._depth})')
         top.count += 1
         heapq.heappush(self._held, (t, self._count, top.channel_id, data, top.count & 0xFFFFFFFF))
         self._count += 1
         self._start = min(self._start, t)
         self._end = max(self._end, t)
-        self._flush(self._end - self._window)
+        self._flush(self._depth)
 
-    def _flush(self, until_ns: int) -> None:
-        """Write the held messages with log time <= ``until_ns`` to the file, oldest first."""
+    def _flush(self, keep: int) -> None:
+        """Write the oldest held messages to the file until ``keep`` are left."""
         held = self._held
-        while held and held[0][0] <= until_ns:
+        while len(held) > keep:
             t, _, channel_id, data, sequence = heapq.heappop(held)
             self._writer.add_message(channel_id, log_time=t, data=data, publish_time=t,
                                      sequence=sequence)
@@ -262,7 +263,7 @@ class BagWriter:
         self._check_open()
         self._state = 'closing'
         try:
-            self._flush(INT64_MAX)
+            self._flush(0)
             if self._count == 0:
                 # Nothing in a chunk: rewrite the (header-only) file unchunked so that
                 # no empty ChunkIndex/Schema/Channel groups get SummaryOffsets.
