@@ -641,3 +641,11 @@ def test_message_class_imports_only_installed_interfaces(msg_type):
     with pytest.raises(BagError, match='refused, nothing imported'):
         BagMessage('/x', msg_type, 0, b'\x00\x01\x00\x00').decode()
     assert message_class('std_msgs/msg/Float64MultiArray') is Float64MultiArray
+
+
+def test_a_bare_file_must_be_an_mcap_file(written, tmp_path):
+    path, _ = written
+    for name in ('trial.db3', 'trial.bin'):  # rosbags would open a .db3 with its sqlite3 reader
+        shutil.copy(path / 'trial_0001_0.mcap', tmp_path / name)
+        with pytest.raises(BagError, match=r'not a bag \(a directory, or an MCAP file named \*.mcap\)'):
+            bag_info(tmp_path / name)

@@ -112,6 +112,8 @@ def _resolve(path: PathLike) -> Tuple[Path, List[Path], Optional[Dict[str, Any]]
             raise BagError(p, 'not a bag directory (no metadata.yaml)')
         info = _load_metadata(p)
         return p, [p / f for f in info['relative_file_paths']], info
+    if p.suffix != '.mcap':
+        raise BagError(p, 'not a bag (a directory, or an MCAP file named *.mcap)')
     return p, [p], None
 
 
