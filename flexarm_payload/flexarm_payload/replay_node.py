@@ -20,11 +20,11 @@ a fresh controller computes its own commands for the recorded measurements.  The
 resolved in the replay's namespace: a bag recorded from an arm in ``/arm1`` (topics
 ``/arm1/clock`` ...) is replayed in lockstep with ``--ros-args -r __ns:=/arm1``, against a
 controller in ``/arm1`` (its ``controller/reset`` is ``/arm1/controller/reset``); no names are
-mapped.  The recorded
-commands are not republished; the answers are compared with them at the end (and written,
-with the samples, to ``--output`` if given).  Samples the recording left unanswered (the one
-at ``run_duration``) get a short grace period instead of the answer timeout.  An unanswered
-sample is republished every heartbeat period (the plant's; the controller answers a stamp once).
+mapped.  The recorded commands are not republished; the answers are compared with them at the
+end (and written, with the samples, to ``--output`` if given).  Samples the recording left
+unanswered (the one at ``run_duration``) get a short grace period instead of the answer
+timeout.  An unanswered sample is republished every heartbeat period (the plant's; the
+controller answers a stamp once).
 
 Safety: a recorded message type is imported only from an installed interface package
 (:func:`flexarm_payload.bag.message_class`: an allow-list from the ament index), and the bag's
@@ -227,8 +227,9 @@ class ReplayNode(Node):
         if cfg.mode == "lockstep":
             types.setdefault(self.clock_topic, CLOCK.type_name)
             selected = {t for t in self.plant_topics if t in types and t in selected} | {self.clock_topic}
+        wanted = selected | ({self.command_topic} if cfg.mode == "lockstep" else set())
         try:  # before anything is read: only installed interface types, nothing else imported
-            self.classes = {t: message_class(types[t]) for t in selected | {self.command_topic} if t in types}
+            self.classes = {t: message_class(types[t]) for t in wanted if t in types}
         except (ImportError, AttributeError, ValueError) as exc:
             raise BagError(cfg.bag, f"a recorded message type is refused: {exc}") from None
         if cfg.mode == "lockstep":
