@@ -1,10 +1,18 @@
 """Controller node: SMC + observer (or open loop / computed torque) over ros2_control topics.
 
-Subscribes ``/joint_states`` and ``/strain_gauges``; for every state sample
+Subscribes ``joint_states`` and ``strain_gauges``; for every state sample
 (both topics with the same stamp, answered once) publishes the clamped torque
-on ``/effort_controller/commands``, the observer estimate on
-``/observer/estimate`` and ``/controller/diagnostics``. Samples stamped at or
+on ``effort_controller/commands``, the observer estimate on
+``observer/estimate`` and ``controller/diagnostics``. Samples stamped at or
 after ``run_duration`` are not answered: in lockstep that ends a trial.
+
+Refused, and logged per kind at most once a second with the count held back
+(flexarm_sim.refusals): samples whose names or sizes are wrong or whose values
+are implausible (flexarm_control.measurements), and samples stamped before the
+last one answered in the trial. A reset that cannot build the controller of the
+current settings (e.g. its waypoints file is gone) fails with the reason and
+changes nothing. With ``use_sim_time`` the node clock follows the plant's
+``clock``; the controller's work does not depend on it (trial time is the stamp).
 """
 
 from __future__ import annotations
@@ -19,7 +27,9 @@ from std_srvs.srv import Trigger
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
                                OBSERVER_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, declare_settings,
                                publisher, run_node, stamp_ns, subscription)
+from flexarm_sim.refusals import RefusalLog
 
+from .measurements import MeasurementError, Plausibility, further_modes, select
 from .settings import SETTINGS, build_controller, with_defaults
 
 #: rows of the diagnostics matrix (after data[0] = sample time)
@@ -38,6 +48,9 @@ class ControllerNode(Node):
         arm = self.controller.arm
         self.joint_names = arm.joint_names()
         self.mode_names = arm.mode_names()
+        self.further_modes = further_modes(arm.n_joints)
+        self.plausibility = Plausibility(arm)
+        self.refusals = RefusalLog(self.get_logger().warning)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_cmd = publisher(self, EFFORT_COMMANDS)
@@ -67,13 +80,20 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_reset(self, _request, response):
-        self.controller = build_controller(self.values)
+        clock_s = self.get_clock().now().nanoseconds * 1e-9
+        try:
+            controller = build_controller(self.values)
+        except (ValueError, OSError) as exc:
+            response.success, response.message = False, f"controller not reset: {exc}"
+            self.get_logger().error(response.message)
+            return response
+        self.controller = controller
         self.controller.reset()
         self.gate = self._new_gate()
         self.latest_joints = self.latest_strain = None
         response.success = True
-        response.message = (f"controller reset: {self.values['control_mode']}, payload estimate "
-                            f"{self.values['payload_estimate']} kg")
+        response.message = (f"controller reset at node clock {clock_s:.3f} s: {self.values['control_mode']}, "
+                            f"payload estimate {self.values['payload_estimate']} kg")
         return response
 
     # ------------------------------------------------------------ samples
@@ -99,40 +119,28 @@ class ControllerNode(Node):
         sample_ns = stamp_ns(joints.header.stamp)
         if stamp_ns(strain.header.stamp) != sample_ns:
             return  # wait for the matching sample
+        if self.gate.last_ns is not None and sample_ns < self.gate.last_ns:
+            self.refusals.report("samples going back", f"sample stamped {sample_ns} ns not used: "
+                                 f"the last answered one is stamped {self.gate.last_ns} ns")
+            return
         t_ns = self.gate.offer(sample_ns)
         if t_ns is None:
             return  # a stale sample, or one answered already
         if t_ns * 1e-9 >= self.values["run_duration"] - 1e-12:
             return  # the trial is over
         try:
-            q_r, qd_r = self._select(joints, self.joint_names, velocity=True)
-            q_f, _ = self._select(strain, self.mode_names, velocity=False)
-        except ValueError as exc:
-            self.get_logger().error(f"sample at t={t_ns * 1e-9:.6f} s (trial time) not used: {exc}",
-                                    throttle_duration_sec=1.0)
+            q_r, qd_r = select(joints.name, joints.position, joints.velocity, self.joint_names, True)
+            q_f, _ = select(strain.name, strain.position, strain.velocity, self.mode_names, False,
+                            self.further_modes)
+            self.plausibility.check(q_r, qd_r, q_f)
+        except MeasurementError as exc:
+            self.refusals.report(exc.kind, f"sample at t={t_ns * 1e-9:.6f} s (trial time) not used: {exc}")
             return
         self.gate.take(sample_ns)
         result = self.controller.step(t_ns * 1e-9, q_r, qd_r, q_f)
         self.pub_cmd.publish(Float64MultiArray(data=result.tau.tolist()))
         self._publish_estimate(joints.header.stamp, result)
         self._publish_diagnostics(t_ns, result)
-
-    @staticmethod
-    def _select(msg: JointState, names, velocity: bool):
-        index = {name: i for i, name in enumerate(msg.name)}
-        missing = [n for n in names if n not in index]
-        if missing:
-            raise ValueError(f"missing {missing} in {list(msg.name)}")
-        idx = [index[n] for n in names]
-        pos = np.asarray(msg.position, dtype=float)
-        vel = np.asarray(msg.velocity, dtype=float)
-        if pos.size != len(msg.name) or (velocity and vel.size != len(msg.name)):
-            raise ValueError("position/velocity arrays do not match the names")
-        q = pos[idx]
-        qd = vel[idx] if velocity else None
-        if not np.all(np.isfinite(q)) or (velocity and not np.all(np.isfinite(qd))):
-            raise ValueError("NaN or inf in the measurement")
-        return q, qd
 
     def _publish_estimate(self, header_stamp, result):
         msg = JointState(name=self.mode_names, position=result.q_f_hat.tolist(),

@@ -35,6 +35,10 @@ class StepResult(NamedTuple):
     qd_ref: np.ndarray
 
 
+#: the longest torque table (control periods) an OpenLoopController computes
+MAX_TABLE_SAMPLES = 10**6
+
+
 def _per_joint(value, nj, name):
     arr = np.broadcast_to(np.asarray(value, dtype=float), (nj,)).copy()
     if not np.all(np.isfinite(arr)):
@@ -47,9 +51,12 @@ def _motor_limits(arm: FlexibleArm):
 
 
 class SampledReference:
-    """A trajectory sampled once on the control grid, with an off-grid fallback.
+    """A trajectory sampled once on the control grid t_k = k dt, 0 <= t_k <= duration + dt,
+    with an off-grid fallback.
 
-    ``grid`` is the :class:`~flexarm_control.law.Reference` at t_k = k dt.
+    ``grid`` is the :class:`~flexarm_control.law.Reference` of the rows up to the first one
+    after the motion (t > trajectory.duration): from there on every row is that one (the end
+    state at rest, feed-forward off), so the memory does not grow with ``duration``.
     ``feedforward=True``: the trajectory's feed-forward torques τ_ff(t)
     (``trajectory.feedforward``) are sampled too; they apply while the table
     defines them, 0 ≤ t ≤ duration (:meth:`feedforward`).
@@ -59,7 +66,9 @@ class SampledReference:
         self.trajectory = trajectory
         self.dt = float(control_period)
         T = trajectory.duration if duration is None else float(duration)
-        n = int(round(T / self.dt)) + 2
+        #: rows of the grid, and the ones kept (the last kept row repeats to the end)
+        self.rows = int(round(T / self.dt)) + 2
+        n = min(self.rows, int(round(trajectory.duration / self.dt)) + 2)
         t = np.arange(n) * self.dt
         q, qd, qdd = (np.ascontiguousarray(a) for a in trajectory.sample(t))
         self.has_ff = bool(feedforward)
@@ -76,8 +85,8 @@ class SampledReference:
     def index(self, t):
         """The grid row of time t, or None off the grid."""
         k = int(round(t / self.dt))
-        if 0 <= k < self.grid.q.shape[0] and abs(t - k * self.dt) <= 1e-9 * max(1.0, abs(t)):
-            return k
+        if 0 <= k < self.rows and abs(t - k * self.dt) <= 1e-9 * max(1.0, abs(t)):
+            return min(k, self.grid.q.shape[0] - 1)
         return None
 
     def __call__(self, t):
@@ -108,9 +117,9 @@ class SampledReference:
         """The reference at every time of ``t`` (what :meth:`row` gives, one row per time)."""
         g = self.grid
         kk = np.round(t / self.dt).astype(np.int64)
-        ok = (kk >= 0) & (kk < g.q.shape[0])
-        kk_c = np.where(ok, kk, 0)
-        ok &= np.abs(t - kk_c * self.dt) <= 1e-9 * np.maximum(1.0, np.abs(t))
+        ok = (kk >= 0) & (kk < self.rows)
+        kk_c = np.where(ok, np.minimum(kk, g.q.shape[0] - 1), 0)
+        ok &= np.abs(t - kk * self.dt) <= 1e-9 * np.maximum(1.0, np.abs(t))
         out = Reference(*(np.ascontiguousarray(a[kk_c]) for a in g))
         for k in np.nonzero(~ok)[0]:
             ref, j = self.row(float(t[k]))
@@ -281,7 +290,9 @@ class OpenLoopController:
 
     ``torque(t)`` (zero-order hold on the grid; the final value after the end),
     ``torque_at(k)``; ``step(...)`` has the ClosedLoopController signature (ignores
-    measurements) and clamps to the motor envelope at the measured q̇_r.
+    measurements) and clamps to the motor envelope at the measured q̇_r. The table covers
+    the whole ``duration`` (the modes ring on after the motion), computed up front: a duration
+    of more than :data:`MAX_TABLE_SAMPLES` control periods is refused (ValueError).
     """
 
     def __init__(self, arm_ctrl: FlexibleArm, trajectory, *, control_period=1e-3, duration=None):
@@ -289,6 +300,9 @@ class OpenLoopController:
         self.dt = float(control_period)
         self.trajectory = trajectory
         T = trajectory.duration if duration is None else float(duration)
+        if T / self.dt > MAX_TABLE_SAMPLES:
+            raise ValueError(f"open_loop computes its torque table over the whole duration up front: "
+                             f"{T:g} s is more than {MAX_TABLE_SAMPLES} control periods of {self.dt:g} s")
         self.motion = prescribed_motion(arm_ctrl, trajectory, self.dt,
                                         duration=round(T / self.dt) * self.dt)
         self.tau = self.motion["tau"]

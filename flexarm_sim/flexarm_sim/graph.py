@@ -32,7 +32,7 @@ from typing import NamedTuple
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -178,11 +178,11 @@ def cdr_stamp_ns(data: bytes) -> int:
 
 # ------------------------------------------------------------------ parameters
 def describe(setting: Setting, default) -> ParameterDescriptor:
-    """The ParameterDescriptor of a table entry, with the range rcl enforces itself."""
-    text = setting.description
+    """The ParameterDescriptor of a table entry: the range rcl enforces itself, the choices
+    as its ``additional_constraints`` (enforced by :func:`declare_settings`' check)."""
+    desc = ParameterDescriptor(description=setting.description, read_only=setting.read_only)
     if setting.choices is not None:
-        text = f"{text} One of: {', '.join(setting.choices)}."
-    desc = ParameterDescriptor(description=text, read_only=setting.read_only)
+        desc.additional_constraints = f"one of: {', '.join(map(str, setting.choices))}"
     if setting.lo is not None:
         if isinstance(default, int) and not isinstance(default, bool):
             desc.integer_range = [IntegerRange(from_value=int(setting.lo), to_value=int(setting.hi), step=0)]
@@ -192,13 +192,30 @@ def describe(setting: Setting, default) -> ParameterDescriptor:
     return desc
 
 
+def _table_check(settings):
+    """An on-set-parameters callback refusing what :meth:`Setting.refusal` refuses (choices,
+    ranges) for ``settings``; rclpy calls it after rcl's own type, range and read-only checks."""
+    by_name = {s.name: s for s in settings}
+
+    def check(params) -> SetParametersResult:
+        for p in params:
+            reason = by_name[p.name].refusal(p.value) if p.name in by_name else None
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+    return check
+
+
 def declare_settings(node, table, arm=None) -> dict:
     """Declare every entry of ``table`` not declared yet on ``node`` (arm-dependent defaults
-    for ``arm``); returns the node's values of the whole table."""
-    values = defaults([s for s in table if not node.has_parameter(s.name)], arm)
-    for s in table:
-        if s.name in values:
-            node.declare_parameter(s.name, values[s.name], describe(s, values[s.name]))
+    for ``arm``); returns the node's values of the whole table. A value the table refuses
+    (e.g. not one of its choices) is refused at declaration (InvalidParameterValueException:
+    a refused configuration) and by every later set_parameters (the reason in the result)."""
+    new = [s for s in table if not node.has_parameter(s.name)]
+    values = defaults(new, arm)
+    node.add_on_set_parameters_callback(_table_check(new))
+    for s in new:
+        node.declare_parameter(s.name, values[s.name], describe(s, values[s.name]))
     return {s.name: node.get_parameter(s.name).value for s in table}
 
 

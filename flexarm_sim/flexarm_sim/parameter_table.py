@@ -1,7 +1,8 @@
 """Declared-once parameter tables: one entry per node parameter, usable with or without ROS.
 
 A node declares exactly the entries of its table as ROS parameters
-(:func:`flexarm_sim.graph.declare_settings`: description, range, read-only),
+(:func:`flexarm_sim.graph.declare_settings`: description, range, choices, read-only; a
+value :meth:`Setting.refusal` refuses is refused at start-up and by set_parameters),
 and the same table validates and completes a settings dict outside ROS
 (:func:`validate`), so the node and the in-process tools accept the same values.
 The type of a parameter is the type of its default; a default that depends on the arm

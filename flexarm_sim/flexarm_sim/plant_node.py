@@ -1,11 +1,19 @@
 """Plant node: the simulated flexible arm behind ros2_control-style topics.
 
-Publishes ``/joint_states`` (effort = applied torque), ``/strain_gauges``
-(modal amplitudes), ``/tip_position`` and, in lockstep, ``/clock``; takes
-torques on ``/effort_controller/commands``. Lockstep: every accepted command
-advances the simulation by one control period and publishes the next sample;
-realtime: a wall-clock timer steps at the control rate, holding the last
-command, and a watchdog applies zero torque when commands stop.
+Publishes ``joint_states`` (effort = applied torque), ``strain_gauges``
+(modal amplitudes), ``tip_position`` and, in lockstep, ``clock`` (first: a
+sample's topics in the order of graph.PLANT_SAMPLE_TOPICS); takes torques on
+``effort_controller/commands``. Lockstep: every accepted command advances the
+simulation by one control period and publishes the next sample; realtime: a
+timer steps at the control rate, holding the last command, and a watchdog
+applies zero torque when commands stop.
+
+The heartbeat, watchdog and realtime timers, and the time of the last command
+they compare with, run on the steady clock, never on the node's clock: with
+``use_sim_time`` that clock only advances with the plant's own ``clock``, i.e.
+with commands. Refused commands, and commands lost before the plant took them
+(gaps in their publication sequence numbers), are logged per kind at most once a
+second with the count held back (flexarm_sim.refusals).
 """
 
 from __future__ import annotations
@@ -13,17 +21,20 @@ from __future__ import annotations
 import numpy as np
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as RclClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .graph import (CLOCK, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, RESET, STRAIN_GAUGES, TIP_POSITION,
-                    declare_settings, publisher, run_node, stamp, subscription)
+from .graph import (CLOCK, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, PLANT_SAMPLE_TOPICS, RELIABLE, RESET,
+                    STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher, run_node, stamp, subscription)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
 from .plant_settings import APPLIED_AT_RESET, ARM, PLANT_SETTINGS, validate_plant_settings
+from .refusals import LostMessages, RefusalLog
 from .simulator import SimulationError, Simulator, validate_command
 
 
@@ -42,11 +53,13 @@ class PlantNode(Node):
         self.joint_names = self.base_arm.joint_names()
         self.mode_names = self.base_arm.mode_names()
 
-        self.pub_joints = publisher(self, JOINT_STATES)
-        self.pub_strain = publisher(self, STRAIN_GAUGES)
-        self.pub_tip = publisher(self, TIP_POSITION)
-        self.pub_clock = publisher(self, CLOCK) if self.mode == "lockstep" else None
+        #: the sample's publishers in the order of PLANT_SAMPLE_TOPICS (clock only in lockstep)
+        self.publishers_by_topic = {t.name: publisher(self, t) for t in PLANT_SAMPLE_TOPICS
+                                    if t is not CLOCK or self.mode == "lockstep"}
         subscription(self, EFFORT_COMMANDS, self._on_command)
+        self.steady = RclClock(clock_type=ClockType.STEADY_TIME)
+        self.refusals = RefusalLog(self.get_logger().warning)
+        self.lost = LostMessages()
         self.create_service(Trigger, RESET, self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -56,9 +69,9 @@ class PlantNode(Node):
         self.reset()
         if self.mode == "lockstep":
             # republish an unanswered sample so a controller that starts late still gets it
-            self.create_timer(values["heartbeat_period"], self._heartbeat)
+            self.create_timer(values["heartbeat_period"], self._heartbeat, clock=self.steady)
         else:
-            self.create_timer(self.period_ns * 1e-9, self._realtime_tick)
+            self.create_timer(self.period_ns * 1e-9, self._realtime_tick, clock=self.steady)
         self.get_logger().info(
             f"plant ready: arm {self.params.name!r} ({self.base_arm.n_joints} joints, "
             f"{self.base_arm.n_modes} modes), {self.mode} at {1e9 / self.period_ns:.0f} Hz, "
@@ -96,17 +109,21 @@ class PlantNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def _on_command(self, msg: Float64MultiArray):
+    def _on_command(self, msg: Float64MultiArray, info):
+        lost = self.lost.lost_before(info.get("publication_sequence_number"))
+        if lost:
+            self.refusals.report("commands lost", f"{lost} commands lost before the one taken (they came "
+                                 f"faster than the plant took them; queue depth {RELIABLE.depth})", lost)
         data = list(msg.data)
         if data and all(np.isnan(v) for v in data):
             return  # forward_command_controller convention: an all-NaN command is ignored
         try:
             tau = validate_command(data, self.sim.arm.n_joints)
         except ValueError as exc:
-            self.get_logger().warning(f"command rejected: {exc}", throttle_duration_sec=1.0)
+            self.refusals.report("rejected commands", f"command rejected: {exc}")
             return
         self.command = tau
-        self.last_command_ns = self.get_clock().now().nanoseconds
+        self.last_command_ns = self.steady.now().nanoseconds
         if self.mode == "lockstep":
             self._advance()
 
@@ -119,13 +136,13 @@ class PlantNode(Node):
         self._publish_sample()
 
     def _heartbeat(self):
-        now = self.get_clock().now().nanoseconds
+        now = self.steady.now().nanoseconds
         quiet_ns = self.get_parameter("heartbeat_period").value * 1e9
         if self.last_command_ns is None or now - self.last_command_ns > quiet_ns:
             self._publish_sample()
 
     def _realtime_tick(self):
-        now = self.get_clock().now().nanoseconds
+        now = self.steady.now().nanoseconds
         timeout_ns = self.get_parameter("watchdog_timeout").value * 1e9
         stale = self.last_command_ns is None or now - self.last_command_ns > timeout_ns
         if stale and not self.watchdog_tripped:
@@ -137,7 +154,7 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------ messages
     def _publish_sample(self):
-        """Publish the current sample: the controller's inputs first, then /clock and the tip."""
+        """Publish the current sample, one stamp, in the order of PLANT_SAMPLE_TOPICS (clock first)."""
         sim, arm = self.sim, self.sim.arm
         if self.mode == "lockstep":
             t_ns = sim.step_count * self.period_ns
@@ -153,19 +170,18 @@ class PlantNode(Node):
             measured_f = measured_f + strain_std * self.rng.standard_normal(arm.n_modes)
         header_stamp = stamp(t_ns)
         strain = JointState(name=self.mode_names, position=measured_f.tolist())
-        strain.header.stamp = header_stamp
-        self.pub_strain.publish(strain)
         joints = JointState(name=self.joint_names, position=measured_q.tolist(),
                             velocity=measured_qd.tolist(), effort=sim.applied_torque.tolist())
-        joints.header.stamp = header_stamp
-        self.pub_joints.publish(joints)
-        if self.pub_clock is not None:
-            self.pub_clock.publish(Clock(clock=header_stamp))
         tip = arm.tip_position(q)
         point = PointStamped()
-        point.header.stamp, point.header.frame_id = header_stamp, "base"
+        point.header.frame_id = "base"
         point.point.x, point.point.y = float(tip[0]), float(tip[1])
-        self.pub_tip.publish(point)
+        for msg in (strain, joints, point):
+            msg.header.stamp = header_stamp
+        messages = {CLOCK.name: Clock(clock=header_stamp), STRAIN_GAUGES.name: strain,
+                    TIP_POSITION.name: point, JOINT_STATES.name: joints}
+        for name, pub in self.publishers_by_topic.items():
+            pub.publish(messages[name])
 
 
 def main(args=None):
