@@ -9,9 +9,10 @@ after ``run_duration`` are not answered: in lockstep that ends a trial.
 Refused, and logged per kind at most once a second with the count held back
 (flexarm_sim.refusals): samples whose names or sizes are wrong or whose values
 are implausible (flexarm_control.measurements), and samples stamped before the
-last one answered in the trial. A reset that cannot build the controller of the
-current settings (e.g. its waypoints file is gone) fails with the reason and
-changes nothing. With ``use_sim_time`` the node clock follows the plant's
+last one answered in the trial. Settings are checked by building their controller
+when they are set; that controller (its waypoints file read then) takes over at the
+next reset, which builds nothing: a file deleted or changed afterwards does not
+matter until ``trajectory.file`` is set again. With ``use_sim_time`` the node clock follows the plant's
 ``clock``; the controller's work does not depend on it (trial time is the stamp).
 """
 
@@ -27,9 +28,9 @@ from std_srvs.srv import Trigger
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
                                OBSERVER_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, declare_settings,
                                publisher, run_node, stamp_ns, subscription)
-from flexarm_sim.refusals import RefusalLog
+from flexarm_sim.refusals import RefusalLog, Refused
 
-from .measurements import MeasurementError, Plausibility, further_modes, select
+from .measurements import Plausibility, further_modes, select
 from .settings import SETTINGS, build_controller, with_defaults
 
 #: rows of the diagnostics matrix (after data[0] = sample time)
@@ -45,6 +46,7 @@ class ControllerNode(Node):
         super().__init__(CONTROLLER_NODE)
         self.values = with_defaults(declare_settings(self, SETTINGS))
         self.controller = build_controller(self.values)
+        self.pending = None  # the controller of settings changed since the last reset
         arm = self.controller.arm
         self.joint_names = arm.joint_names()
         self.mode_names = arm.mode_names()
@@ -67,13 +69,15 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------ parameters
     def _on_set_parameters(self, params) -> SetParametersResult:
-        candidate = dict(self.values)
-        candidate.update({p.name: p.value for p in params})
+        changed = {p.name: p.value for p in params if p.name in self.values}  # not e.g. use_sim_time
+        if not changed:
+            return SetParametersResult(successful=True)
+        candidate = dict(self.values, **changed)
         try:
-            build_controller(candidate)
+            pending = build_controller(candidate)
         except (ValueError, OSError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        self.values = with_defaults(candidate)
+        self.values, self.pending = with_defaults(candidate), pending
         self.gate.from_zero = self._from_zero()  # applies to the trial waiting for its start
         if any(p.name in _REBUILD_ON_RESET for p in params):
             self.get_logger().info("controller settings changed: they take effect at the next reset")
@@ -81,13 +85,8 @@ class ControllerNode(Node):
 
     def _on_reset(self, _request, response):
         clock_s = self.get_clock().now().nanoseconds * 1e-9
-        try:
-            controller = build_controller(self.values)
-        except (ValueError, OSError) as exc:
-            response.success, response.message = False, f"controller not reset: {exc}"
-            self.get_logger().error(response.message)
-            return response
-        self.controller = controller
+        if self.pending is not None:
+            self.controller, self.pending = self.pending, None
         self.controller.reset()
         self.gate = self._new_gate()
         self.latest_joints = self.latest_strain = None
@@ -133,7 +132,7 @@ class ControllerNode(Node):
             q_f, _ = select(strain.name, strain.position, strain.velocity, self.mode_names, False,
                             self.further_modes)
             self.plausibility.check(q_r, qd_r, q_f)
-        except MeasurementError as exc:
+        except Refused as exc:
             self.refusals.report(exc.kind, f"sample at t={t_ns * 1e-9:.6f} s (trial time) not used: {exc}")
             return
         self.gate.take(sample_ns)

@@ -17,16 +17,10 @@ import re
 
 import numpy as np
 
+from flexarm_sim.refusals import Refused
+
 #: joint rates up to this multiple of the motor's no-load speed are plausible
 RATE_LIMIT = 10.0
-
-
-class MeasurementError(ValueError):
-    """A sample the controller does not use; ``kind`` names the rule it breaks (plural, for the log)."""
-
-    def __init__(self, kind: str, reason: str):
-        super().__init__(reason)
-        self.kind = kind
 
 
 _MODE = re.compile(r"link([1-9][0-9]*)_mode[1-9][0-9]*")
@@ -38,7 +32,7 @@ def further_modes(n_links: int):
 
 
 def select(msg_names, position, velocity, names, with_velocity: bool, extra=lambda name: False):
-    """(positions, velocities or None) of ``names`` from a JointState's arrays; MeasurementError
+    """(positions, velocities or None) of ``names`` from a JointState's arrays; Refused
     if the message's names repeat one, lack one of ``names`` or hold one that is neither a name
     nor ``extra`` (a predicate), or an array does not match the names."""
     msg_names = list(msg_names)
@@ -47,11 +41,11 @@ def select(msg_names, position, velocity, names, with_velocity: bool, extra=lamb
               "repeated": sorted({n for n in msg_names if msg_names.count(n) > 1})}
     if any(faults.values()):
         said = ", ".join(f"{what} {found}" for what, found in faults.items() if found)
-        raise MeasurementError("samples with wrong names", f"{said} in {msg_names}")
+        raise Refused("samples with wrong names", f"{said} in {msg_names}")
     pos = np.asarray(position, dtype=float)
     vel = np.asarray(velocity, dtype=float)
     if pos.size != len(msg_names) or (with_velocity and vel.size != len(msg_names)):
-        raise MeasurementError("samples with wrong sizes", "position/velocity arrays do not match the names")
+        raise Refused("samples with wrong sizes", "position/velocity arrays do not match the names")
     idx = [msg_names.index(n) for n in names]
     return pos[idx], (vel[idx] if with_velocity else None)
 
@@ -64,12 +58,12 @@ class Plausibility:
         self.amplitude_max = np.repeat([link.length for link in arm.params.links], arm.modes_per_link)
 
     def check(self, q_r, qd_r, q_f) -> None:
-        """MeasurementError unless the sample (joint angles, rates, modal amplitudes) is plausible."""
+        """Refused unless the sample (joint angles, rates, modal amplitudes) is plausible."""
         if not (np.all(np.isfinite(q_r)) and np.all(np.isfinite(qd_r)) and np.all(np.isfinite(q_f))):
-            raise MeasurementError("non-finite samples", "NaN or inf in the measurement")
+            raise Refused("non-finite samples", "NaN or inf in the measurement")
         if np.any(np.abs(qd_r) > self.rate_max):
-            raise MeasurementError("implausible samples", f"joint rates {qd_r.tolist()} rad/s beyond "
+            raise Refused("implausible samples", f"joint rates {qd_r.tolist()} rad/s beyond "
                                    f"{RATE_LIMIT:g} x the no-load speeds")
         if np.any(np.abs(q_f) > self.amplitude_max):
-            raise MeasurementError("implausible samples", f"modal amplitudes {q_f.tolist()} beyond the "
+            raise Refused("implausible samples", f"modal amplitudes {q_f.tolist()} beyond the "
                                    "link lengths")

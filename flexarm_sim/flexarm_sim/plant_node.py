@@ -11,9 +11,8 @@ applies zero torque when commands stop.
 The heartbeat, watchdog and realtime timers, and the time of the last command
 they compare with, run on the steady clock, never on the node's clock: with
 ``use_sim_time`` that clock only advances with the plant's own ``clock``, i.e.
-with commands. Refused commands, and commands lost before the plant took them
-(gaps in their publication sequence numbers), are logged per kind at most once a
-second with the count held back (flexarm_sim.refusals).
+with commands. Refused commands are logged per kind of fault at most once a
+second, with the count held back (flexarm_sim.refusals).
 """
 
 from __future__ import annotations
@@ -29,12 +28,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .graph import (CLOCK, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, PLANT_SAMPLE_TOPICS, RELIABLE, RESET,
+from .graph import (CLOCK, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET,
                     STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher, run_node, stamp, subscription)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
 from .plant_settings import APPLIED_AT_RESET, ARM, PLANT_SETTINGS, validate_plant_settings
-from .refusals import LostMessages, RefusalLog
+from .refusals import RefusalLog, Refused
 from .simulator import SimulationError, Simulator, validate_command
 
 
@@ -59,7 +58,6 @@ class PlantNode(Node):
         subscription(self, EFFORT_COMMANDS, self._on_command)
         self.steady = RclClock(clock_type=ClockType.STEADY_TIME)
         self.refusals = RefusalLog(self.get_logger().warning)
-        self.lost = LostMessages()
         self.create_service(Trigger, RESET, self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -109,18 +107,14 @@ class PlantNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def _on_command(self, msg: Float64MultiArray, info):
-        lost = self.lost.lost_before(info.get("publication_sequence_number"))
-        if lost:
-            self.refusals.report("commands lost", f"{lost} commands lost before the one taken (they came "
-                                 f"faster than the plant took them; queue depth {RELIABLE.depth})", lost)
+    def _on_command(self, msg: Float64MultiArray):
         data = list(msg.data)
         if data and all(np.isnan(v) for v in data):
             return  # forward_command_controller convention: an all-NaN command is ignored
         try:
             tau = validate_command(data, self.sim.arm.n_joints)
-        except ValueError as exc:
-            self.refusals.report("rejected commands", f"command rejected: {exc}")
+        except Refused as exc:
+            self.refusals.report(exc.kind, f"command rejected: {exc}")
             return
         self.command = tau
         self.last_command_ns = self.steady.now().nanoseconds

@@ -13,6 +13,7 @@ from scipy.integrate import solve_ivp
 from . import kernels
 from .model import FlexibleArm
 from .motor import clamp_torque
+from .refusals import Refused
 
 INTEGRATORS = ("rk4", "dop853")
 #: RK4 steps per control period (accuracy and speed against a DOP853 reference: README,
@@ -25,15 +26,17 @@ class SimulationError(RuntimeError):
 
 
 def validate_command(tau, n_joints: int) -> np.ndarray:
-    """A torque command as a finite float vector of length ``n_joints``, or ValueError."""
+    """A torque command as a finite float vector of length ``n_joints``, or
+    :class:`~flexarm_sim.refusals.Refused` (a ValueError) naming the fault."""
     try:
         arr = np.asarray(tau, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"torque command is not numeric: {tau!r}") from None
+        raise Refused("non-numeric commands", f"torque command is not numeric: {tau!r}") from None
     if arr.shape != (n_joints,):
-        raise ValueError(f"torque command needs {n_joints} values, got shape {arr.shape}")
+        raise Refused("commands of the wrong size",
+                      f"torque command needs {n_joints} values, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"torque command contains NaN or inf: {arr.tolist()}")
+        raise Refused("non-finite commands", f"torque command contains NaN or inf: {arr.tolist()}")
     return arr
 
 

@@ -1,0 +1,128 @@
+"""Hardening of the plant and controller as plain libraries (issue 10): refusal logging,
+measurement rules, reference memory, choices on a bare node."""
+
+import gc
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from flexarm_control.controllers import MAX_TABLE_SAMPLES, SampledReference
+from flexarm_control.measurements import RATE_LIMIT, Plausibility, further_modes, select
+from flexarm_control.settings import build_controller
+from flexarm_control.trajectories import make_trajectory
+from flexarm_sim.refusals import RefusalLog, Refused
+
+JOINTS = ["joint1", "joint2"]
+MODES = ["link1_mode1", "link2_mode1"]
+
+
+def test_refusals_are_logged_once_a_second_per_kind_with_the_count_held_back():
+    lines, now = [], [0.0]
+    log = RefusalLog(lines.append, period=1.0, clock=lambda: now[0])
+    for _ in range(5):  # a burst of two kinds: each kind shows once
+        log.report("bad commands", "bad command")
+        log.report("commands lost", "3 lost", count=3)
+    assert lines == ["bad command", "3 lost"]
+    now[0] = 1.5
+    log.report("bad commands", "bad command")
+    log.report("commands lost", "2 lost", count=2)
+    assert lines[2:] == ["bad command (and 4 more bad commands since the last such line)",
+                         "2 lost (and 12 more commands lost since the last such line)"]
+
+
+@pytest.mark.parametrize("names, said", [
+    (["joint1", "joint2", "elbow"], "unknown ['elbow']"),
+    (["joint1", "joint1", "joint2"], "repeated ['joint1']"),
+    (["joint1"], "missing ['joint2']"),
+])
+def test_a_joint_sample_must_name_exactly_the_arms_joints(names, said):
+    with pytest.raises(Refused, match=said.replace("[", r"\[").replace("]", r"\]")):
+        select(names, [0.0] * len(names), [0.0] * len(names), JOINTS, True)
+
+
+def test_names_in_any_order_and_a_plants_further_modes_are_accepted():
+    q, qd = select(["joint2", "joint1"], [2.0, 1.0], [20.0, 10.0], JOINTS, True)
+    assert q.tolist() == [1.0, 2.0] and qd.tolist() == [10.0, 20.0]
+    names = ["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"]
+    q_f, _ = select(names, [1.0, 2.0, 3.0, 4.0], [], MODES, False, further_modes(2))
+    assert q_f.tolist() == [1.0, 3.0]
+    with pytest.raises(Refused, match="unknown"):
+        select(names + ["link3_mode1"], [0.0] * 5, [], MODES, False, further_modes(2))
+
+
+def test_implausible_samples_are_refused_by_the_documented_bounds():
+    controller = build_controller({})
+    check = Plausibility(controller.arm).check
+    speeds = np.array(controller.arm.params.no_load_speeds())
+    check(np.zeros(2), RATE_LIMIT * speeds, np.zeros(2))  # at the bound: plausible
+    for qd_r, q_f in ((np.array([1e160, 0.0]), np.zeros(2)), (np.zeros(2), np.array([0.0, 1e3])),
+                      (np.array([np.nan, 0.0]), np.zeros(2))):
+        with pytest.raises(Refused):
+            check(np.zeros(2), qd_r, q_f)
+
+
+def test_the_reference_of_a_long_run_duration_is_not_sampled_up_front():
+    traj = make_trajectory({"type": "quintic", "q0": [0.0, 0.0], "qf": [1.0, -0.5], "duration": 2.0})
+    tracemalloc.start()
+    long = SampledReference(traj, 1e-3, duration=1e6)  # 1e9 samples: 72 GB if sampled up front
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 10_000_000
+    short = SampledReference(traj, 1e-3, duration=5.0)  # sampled up front before the fix, too
+    t = np.arange(5001) * 1e-3
+    assert all(np.array_equal(a, b) for a, b in zip(long.at_times(t), short.at_times(t)))
+    end = long.row(999_999.0)
+    assert end[0].q[end[1]].tolist() == traj.q_end.tolist() and not end[0].ff_on[end[1]]
+
+
+def test_open_loop_refuses_a_table_too_long_to_compute_up_front():
+    with pytest.raises(ValueError, match="up front"):
+        build_controller({"control_mode": "open_loop", "run_duration": (MAX_TABLE_SAMPLES + 1) * 1e-3})
+
+
+def test_the_controller_step_allocates_nothing_that_stays():
+    """The per-sample path of the controller node (ClosedLoopController.step) keeps no memory."""
+    controller = build_controller({"run_duration": 3.0})
+    zeros = np.zeros(2)
+    for k in range(2000):  # warm-up: compiled code, caches
+        controller.step(k * 1e-3, zeros, zeros, zeros)
+    gc.collect()
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    for k in range(20000):
+        controller.step((k % 3000) * 1e-3, zeros, zeros, zeros)
+    gc.collect()
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    assert grown < 20_000  # bytes, over 20 000 samples
+
+
+@pytest.fixture
+def node():
+    """A bare rclpy node in a context of its own (no spinning, no peers)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    context = Context()
+    rclpy.init(context=context)
+    n = Node("choices_probe", context=context)
+    yield n
+    n.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def test_declared_choices_are_described_and_enforced(node):
+    from rclpy.parameter import Parameter
+
+    from flexarm_control.settings import SETTINGS
+    from flexarm_sim.graph import declare_settings
+
+    declare_settings(node, SETTINGS)
+    assert node.describe_parameter("control_mode").additional_constraints == \
+        "one of: smc, open_loop, computed_torque"
+    (refused,) = node.set_parameters([Parameter("control_mode", value="pid")])
+    assert not refused.successful and "control_mode must be one of" in refused.reason
+    (accepted,) = node.set_parameters([Parameter("control_mode", value="open_loop")])
+    assert accepted.successful
