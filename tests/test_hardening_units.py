@@ -81,21 +81,52 @@ def test_open_loop_refuses_a_table_too_long_to_compute_up_front():
         build_controller({"control_mode": "open_loop", "run_duration": (MAX_TABLE_SAMPLES + 1) * 1e-3})
 
 
-def test_the_controller_step_allocates_nothing_that_stays():
-    """The per-sample path of the controller node (ClosedLoopController.step) keeps no memory."""
-    controller = build_controller({"run_duration": 3.0})
-    zeros = np.zeros(2)
-    for k in range(2000):  # warm-up: compiled code, caches
-        controller.step(k * 1e-3, zeros, zeros, zeros)
+@pytest.fixture
+def controller_node():
+    """The controller node in this process, fed samples by direct calls (a fake plant, no DDS peers)."""
+    import rclpy
+
+    from flexarm_control.controller_node import ControllerNode
+
+    rclpy.init()
+    node = ControllerNode()
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def run_node_trial(node, n: int) -> None:
+    """controller/reset, then samples 0 .. n-1 ms as the plant publishes them."""
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+
+    from flexarm_sim.graph import stamp
+
+    assert node._on_reset(Trigger.Request(), Trigger.Response()).success
+    for k in range(n):
+        strain = JointState(name=["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"], position=[0.0] * 4)
+        joints = JointState(name=JOINTS, position=[0.0, 0.0], velocity=[0.0, 0.0])
+        strain.header.stamp = joints.header.stamp = stamp(k * 1_000_000)
+        node._on_strain(strain)
+        node._on_joints(joints)
+
+
+def resident_kb() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4  # resident pages of 4 kB
+
+
+def test_trials_of_the_controller_node_keep_no_memory(controller_node):
+    """Defect 10: every reset rebuilt the whole controller (arm file, model, trajectory, reference
+    grid) and the process grew with the trials; a reset now reuses the controller of the settings."""
+    for _ in range(20):  # warm-up: compiled code, caches
+        run_node_trial(controller_node, 20)
     gc.collect()
-    tracemalloc.start()
-    before = tracemalloc.get_traced_memory()[0]
-    for k in range(20000):
-        controller.step((k % 3000) * 1e-3, zeros, zeros, zeros)
+    before = resident_kb()
+    for _ in range(300):
+        run_node_trial(controller_node, 20)
     gc.collect()
-    grown = tracemalloc.get_traced_memory()[0] - before
-    tracemalloc.stop()
-    assert grown < 20_000  # bytes, over 20 000 samples
+    assert resident_kb() - before < 32  # kB over 300 trials (pages, not a timing)
 
 
 @pytest.fixture

@@ -60,7 +60,7 @@ def test_a_signal_stops_a_busy_plant_and_controller_cleanly(ros_env, tmp_path, p
         if mode == "lockstep":  # the pair runs a trial by itself: wait until it is under way
             wait_for_stamp(probe, JOINT_STATES, 200_000_000)
         else:
-            probe.wait_until(lambda: probe.count(EFFORT_COMMANDS.name) > 100, timeout=60, what="commands")
+            probe.wait_until(lambda: len(probe.messages[EFFORT_COMMANDS.name]) > 100, timeout=60, what="commands")
         for node in (plant, controller):  # both at once: each is busy when its signal lands
             node.proc.send_signal(sig)
         for node in (plant, controller):
@@ -75,7 +75,7 @@ def test_a_plant_with_use_sim_time_still_republishes_an_unanswered_sample(ros_en
     clear(probe)
     args = ["-p", "use_sim_time:=true", "-p", "heartbeat_period:=0.05"]
     with NodeProcess("flexarm-plant", "--ros-args", *args, env=ros_env, log_dir=tmp_path):
-        probe.wait_until(lambda: probe.count(JOINT_STATES.name) >= 5, timeout=30, what="heartbeat republishes")
+        probe.wait_until(lambda: len(probe.messages[JOINT_STATES.name]) >= 5, timeout=30, what="heartbeat republishes")
     assert {stamp_ns(m.header.stamp) for m in probe.messages[JOINT_STATES.name]} == {0}
 
 
@@ -91,7 +91,7 @@ def test_the_plant_publishes_the_clock_of_a_sample_first(ros_env, tmp_path, prob
         probe.node.create_subscription(topic.msg_type, topic.name, keep(topic.name, t_of), RELIABLE)
     with NodeProcess("flexarm-plant", "--ros-args", env=ros_env, log_dir=tmp_path):
         probe.wait_for_subscribers(probe.commands)
-        probe.wait_until(lambda: probe.count(JOINT_STATES.name) >= 1, timeout=30, what="sample 0")
+        probe.wait_until(lambda: len(probe.messages[JOINT_STATES.name]) >= 1, timeout=30, what="sample 0")
         for k in range(1, 21):
             probe.commands.publish(Float64MultiArray(data=[1.0, 1.0]))
             wait_for_stamp(probe, JOINT_STATES, k * 1_000_000, timeout=10)
@@ -144,7 +144,7 @@ def answered_after(probe, n_before: int, t_last_ns: int):
     """The commands after the first ``n_before``, once the sample at ``t_last_ns`` (a good one,
     sent last) is answered: commands arrive in order, so every earlier answer is in."""
     send_sample(probe, t_last_ns)
-    probe.wait_until(lambda: probe.count(EFFORT_COMMANDS.name) > n_before, timeout=10, what="the last answer")
+    probe.wait_until(lambda: len(probe.messages[EFFORT_COMMANDS.name]) > n_before, timeout=10, what="the last answer")
     with probe._lock:
         return [list(m.data) for m in probe.messages[EFFORT_COMMANDS.name][n_before:]]
 
@@ -160,7 +160,7 @@ def test_samples_with_wrong_names_or_going_back_are_not_answered(controller, pro
     # 0, 1, 2 ms, then 15 ms (5 ms and the second 15 ms go back), then 16 ms
     assert len(answers) == 5, controller.log()
     log = controller.log()
-    assert "unknown ['elbow']" in log and "repeated ['joint1']" in log and "the last answered one" in log
+    assert "unknown ['elbow']" in log and "repeated ['joint1']" in log and "the last answered one" in log, log
     assert controller.alive()
 
 
@@ -171,7 +171,7 @@ def test_one_huge_velocity_does_not_poison_the_controller(controller, probe):
         send_sample(probe, k * 1_000_000)
     answers = answered_after(probe, 0, 10_000_000)
     assert len(answers) == 10 and np.all(np.isfinite(answers)), answers
-    assert "implausible" in controller.log()
+    assert "beyond 10 x the no-load speeds" in controller.log()
 
 
 def test_a_reset_after_the_waypoints_file_is_gone_keeps_the_controller_alive(ros_env, tmp_path, probe):

@@ -39,9 +39,10 @@ def select(msg_names, position, velocity, names, with_velocity: bool, extra=lamb
     faults = {"missing": [n for n in names if n not in msg_names],
               "unknown": [n for n in msg_names if n not in names and not extra(n)],
               "repeated": sorted({n for n in msg_names if msg_names.count(n) > 1})}
-    if any(faults.values()):
-        said = ", ".join(f"{what} {found}" for what, found in faults.items() if found)
-        raise Refused("samples with wrong names", f"{said} in {msg_names}")
+    found = {what: names_found for what, names_found in faults.items() if names_found}
+    if found:
+        said = ", ".join(f"{what} {names_found}" for what, names_found in found.items())
+        raise Refused(f"samples with {next(iter(found))} names", f"{said} in {msg_names}")
     pos = np.asarray(position, dtype=float)
     vel = np.asarray(velocity, dtype=float)
     if pos.size != len(msg_names) or (with_velocity and vel.size != len(msg_names)):
