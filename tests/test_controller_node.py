@@ -85,7 +85,8 @@ def test_corrupted_samples_get_no_command_and_the_node_survives(graph, probe):
     before = len(probe.messages[EFFORT_COMMANDS.name])
     strain_names = ["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"]
     for k, (name, value) in enumerate(((["joint1", "joint2"], float("nan")), (["joint1", "elbow"], 0.0))):
-        stamp = 5_000_000 + k * 1_000_000  # fresh stamps inside the trial window
+        # fresh stamps inside the trial window: after the last answered sample (999 ms), before 1 s
+        stamp = 999_500_000 + k * 100_000
         strain = JointState(name=strain_names, position=[0.0] * 4)
         joints = JointState(name=name, position=[value, 0.0], velocity=[0.0, 0.0])
         strain.header.stamp.nanosec = joints.header.stamp.nanosec = stamp
