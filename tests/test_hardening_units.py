@@ -1,5 +1,5 @@
 """Hardening of the plant and controller as plain libraries (issue 10): refusal logging,
-measurement rules, reference memory, choices on a bare node."""
+measurement rules, reference memory, memory per trial."""
 
 import gc
 import tracemalloc
@@ -127,33 +127,3 @@ def test_trials_of_the_controller_node_keep_no_memory(controller_node):
         run_node_trial(controller_node, 20)
     gc.collect()
     assert resident_kb() - before < 32  # kB over 300 trials (pages, not a timing)
-
-
-@pytest.fixture
-def node():
-    """A bare rclpy node in a context of its own (no spinning, no peers)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.node import Node
-
-    context = Context()
-    rclpy.init(context=context)
-    n = Node("choices_probe", context=context)
-    yield n
-    n.destroy_node()
-    rclpy.shutdown(context=context)
-
-
-def test_declared_choices_are_described_and_enforced(node):
-    from rclpy.parameter import Parameter
-
-    from flexarm_control.settings import SETTINGS
-    from flexarm_sim.graph import declare_settings
-
-    declare_settings(node, SETTINGS)
-    assert node.describe_parameter("control_mode").additional_constraints == \
-        "one of: smc, open_loop, computed_torque"
-    (refused,) = node.set_parameters([Parameter("control_mode", value="pid")])
-    assert not refused.successful and "control_mode must be one of" in refused.reason
-    (accepted,) = node.set_parameters([Parameter("control_mode", value="open_loop")])
-    assert accepted.successful

@@ -111,3 +111,18 @@ def test_every_table_entry_is_declared_with_its_range(node, name):
             bad = type(values[s.name])(s.hi) * 2 + 1 if s.lo is not None else values[s.name]
             (result,) = node.set_parameters([Parameter(s.name, value=bad)])
             assert not result.successful and result.reason, s.name
+
+
+def test_declared_choices_are_described_and_enforced(node):
+    from rclpy.parameter import Parameter
+
+    from flexarm_control.settings import SETTINGS
+    from flexarm_sim.graph import declare_settings
+
+    declare_settings(node, SETTINGS)
+    assert node.describe_parameter("control_mode").additional_constraints == \
+        "one of: smc, open_loop, computed_torque"
+    (refused,) = node.set_parameters([Parameter("control_mode", value="pid")])
+    assert not refused.successful and "control_mode must be one of" in refused.reason
+    (accepted,) = node.set_parameters([Parameter("control_mode", value="open_loop")])
+    assert accepted.successful

@@ -68,7 +68,7 @@ def test_lockstep_samples_topics_and_clock(plant, probe):
     strain = probe.latest(STRAIN_GAUGES.name)
     assert strain.name == ["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"]
     assert len(strain.velocity) == 0 and stamp_ns(strain.header.stamp) == stamps[-1]
-    # /clock is published after /joint_states, on its own topic: it may arrive a moment later
+    # /clock is published first, on its own topic: its subscription may take it a moment later
     probe.wait_until(lambda: stamp_ns(probe.messages[CLOCK.name][-1].clock) == stamps[-1], timeout=5.0,
                      what="the /clock of the last sample")
 
