@@ -12,8 +12,9 @@ are implausible (flexarm_control.measurements), and samples stamped before the
 last one answered in the trial. Settings are checked by building their controller
 when they are set; that controller (its waypoints file read then) takes over at the
 next reset, which builds nothing: a file deleted or changed afterwards does not
-matter until ``trajectory.file`` is set again. With ``use_sim_time`` the node clock follows the plant's
-``clock``; the controller's work does not depend on it (trial time is the stamp).
+matter until ``trajectory.file`` is set again. With ``use_sim_time`` the node clock
+follows the plant's ``clock``; the controller's work does not depend on it (trial
+time is the stamp).
 """
 
 from __future__ import annotations

@@ -3,12 +3,14 @@
 A ``joint_states`` sample must name exactly the arm's joints and a ``strain_gauges`` sample
 its modes (the nominal model's ``link<i>_mode<j>``; further modes of the same links, which
 a plant with more modes per link measures, are not used), in any order, without unknown
-or repeated names, with one position (and, for the joints, one velocity) per name. A sample is plausible when every value is finite,
-every joint rate within :data:`RATE_LIMIT` times its motor's no-load speed (the motor drives
-the joint no faster than its no-load speed, MLCC paper eq. 42–43) and every modal amplitude
-within its link's length (a deflection as long as the link is no small vibration of it):
-anything else is a sensor fault, refused so that one bad sample cannot make the controller's
-state non-finite (the observer integrates it).
+or repeated names, with one position (and, for the joints, one velocity) per name.
+
+A sample is plausible when every value is finite, every joint rate is within
+:data:`RATE_LIMIT` times its motor's no-load speed (a motor drives its joint no faster
+than that, MLCC paper eq. 42–43; the margin leaves room for the links' coupling) and every
+modal amplitude within its link's length (a deflection as long as the link is no small
+vibration of it). Anything else is a sensor fault, refused, so that one bad sample cannot
+make the controller's state non-finite (the observer integrates what it is given).
 """
 
 from __future__ import annotations
