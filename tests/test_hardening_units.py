@@ -74,6 +74,9 @@ def test_the_reference_of_a_long_run_duration_is_not_sampled_up_front():
     assert all(np.array_equal(a, b) for a, b in zip(long.at_times(t), short.at_times(t)))
     end = long.row(999_999.0)
     assert end[0].q[end[1]].tolist() == traj.q_end.tolist() and not end[0].ff_on[end[1]]
+    # the controller node's path: run_duration up to 1e12 s is allowed
+    controller = build_controller({"run_duration": 1e12})
+    assert controller.reference.grid.q.shape[0] == int(round(controller.trajectory.duration / 1e-3)) + 2
 
 
 def test_open_loop_refuses_a_table_too_long_to_compute_up_front():
