@@ -69,7 +69,8 @@ def test_lockstep_samples_topics_and_clock(plant, probe):
     assert strain.name == ["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"]
     assert len(strain.velocity) == 0 and stamp_ns(strain.header.stamp) == stamps[-1]
     # /clock is published first, on its own topic: its subscription may take it a moment later
-    probe.wait_until(lambda: stamp_ns(probe.messages[CLOCK.name][-1].clock) == stamps[-1], timeout=5.0,
+    probe.wait_until(lambda: probe.messages[CLOCK.name] and stamp_ns(probe.messages[CLOCK.name][-1].clock)
+                     == stamps[-1], timeout=5.0,
                      what="the /clock of the last sample")
 
 
@@ -145,7 +146,7 @@ def test_refuses_an_invalid_arm_at_start(ros_env, tmp_path):
     bad.write_text(text.replace("flexural_rigidity: {value: 1025.0", "flexural_rigidity: {value: -3.0", 1))
     result = run_to_exit("flexarm-plant", "--ros-args", "-p", f"arm:={bad}", env=ros_env)
     assert result.returncode == 2
-    assert "EI" in result.stderr and "> 0" in result.stderr
+    assert "flexural_rigidity" in result.stderr and "> 0" in result.stderr  # the field named
     result = run_to_exit("flexarm-plant", "--ros-args", "-p", "mode:=fast", env=ros_env)
     assert result.returncode == 2 and "mode must be one of" in result.stderr
 
