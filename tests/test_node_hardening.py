@@ -205,6 +205,24 @@ def test_a_burst_of_different_bad_commands_logs_each_kind(ros_env, tmp_path, pro
         assert plant.alive()
 
 
+def test_a_flood_of_commands_is_applied_in_full(ros_env, tmp_path, probe):
+    """10 000 commands sent as fast as possible: a lockstep plant applies every one (issue 10, defect 9)."""
+    flood = 10_000
+    publisher = probe.node.create_publisher(EFFORT_COMMANDS.msg_type, EFFORT_COMMANDS.name, EFFORT_COMMANDS.qos)
+    try:
+        with NodeProcess("flexarm-plant", "--ros-args", "-p", "heartbeat_period:=60.0", env=ros_env,
+                         log_dir=tmp_path):
+            probe.wait_for_subscribers(publisher)
+            clear(probe)
+            for _ in range(flood):
+                publisher.publish(Float64MultiArray(data=[0.0, 0.0]))
+            wait_for_stamp(probe, JOINT_STATES, flood * 1_000_000, timeout=120)
+            time.sleep(0.5)
+            assert stamp_ns(probe.latest(JOINT_STATES.name).header.stamp) == flood * 1_000_000
+    finally:
+        probe.node.destroy_publisher(publisher)
+
+
 # ------------------------------------------------------------------ choices
 def test_choices_are_described_and_enforced_on_a_running_node(ros_env, tmp_path, probe):
     result = run_to_exit("flexarm-plant", "--ros-args", "-p", "integrator:=euler", env=ros_env)

@@ -39,7 +39,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
 from rclpy.executors import ExternalShutdownException
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -52,6 +52,9 @@ RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: published state streams: reliable with a 10000-sample history, so that a recorder or
 #: monitor that lags the lockstep loop by a whole trial (10 s at 1 kHz) still gets every message
 STREAM = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+#: the plant's command queue: reliable and keep-all, so that a burst of commands is applied in
+#: full (each one in lockstep) instead of the oldest being overwritten in a depth-10 history
+COMMAND_QUEUE = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class Topic(NamedTuple):

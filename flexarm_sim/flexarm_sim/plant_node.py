@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .graph import (CLOCK, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET,
+from .graph import (CLOCK, COMMAND_QUEUE, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET,
                     STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher, run_node, stamp, subscription)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
@@ -55,7 +55,7 @@ class PlantNode(Node):
         #: the sample's publishers in the order of PLANT_SAMPLE_TOPICS (clock only in lockstep)
         self.publishers_by_topic = {t.name: publisher(self, t) for t in PLANT_SAMPLE_TOPICS
                                     if t is not CLOCK or self.mode == "lockstep"}
-        subscription(self, EFFORT_COMMANDS, self._on_command)
+        subscription(self, EFFORT_COMMANDS, self._on_command, COMMAND_QUEUE)
         self.steady = RclClock(clock_type=ClockType.STEADY_TIME)
         self.refusals = RefusalLog(self.get_logger().warning)
         self.create_service(Trigger, RESET, self._on_reset)
