@@ -58,7 +58,8 @@ def test_search_defaults_are_search_config_defaults():
     fields = {f.name: f.default for f in dataclasses.fields(SearchConfig)}
     values = validate_search_settings({})
     assert CONFIG_SETTINGS and all(values[name] == fields[name] for name in CONFIG_SETTINGS)
-    assert set(values) - set(CONFIG_SETTINGS) == {"output_dir", "record_bags", "trial_timeout"}
+    assert set(values) - set(CONFIG_SETTINGS) == {"output_dir", "record_bags", "trial_timeout",
+                                                      "plant_node", "controller_node"}
 
 
 def test_control_period_is_one_definition():

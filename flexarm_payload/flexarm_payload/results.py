@@ -2,6 +2,10 @@
 
 Both files are rewritten atomically after every trial, so an interrupted search leaves
 them readable; a re-run with the same configuration digest in the same folder resumes.
+A trial's ``bag`` is its path relative to the output folder (``trials/trial_000_0.0000kg``),
+so a moved folder resumes too. A ``results.json`` that is not a search's results (not an
+object, ``trials`` not a list of trial rows) is refused with the reason, like an unreadable
+one: the search stops and the file is left as it is.
 """
 
 from __future__ import annotations
@@ -71,17 +75,27 @@ class ResultsStore:
                 old = json.loads(existing.read_text())
             except (OSError, json.JSONDecodeError) as exc:
                 raise ValueError(f"{existing} is unreadable ({exc}); move it away to start afresh") from None
+            problem = _shape_problem(old)
+            if problem:
+                raise ValueError(f"{existing} is not a search's results ({problem}); "
+                                 "move it away to start afresh")
             if old.get("config_digest") != config.digest():
                 raise ValueError(f"{self.dir} holds a search with another configuration; "
                                  "choose another output folder or delete it")
-            self.rows = list(old.get("trials", []))
+            self.rows = list(old["trials"])
             self.summary = {k: v for k, v in old.items() if k not in ("trials",)}
 
     def finished(self, bag_ok: Callable[[str], bool] = lambda bag: True) -> dict:
-        """payload → row of the trials already done (whose bag, if any, is complete)."""
-        return {row["payload_kg"]: row for row in self.rows if row["bag"] is None or bag_ok(row["bag"])}
+        """payload → row of the trials already done (whose bag, if any, is complete);
+        ``bag_ok`` gets the bag's path in the output folder."""
+        return {row["payload_kg"]: row for row in self.rows
+                if row["bag"] is None or bag_ok(str(self.dir / row["bag"]))}
 
     def add_trial(self, verdict: TrialVerdict, bag: Optional[str]) -> dict:
+        """Add a finished trial; ``bag``: its bag's path (absolute, or relative to the
+        working directory), stored relative to the output folder."""
+        if bag is not None:
+            bag = os.path.relpath(Path(bag).resolve(), self.dir.resolve())
         row = verdict_row(len(self.rows), verdict, bag)
         self.rows.append(row)
         self.write(status="running")
@@ -106,6 +120,21 @@ class ResultsStore:
         for row in sorted(self.rows, key=lambda r: r["index"]):
             writer.writerow({k: ("" if row[k] is None else row[k]) for k in TRIAL_COLUMNS})
         atomic_write(self.dir / TRIALS_FILE, buf.getvalue())
+
+
+def _shape_problem(doc) -> Optional[str]:
+    """What makes ``doc`` (a parsed results.json) not a search's results; None if nothing."""
+    if not isinstance(doc, dict):
+        return f"a JSON {type(doc).__name__}, not an object"
+    rows = doc.get("trials")
+    if not isinstance(rows, list):
+        return f"'trials' is {type(rows).__name__}, not a list"
+    for i, row in enumerate(rows):
+        if not (isinstance(row, dict) and isinstance(row.get("payload_kg"), (int, float))
+                and isinstance(row.get("passed"), bool) and isinstance(row.get("bag", ""), (str, type(None)))
+                and all(k in row for k in TRIAL_COLUMNS)):
+            return f"trial {i} is not a trial row with {', '.join(TRIAL_COLUMNS)}"
+    return None
 
 
 def _json_default(value):

@@ -21,6 +21,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
@@ -196,6 +197,8 @@ def run_search(config: SearchConfig, out_dir, closed_loop_trial: Optional[Callab
     ``closed_loop_trial(payload, index) -> (verdict, bag_path or None)``;
     default: :func:`in_process_trial` without bags.
     """
+    progress = _Progress(config.coarse_points + max(1, math.ceil(math.log2(
+        (config.payload_max - config.payload_min) / (config.coarse_points - 1) / config.tolerance))))
     store = ResultsStore(out_dir, config)
     if closed_loop_trial is None:
         closed_loop_trial = lambda m, _i: (in_process_trial(config, m)[0], None)  # noqa: E731
@@ -218,13 +221,13 @@ def run_search(config: SearchConfig, out_dir, closed_loop_trial: Optional[Callab
     done = {m: _Row(row) for m, row in store.finished(bag_ok).items()}
     if done:
         log(f"resuming: {len(done)} finished closed-loop trials reused")
-    expected = config.coarse_points + max(1, math.ceil(math.log2(
-        (config.payload_max - config.payload_min) / (config.coarse_points - 1) / config.tolerance)))
 
     def trial(m: float):
         index = len(store.rows)
-        log(f"closed loop: trial {index + 1} of ~{expected}, payload {m:.4f} kg ...")
+        log(f"closed loop: {progress.line(index)}, payload {m:.4f} kg ...")
+        started = time.monotonic()
         verdict, bag = closed_loop_trial(m, index)
+        progress.ran(time.monotonic() - started)
         row = store.add_trial(verdict, bag)
         log(f"  {verdict.summary()}")
         return _Row(row)
@@ -243,6 +246,33 @@ def run_search(config: SearchConfig, out_dir, closed_loop_trial: Optional[Callab
     store.write(status="complete", **summary)
     log(f"closed loop: MLCC {result.mlcc_kg} kg ({result.status}), {len(store.rows)} trials")
     return store.document
+
+
+class _Progress:
+    """"trial N of ~M, elapsed …, ETA …": M is the sweep's points plus the bisection steps its
+    bracket needs (fewer when the sweep ends the search; never fewer than N); elapsed counts
+    from the search's start; the ETA is the mean wall time of the trials run so far in this
+    process times the trials left."""
+
+    def __init__(self, expected: int):
+        self.expected, self.start = expected, time.monotonic()
+        self.runs, self.trial_time = 0, 0.0
+
+    def ran(self, seconds: float) -> None:
+        self.runs += 1
+        self.trial_time += seconds
+
+    def line(self, index: int) -> str:
+        total = max(self.expected, index + 1)
+        elapsed = time.monotonic() - self.start
+        eta = _clock(self.trial_time / self.runs * (total - index)) if self.runs else "unknown"
+        return f"trial {index + 1} of ~{total}, elapsed {_clock(elapsed)}, ETA {eta}"
+
+
+def _clock(seconds: float) -> str:
+    """``h:mm:ss`` of a duration in seconds."""
+    minutes, sec = divmod(int(round(seconds)), 60)
+    return f"{minutes // 60}:{minutes % 60:02d}:{sec:02d}"
 
 
 def _closed_loop_binding(result) -> Optional[str]:

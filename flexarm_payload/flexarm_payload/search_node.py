@@ -20,92 +20,87 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PointStamped
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
-from flexarm_sim.graph import (CLOCK, CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
-                               PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET, RESET_SETTLE, SEARCH_NODE, STREAM,
-                               TIP_POSITION, TRIAL_TOPICS, LockstepGate, cdr_stamp_ns, create_node,
-                               declare_settings, init, service_name, spin, subscription)
+from flexarm_sim.graph import (CLOCK, CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLANT_SAMPLE_TOPICS,
+                               RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
+                               cdr_stamp_ns, create_node, declare_settings, init, make_executor, service_name,
+                               spin, subscription)
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
 from .bag import BagWriter, is_finished
 from .search import SearchConfig, run_search, trial_verdict
 from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
 
-_VALUE_GETTERS = {
-    ParameterType.PARAMETER_BOOL: "bool_value", ParameterType.PARAMETER_INTEGER: "integer_value",
-    ParameterType.PARAMETER_DOUBLE: "double_value", ParameterType.PARAMETER_STRING: "string_value",
-    ParameterType.PARAMETER_DOUBLE_ARRAY: "double_array_value",
-    ParameterType.PARAMETER_INTEGER_ARRAY: "integer_array_value",
-}
-
 
 class TrialRecorder:
     """Raw subscriptions to every trial topic; writes them to the current bag.
 
-    Log time: the header stamp (simulated time) of stamped messages; the
-    latest /clock for commands and diagnostics (the sample they answer, at
-    most one control period later). A stamped topic is recorded from its
-    sample at t = 0 on and each stamp once, so neither a sample of the
-    previous trial nor a heartbeat republish of an unanswered sample (the
-    plant's ``heartbeat_period``, when the controller lags) enters the bag; nor does any
-    message *sent* before the trial started (DDS source timestamp), e.g. a command of an
-    earlier trial that reliable delivery repairs late. (The events executor does not hand out
-    the source timestamp: the search node spins a single-threaded executor.)
+    Log time = the simulated time of the sample a message belongs to: the stamp (header or
+    clock) of stamped messages; for commands the sample they answer (the k-th command of a
+    trial answers the sample at k control periods); for diagnostics their data[0], the sample
+    time. A stamped topic is recorded from its sample at t = 0 on and each stamp once, so
+    neither a sample of the previous trial nor a heartbeat republish of an unanswered sample
+    (the plant's ``heartbeat_period``, when the controller lags) enters the bag. No command of
+    an earlier trial can be counted in: the search starts recording after the controller's
+    reset, a trial ends only when all its commands arrived, and a reset controller answers
+    nothing before the new trial's sample at t = 0 (the settle before the first trial waits
+    out the plant and controller's own start-up trial).
     """
 
     def __init__(self, node: Node):
         self._lock = threading.Lock()
         self._writer = None
+        self.period_ns = None
         self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
         self._trial = {}  # per stamped topic: the lockstep gate of the trial being recorded
-        self.clock_ns = 0
         # arrival times (recording or not) of the latest command, and of the latest message that
         # is news: a command, or a sample whose stamp differs from its topic's previous one
         # (a heartbeat republish is not news)
         self.last_command = self.last_news = time.monotonic()
         self._news = {topic.name: LockstepGate(from_zero=False) for topic in TRIAL_TOPICS if topic.stamped}
-        self._since_ns = 0
         self.bag_names = {topic.name: topic.in_namespace(node.get_namespace()) for topic in TRIAL_TOPICS}
         for topic in TRIAL_TOPICS:
             subscription(node, topic, self._callback(topic), STREAM, raw=True)
 
     def _callback(self, topic):
-        """A raw subscription callback with message info (its DDS source timestamp)."""
-        return lambda data, info: self._on_message(topic, data, info["source_timestamp"])
+        return lambda data: self._on_message(topic, data)
 
-    def _on_message(self, topic, data: bytes, sent_ns: int):
-        t_ns = cdr_stamp_ns(data) if topic.stamped else self.clock_ns
-        if not topic.stamped or self._news[topic.name].accept(t_ns):
+    def _on_message(self, topic, data: bytes):
+        t_ns = cdr_stamp_ns(data) if topic.stamped else None
+        if t_ns is None or self._news[topic.name].accept(t_ns):
             self.last_news = time.monotonic()
             if topic is EFFORT_COMMANDS:
                 self.last_command = self.last_news
-        if topic is CLOCK:
-            self.clock_ns = t_ns
         with self._lock:
-            if self._writer is None or sent_ns < self._since_ns:
-                return  # not recording, or sent before this trial (a late DDS retransmission)
-            if topic.stamped and not self._trial[topic.name].accept(t_ns):
-                return  # before the trial's t = 0, or a heartbeat republish
+            if self._writer is None:
+                return  # not recording
+            if topic.stamped:
+                if not self._trial[topic.name].accept(t_ns):
+                    return  # before the trial's t = 0, or a heartbeat republish
+            elif topic is EFFORT_COMMANDS:
+                t_ns = len(self.messages[topic.name]) * self.period_ns  # the sample it answers
+            else:  # diagnostics: data[0] is the sample time (s)
+                t_ns = round(deserialize_message(data, Float64MultiArray).data[0] * 1e9)
             self.messages[topic.name].append((t_ns, data))
             self._writer.write_serialized(self.bag_names[topic.name], data, t_ns)
 
-    def start(self, bag_path: Path, custom_data: dict):
+    def start(self, bag_path: Path, custom_data: dict, period_ns: int):
         writer = BagWriter(bag_path, overwrite=True, custom_data=custom_data)
         for topic in TRIAL_TOPICS:
             writer.add_topic(self.bag_names[topic.name], topic.type_name, "reliable")
         with self._lock:
             self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
             self._trial = {topic.name: LockstepGate() for topic in TRIAL_TOPICS if topic.stamped}
-            self._since_ns = time.time_ns()  # DDS source timestamps: the same system clock
+            self.period_ns = period_ns
             self._writer = writer
 
     def total(self) -> int:
@@ -136,65 +131,71 @@ class TrialRecorder:
 
 
 class SearchNode(Node):
-    """The MLCC search driving the plant and controller nodes, one recorded trial per payload."""
+    """The MLCC search driving the plant and controller nodes, one recorded trial per payload.
+
+    The nodes it drives are its ``plant_node`` and ``controller_node`` parameters, relative to
+    its namespace; their parameters are read and set through rclpy's AsyncParameterClient.
+    """
 
     def __init__(self):
         super().__init__(SEARCH_NODE)
-        validate_search_settings(declare_settings(self, SEARCH_SETTINGS))
+        values = validate_search_settings(declare_settings(self, SEARCH_SETTINGS))
+        self.output_dir = Path(values["output_dir"])  # read-only: read once
+        self.plant, self.controller = values["plant_node"], values["controller_node"]
         self.recorder = TrialRecorder(self)
         self.period_ns = self.heartbeat_period = None  # from the plant, in configure()
         # clients made once, here: the search runs in the main thread while the executor spins
-        self.clients_by_name = {
-            service_name(node, srv): self.create_client(kind, service_name(node, srv))
-            for node in (PLANT_NODE, CONTROLLER_NODE)
-            for srv, kind in ((RESET, Trigger), ("get_parameters", GetParameters),
-                              ("set_parameters", SetParameters))}
+        self.parameter_clients = {node: AsyncParameterClient(self, node) for node in (self.plant, self.controller)}
+        self.reset_clients = {node: self.create_client(Trigger, service_name(node, RESET))
+                              for node in (self.plant, self.controller)}
 
     def value(self, name):
         return self.get_parameter(name).value
 
     # ---------------------------------------------------------- services
-    def _call(self, name: str, request, timeout: float = 30.0):
-        client = self.clients_by_name[name]
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise RuntimeError(f"service {name} is not available (is the node running?)")
-        future = client.call_async(request)
+    @staticmethod
+    def _result(future, what: str, timeout: float = 30.0):
         deadline = time.monotonic() + timeout
         while not future.done():
             if time.monotonic() > deadline:
-                raise RuntimeError(f"service {name} did not answer within {timeout} s")
+                raise RuntimeError(f"{what} did not answer within {timeout} s")
             time.sleep(0.001)
         return future.result()
 
+    def _parameter_client(self, node: str, timeout: float = 30.0) -> AsyncParameterClient:
+        client = self.parameter_clients[node]
+        if not client.wait_for_services(timeout_sec=timeout):
+            raise RuntimeError(f"the parameter services of {node} are not available (is the node running?)")
+        return client
+
     def remote_parameters(self, node: str, names) -> dict:
-        reply = self._call(service_name(node, "get_parameters"), GetParameters.Request(names=list(names)))
-        values = {}
-        for name, value in zip(names, reply.values):
-            if value.type in _VALUE_GETTERS:
-                v = getattr(value, _VALUE_GETTERS[value.type])
-                values[name] = list(v) if value.type in (ParameterType.PARAMETER_DOUBLE_ARRAY,
-                                                         ParameterType.PARAMETER_INTEGER_ARRAY) else v
-        return values
+        """The values of parameters ``names`` of ``node`` (those it has)."""
+        names = list(names)
+        reply = self._result(self._parameter_client(node).get_parameters(names), f"{node}/get_parameters")
+        return {name: parameter_value_to_python(value) for name, value in zip(names, reply.values)
+                if value.type != 0}  # PARAMETER_NOT_SET: the node has no such parameter
 
     def set_remote(self, node: str, name: str, value: float):
-        request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
-            type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))])
-        (result,) = self._call(service_name(node, "set_parameters"), request).results
+        future = self._parameter_client(node).set_parameters([Parameter(name, value=float(value))])
+        (result,) = self._result(future, f"{node}/set_parameters").results
         if not result.successful:
-            raise ValueError(f"/{node} refused {name}={value}: {result.reason}")
+            raise ValueError(f"{node} refused {name}={value}: {result.reason}")
 
     def reset(self, node: str):
-        reply = self._call(service_name(node, RESET), Trigger.Request())
+        client, name = self.reset_clients[node], service_name(node, RESET)
+        if not client.wait_for_service(timeout_sec=30.0):
+            raise RuntimeError(f"service {name} is not available (is the node running?)")
+        reply = self._result(client.call_async(Trigger.Request()), name)
         if not reply.success:
-            raise RuntimeError(f"{service_name(node, RESET)} failed: {reply.message}")
+            raise RuntimeError(f"{name} failed: {reply.message}")
 
     # ------------------------------------------------------------ search
     def configure(self) -> SearchConfig:
         """SearchConfig from this node's parameters and the running plant's and controller's."""
-        plant = self.remote_parameters(PLANT_NODE, [*PLANT_CONFIG_SETTINGS, "mode", HEARTBEAT_PERIOD.name])
+        plant = self.remote_parameters(self.plant, [*PLANT_CONFIG_SETTINGS, "mode", HEARTBEAT_PERIOD.name])
         if plant.get("mode") != "lockstep":
             raise ValueError("the search needs the plant in lockstep mode")
-        controller = self.remote_parameters(CONTROLLER_NODE, [s.name for s in CONTROLLER_SETTINGS])
+        controller = self.remote_parameters(self.controller, [s.name for s in CONTROLLER_SETTINGS])
         controller.pop("control_period", None)
         self.period_ns = int(round(plant["control_period"] * 1e9))
         self.heartbeat_period = plant[HEARTBEAT_PERIOD.name]
@@ -204,18 +205,17 @@ class SearchNode(Node):
 
     def graph_trial(self, config: SearchConfig, payload: float, index: int):
         """One closed-loop trial through the graph: (verdict, bag path or None)."""
-        out = Path(self.value("output_dir"))
-        bag_path = out / "trials" / f"trial_{index:03d}_{payload:.4f}kg"
-        self.set_remote(PLANT_NODE, "payload_mass", payload)
+        bag_path = self.output_dir / "trials" / f"trial_{index:03d}_{payload:.4f}kg"
+        self.set_remote(self.plant, "payload_mass", payload)
         if config.controller_follows_payload:
-            self.set_remote(CONTROLLER_NODE, "payload_estimate", payload)
-        self.reset(CONTROLLER_NODE)  # from now on it answers only a new trial's sample at t = 0 ...
+            self.set_remote(self.controller, "payload_estimate", payload)
+        self.reset(self.controller)  # from now on it answers only a new trial's sample at t = 0 ...
         time.sleep(RESET_SETTLE)  # ... and the commands it sent before have reached the plant
         n = int(round(config.duration * 1e9 / self.period_ns))
         self.recorder.start(bag_path, {"payload_kg": repr(payload), "trial_index": str(index),
-                                       "config_digest": config.digest()})
+                                       "config_digest": config.digest()}, self.period_ns)
         try:
-            self.reset(PLANT_NODE)
+            self.reset(self.plant)
             deadline = time.monotonic() + self.value("trial_timeout")
             seen, last_change = -1, time.monotonic()
             while not self.recorder.complete(n):
@@ -260,7 +260,7 @@ class SearchNode(Node):
         quiet = max(0.5, 2.0 * self.heartbeat_period + 0.1)
         deadline = time.monotonic() + timeout
         while True:
-            self.reset(CONTROLLER_NODE)
+            self.reset(self.controller)
             reset_at = time.monotonic()
             while time.monotonic() - max(reset_at, self.recorder.last_news) < quiet:
                 if time.monotonic() > deadline:
@@ -273,10 +273,10 @@ class SearchNode(Node):
     def run(self) -> dict:
         config = self.configure()
         self.settle()
-        out = self.value("output_dir")
         self.get_logger().info(f"search ready: arm {config.arm!r}, R_p {config.accuracy_bound} m, "
-                               f"payloads [{config.payload_min}, {config.payload_max}] kg, output {out}")
-        return run_search(config, out, closed_loop_trial=lambda m, i: self.graph_trial(config, m, i),
+                               f"payloads [{config.payload_min}, {config.payload_max}] kg, "
+                               f"output {self.output_dir}")
+        return run_search(config, self.output_dir, closed_loop_trial=lambda m, i: self.graph_trial(config, m, i),
                           bag_ok=is_finished, log=self.get_logger().info)
 
 
@@ -286,7 +286,7 @@ def main(args=None):
     if node is None:
         rclpy.try_shutdown()
         raise SystemExit(2)
-    executor = SingleThreadedExecutor()  # hands out message info (source timestamps)
+    executor = make_executor()
     executor.add_node(node)
     spinner = threading.Thread(target=spin, args=(executor,), daemon=True)
     spinner.start()
@@ -300,13 +300,13 @@ def main(args=None):
     except (ValueError, RuntimeError) as exc:
         node.get_logger().error(str(exc))
         status = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        print("search interrupted: finished trials and results are kept", file=sys.stderr)
+    except (KeyboardInterrupt, ExternalShutdownException):  # SIGINT, SIGTERM (graph.init)
+        print("search interrupted: finished trials and results are kept", file=sys.stderr, flush=True)
         status = 130
     finally:
+        rclpy.try_shutdown()  # wakes the executor: the spinner returns before the node goes
+        spinner.join(timeout=5)
         node.destroy_node()
-        rclpy.try_shutdown()
-        spinner.join(timeout=2)
     raise SystemExit(status)
 
 

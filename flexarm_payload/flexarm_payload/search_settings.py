@@ -1,8 +1,9 @@
 """Search settings: every parameter of the search node in one table, validated with or without ROS.
 
 The defaults of the search itself are :class:`~flexarm_payload.search.SearchConfig`'s
-fields (one source); the node adds where it writes, whether it keeps bags and its
-per-trial time limit.
+fields (one source); the node adds where it writes (read once: a running search cannot move
+its output), whether it keeps bags, its per-trial time limit and the names of the plant and
+controller nodes it drives (relative to its own namespace, e.g. ``other_ns/controller``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from .search import SearchConfig
 _CONFIG_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SearchConfig)}
 
 SEARCH_SETTINGS = (
-    Setting("output_dir", "out/search", "Folder for results.json, trials.csv and bags."),
+    Setting("output_dir", "out/search", "Folder for results.json, trials.csv and bags (read-only: a running "
+            "search cannot move its output).", read_only=True),
     Setting("accuracy_bound", _CONFIG_DEFAULTS["accuracy_bound"], "End-effector accuracy bound R_p (m).",
             1e-9, 10.0),
     Setting("payload_min", _CONFIG_DEFAULTS["payload_min"], "Smallest payload tried (kg).", 0.0, 1e4),
@@ -30,9 +32,17 @@ SEARCH_SETTINGS = (
             "Initial load m_e of the open-loop iteration (kg).", 1e-9, 1e4),
     Setting("record_bags", True, "Record every trial to a bag."),
     Setting("trial_timeout", 120.0, "Wall-clock limit of one trial (s).", 1.0, 1e5),
+    # the defaults are flexarm_sim.graph's PLANT_NODE and CONTROLLER_NODE (this table imports no rclpy;
+    # tests/test_namespaces.py checks that they agree)
+    Setting("plant_node", "plant", "The plant node to drive, relative to the search's namespace.",
+            read_only=True),
+    Setting("controller_node", "controller", "The controller node to drive, relative to the search's "
+            "namespace.", read_only=True),
 )
 #: the search settings that are SearchConfig fields (the others only concern the node)
 CONFIG_SETTINGS = tuple(s.name for s in SEARCH_SETTINGS if s.name in _CONFIG_DEFAULTS)
+#: the search settings that only concern the node (not part of a search's configuration)
+NODE_SETTINGS = tuple(s.name for s in SEARCH_SETTINGS if s.name not in _CONFIG_DEFAULTS)
 #: the plant settings a search takes (flexarm_sim.plant_settings; the others concern only the plant)
 PLANT_CONFIG_SETTINGS = ("arm", "control_period", "substeps")
 

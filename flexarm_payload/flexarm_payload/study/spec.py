@@ -42,13 +42,13 @@ import yaml
 
 from ..cli import config_from_sections
 from ..search import SearchConfig
-from ..search_settings import PLANT_CONFIG_SETTINGS
+from ..search_settings import NODE_SETTINGS, PLANT_CONFIG_SETTINGS
 
 __all__ = ["Axis", "Cell", "Study", "load_study", "study_from_configs", "study_from_dict"]
 
 SECTIONS = ("plant", "controller", "search")
 #: search settings a study may not vary: where the results go is the study's business
-_NOT_STUDY_SETTINGS = ("search.output_dir", "search.record_bags", "search.trial_timeout")
+_NOT_STUDY_SETTINGS = tuple(f"search.{name}" for name in NODE_SETTINGS)
 
 
 @dataclass(frozen=True)
