@@ -73,7 +73,7 @@ def test_recorder_keeps_each_sample_once_from_t0(tmp_path):
         recorder = TrialRecorder(probe.node)
         publisher = probe.node.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, STREAM)
         probe.wait_for_subscribers(publisher)
-        recorder.start(tmp_path / "bag", {})
+        recorder.start(tmp_path / "bag", {}, 1_000_000)
         sent_ms = (900, 0, 0, 1, 1, 1, 2, 3)
         for t_ms in sent_ms:
             publisher.publish(JointState(header=Header(stamp=stamp(t_ms * 1_000_000)), position=[float(t_ms)]))
@@ -139,26 +139,35 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
     for g, p in zip(graph["trials"], local["trials"]):  # the same trials, the same figures
         assert g["payload_kg"] == p["payload_kg"] and g["passed"] == p["passed"]
         assert g["max_deviation_m"] == pytest.approx(p["max_deviation_m"], rel=1e-9)
-    # every trial's bag: finished, readable by an independent reader with the right types and counts
+    # every trial's bag (its path relative to the output folder): finished, readable by an
+    # independent reader with the right types and counts; log time = the simulated time of the
+    # sample a message belongs to (commands: the sample they answer, k periods for the k-th)
     store = get_typestore(Stores.ROS2_JAZZY)
     n = 1000
+    samples = [k * 1_000_000 for k in range(n + 1)]
     for trial in graph["trials"]:
-        assert is_finished(trial["bag"])
-        with Reader(trial["bag"]) as reader:
+        bag = out / trial["bag"]
+        assert is_finished(bag)
+        with Reader(bag) as reader:
             types = {c.topic: c.msgtype for c in reader.connections}
             counts = {c.topic: c.msgcount for c in reader.connections}
             assert types["/joint_states"] == "sensor_msgs/msg/JointState"
             assert types["/effort_controller/commands"] == "std_msgs/msg/Float64MultiArray"
             assert counts["/joint_states"] == n + 1 and counts["/effort_controller/commands"] == n, (
-                trial["index"], counts, sorted(t for c, t, _ in reader.messages()
-                                               if c.topic == "/effort_controller/commands")[:3])
-            stamps = []
-            for conn, t_ns, raw in reader.messages(connections=[c for c in reader.connections
-                                                                 if c.topic == "/joint_states"]):
+                trial["index"], counts)
+            log_times = {}
+            for conn, t_ns, raw in reader.messages():
                 msg = store.deserialize_cdr(raw, conn.msgtype)
-                assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t_ns
-                stamps.append(t_ns)
-            assert stamps == [k * 1_000_000 for k in range(n + 1)]
+                if conn.topic == "/controller/diagnostics":
+                    assert round(msg.data[0] * 1e9) == t_ns  # data[0]: the sample time
+                elif conn.topic != "/effort_controller/commands":
+                    stamp_ = msg.clock if conn.topic == "/clock" else msg.header.stamp
+                    assert stamp_.sec * 10**9 + stamp_.nanosec == t_ns, conn.topic
+                log_times.setdefault(conn.topic, []).append(t_ns)
+        for topic, times in log_times.items():
+            expected = samples if topic in ("/clock", "/joint_states", "/strain_gauges", "/tip_position") \
+                else samples[:n]
+            assert sorted(times) == expected, (trial["index"], topic, sorted(times)[:3])
     doctor = BIN / "pymcap-cli"
     if doctor.exists():
         mcap = next((out / "trials").glob("*/*.mcap"))
@@ -180,7 +189,7 @@ def test_graph_search_interrupted_keeps_finished_bags_and_resumes(params_file, r
         doc = json.loads((out / "results.json").read_text())
         assert doc["status"] == "running" and len(doc["trials"]) == 2
         for trial in doc["trials"]:
-            assert bag_info(trial["bag"])["message_count"] > 0
+            assert bag_info(out / trial["bag"])["message_count"] > 0
         leftovers = list((out / "trials").glob("*.partial"))  # the interrupted trial, clearly unfinished
         assert all(not is_finished(p) for p in leftovers)
         result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env, timeout=600)
