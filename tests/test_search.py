@@ -185,7 +185,8 @@ def test_graph_search_interrupted_keeps_finished_bags_and_resumes(params_file, r
                              log_dir=tmp_path, ready="trial 3 of")
         with search:
             search.proc.send_signal(signal.SIGINT)
-            search.proc.wait(timeout=30)
+            assert search.proc.wait(timeout=30) == 130, search.log()[-3000:]
+        assert "search interrupted" in search.log() and "Traceback" not in search.log()
         doc = json.loads((out / "results.json").read_text())
         assert doc["status"] == "running" and len(doc["trials"]) == 2
         for trial in doc["trials"]:
