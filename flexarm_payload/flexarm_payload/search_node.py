@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PointStamped
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -32,7 +32,7 @@ from std_srvs.srv import Trigger
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
 from flexarm_sim.graph import (CLOCK, CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLANT_SAMPLE_TOPICS,
                                RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
-                               cdr_stamp_ns, create_node, declare_settings, init, make_executor, service_name,
+                               cdr_stamp_ns, create_node, declare_settings, init, service_name,
                                spin, subscription)
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
@@ -49,13 +49,12 @@ class TrialRecorder:
     trial answers the sample at k control periods); for diagnostics their data[0], the sample
     time. A stamped topic is recorded from its sample at t = 0 on and each stamp once, so
     neither a sample of the previous trial nor a heartbeat republish of an unanswered sample
-    (the plant's ``heartbeat_period``, when the controller lags) enters the bag. The k-th
-    rule counts only this trial's commands: recording starts after the controller's reset, a
-    reset controller answers nothing before the new trial's sample at t = 0, a trial ends only
-    when all its commands arrived (so none of an earlier trial is left in flight), and before the
-    first trial :meth:`SearchNode.settle` waits until every subscription is matched and the
-    plant and controller's own start-up trial has gone quiet; a trial whose answers outnumber
-    its samples is refused (:meth:`check`), never written as a wrong bag.
+    (the plant's ``heartbeat_period``, when the controller lags) enters the bag; nor does any
+    message *sent* before the trial started (DDS source timestamp): commands sent before the
+    trial (the plant and controller's own start-up trial) were seen to reach this node after
+    the settle, and would shift the k-th rule. (The events executor does not hand out the
+    source timestamp: the search node spins a single-threaded executor.) A trial whose
+    messages do not match its steps is refused (:meth:`check`), never written as a wrong bag.
     """
 
     def __init__(self, node: Node):
@@ -64,6 +63,7 @@ class TrialRecorder:
         self.period_ns = None
         self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
         self._trial = {}  # per stamped topic: the lockstep gate of the trial being recorded
+        self._since_ns = 0
         # arrival times (recording or not) of the latest command, and of the latest message that
         # is news: a command, or a sample whose stamp differs from its topic's previous one
         # (a heartbeat republish is not news)
@@ -81,17 +81,18 @@ class TrialRecorder:
         return all(self.publisher_counts().values())
 
     def _callback(self, topic):
-        return lambda data: self._on_message(topic, data)
+        """A raw subscription callback with message info (its DDS source timestamp)."""
+        return lambda data, info: self._on_message(topic, data, info["source_timestamp"])
 
-    def _on_message(self, topic, data: bytes):
+    def _on_message(self, topic, data: bytes, sent_ns: int):
         t_ns = cdr_stamp_ns(data) if topic.stamped else None
         if t_ns is None or self._news[topic.name].accept(t_ns):
             self.last_news = time.monotonic()
             if topic is EFFORT_COMMANDS:
                 self.last_command = self.last_news
         with self._lock:
-            if self._writer is None:
-                return  # not recording
+            if self._writer is None or sent_ns < self._since_ns:
+                return  # not recording, or sent before this trial
             if topic.stamped:
                 if not self._trial[topic.name].accept(t_ns):
                     return  # before the trial's t = 0, or a heartbeat republish
@@ -110,6 +111,7 @@ class TrialRecorder:
             self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
             self._trial = {topic.name: LockstepGate() for topic in TRIAL_TOPICS if topic.stamped}
             self.period_ns = period_ns
+            self._since_ns = time.time_ns()  # DDS source timestamps: the same system clock
             self._writer = writer
 
     def total(self) -> int:
@@ -310,7 +312,7 @@ def main(args=None):
     if node is None:
         rclpy.try_shutdown()
         raise SystemExit(2)
-    executor = make_executor()
+    executor = SingleThreadedExecutor()  # hands out message info (source timestamps)
     executor.add_node(node)
     spinner = threading.Thread(target=spin, args=(executor,), daemon=True)
     spinner.start()
