@@ -5,6 +5,9 @@
   Python closed loop ``tests/stepwise_loop.simulate_closed_loop`` per trial.
 * ``search_graph_s``: the graph search (plant, controller, search processes,
   every trial recorded to a bag); baseline: the in-process search above.
+* ``search_graph_vs_round_trip_s``: the same graph search time; baseline: the DDS round-trip
+  limit of its trials, trials × 3001 lockstep round trips timed in the same run against the null
+  plant (``bench/null_plant.py`` and an echo controller, ``plant_lockstep_rtf_dds``'s baseline).
 """
 
 import json
@@ -14,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench.bench_plant import Deadline, Proc, result, ros_env
+from bench.bench_plant import BENCH_DIR, Deadline, Proc, echo_rtf, result, ros_env
 from flexarm_control.settings import build_controller
 from tests.stepwise_loop import simulate_closed_loop
 from flexarm_payload.cli import config_from_sections, load_params_file
@@ -74,7 +77,18 @@ def run() -> list[dict]:
             if search.returncode != 0:
                 raise RuntimeError(f"graph search failed ({search.returncode}): {search.stderr[-2000:]}")
         graph_doc = json.loads((Path(logs) / "out" / "results.json").read_text())
-    out.append(result("search_graph_s", graph, "s", fast, "in-process search", higher_is_better=False,
-                      trials=len(graph_doc["trials"]), mlcc_kg=graph_doc["mlcc_closed_loop_kg"],
-                      same_mlcc=graph_doc["mlcc_closed_loop_kg"] == doc["mlcc_closed_loop_kg"]))
+    extra = dict(trials=len(graph_doc["trials"]), mlcc_kg=graph_doc["mlcc_closed_loop_kg"],
+                 same_mlcc=graph_doc["mlcc_closed_loop_kg"] == doc["mlcc_closed_loop_kg"])
+    out.append(result("search_graph_s", graph, "s", fast, "in-process search", higher_is_better=False, **extra))
+    out.append(result("search_graph_vs_round_trip_s", graph, "s", _round_trip_limit(extra["trials"], config.duration),
+                      "DDS round-trip limit (null plant, same trials)", higher_is_better=False, **extra))
     return out
+
+
+def _round_trip_limit(trials: int, duration: float) -> float:
+    """Wall s of ``trials`` lockstep trials of ``duration`` simulated s of bare DDS round trips
+    (the null plant answered by an echo controller, at its best real-time factor)."""
+    from flexarm_sim.graph import RESET, service_name
+    rtf, _ = echo_rtf([sys.executable, str(BENCH_DIR / "null_plant.py")], service_name("null_plant", RESET),
+                      "null plant ready")
+    return trials * duration / rtf

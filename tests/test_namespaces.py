@@ -10,7 +10,7 @@ from flexarm_payload.cli import config_from_sections, load_params_file
 from flexarm_payload.search import run_search
 from flexarm_payload.search_settings import SEARCH_SETTINGS
 from flexarm_sim.graph import CONTROLLER_NODE, PLANT_NODE, TRIAL_TOPICS
-from rosgraph import NodeProcess, run_to_exit
+from rosgraph import NodeProcess
 from test_search import SHORT
 
 #: arm B: another accuracy bound and payload range (a mix-up with arm A would show), and its

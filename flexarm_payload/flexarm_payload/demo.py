@@ -38,7 +38,8 @@ def run_graph_search(params: Path, out: Path, logs: Path, env: dict, search_log=
     """Plant and controller processes, then the search process until it ends; its exit status.
 
     Node logs go to ``logs``; the search's output to ``search_log`` (a file object) or the
-    terminal. The nodes are stopped with SIGINT (then killed) whatever happens.
+    terminal. The nodes are stopped with SIGTERM (then killed) whatever happens: graph.init makes
+    it a clean shutdown, and unlike SIGINT it is not ignored by a process started in the background.
     """
     bin_dir = Path(sys.executable).parent
     logs.mkdir(parents=True, exist_ok=True)
@@ -55,7 +56,7 @@ def run_graph_search(params: Path, out: Path, logs: Path, env: dict, search_log=
         return search.returncode
     finally:
         for proc in nodes:
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signal.SIGTERM)
         for proc in nodes:
             try:
                 proc.wait(timeout=15)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PointStamped
+from rcl_interfaces.msg import ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
@@ -30,7 +31,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
-from flexarm_sim.graph import (CLOCK, CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLANT_SAMPLE_TOPICS,
+from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLANT_SAMPLE_TOPICS,
                                RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
                                cdr_stamp_ns, create_node, declare_settings, init, service_name,
                                spin, subscription)
@@ -193,7 +194,7 @@ class SearchNode(Node):
         names = list(names)
         reply = self._result(self._parameter_client(node).get_parameters(names), f"{node}/get_parameters")
         return {name: parameter_value_to_python(value) for name, value in zip(names, reply.values)
-                if value.type != 0}  # PARAMETER_NOT_SET: the node has no such parameter
+                if value.type != ParameterType.PARAMETER_NOT_SET}  # not set: the node has no such parameter
 
     def set_remote(self, node: str, name: str, value: float):
         future = self._parameter_client(node).set_parameters([Parameter(name, value=float(value))])
