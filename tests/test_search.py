@@ -1,7 +1,6 @@
 """The MLCC search: in-process and through the ROS graph, bags, resume, bad settings."""
 
 import json
-import signal
 import subprocess
 
 import pytest
@@ -12,7 +11,7 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from flexarm_payload.bag import bag_info, is_finished, read_bag
+from flexarm_payload.bag import is_finished, read_bag
 from flexarm_payload.cli import config_from_sections, load_params_file, mlcc_main
 from flexarm_payload.search import SearchConfig, run_search
 from flexarm_payload.search_node import TrialRecorder
@@ -173,30 +172,6 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
         mcap = next((out / "trials").glob("*/*.mcap"))
         check = subprocess.run([str(doctor), "doctor", str(mcap)], capture_output=True, text=True)
         assert check.returncode == 0, check.stdout + check.stderr
-
-
-@pytest.mark.ros
-def test_graph_search_interrupted_keeps_finished_bags_and_resumes(params_file, ros_env, tmp_path):
-    out = tmp_path / "graph"
-    args = ["--ros-args", "--params-file", str(params_file)]
-    with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path), \
-            NodeProcess("flexarm-controller", *args, env=ros_env, log_dir=tmp_path):
-        search = NodeProcess("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env,
-                             log_dir=tmp_path, ready="trial 3 of")
-        with search:
-            search.proc.send_signal(signal.SIGINT)
-            assert search.proc.wait(timeout=30) == 130, search.log()[-3000:]
-        assert "search interrupted" in search.log() and "Traceback" not in search.log()
-        doc = json.loads((out / "results.json").read_text())
-        assert doc["status"] == "running" and len(doc["trials"]) == 2
-        for trial in doc["trials"]:
-            assert bag_info(out / trial["bag"])["message_count"] > 0
-        leftovers = list((out / "trials").glob("*.partial"))  # the interrupted trial, clearly unfinished
-        assert all(not is_finished(p) for p in leftovers)
-        result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env, timeout=600)
-    assert result.returncode == 0, result.stderr
-    assert "resuming: 2 finished" in result.stdout + result.stderr
-    assert json.loads((out / "results.json").read_text())["status"] == "complete"
 
 
 @pytest.mark.ros

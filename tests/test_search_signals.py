@@ -23,9 +23,10 @@ def params_file(tmp_path):
 
 
 @pytest.mark.ros
-def test_sigterm_mid_trial_exits_130_keeps_results_and_resumes(params_file, ros_env, tmp_path):
-    """Defect 2: the search on SIGTERM exited 2 after about 11 s with a misleading "trial N
-    stalled" error and a thread traceback."""
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_mid_trial_exits_130_keeps_results_and_resumes(params_file, ros_env, tmp_path, signum):
+    """Defect 2: the search on SIGINT/SIGTERM exited 2 after about 11 s with a misleading
+    "trial N stalled" error and a thread traceback."""
     out = tmp_path / "graph"
     args = ["--ros-args", "--params-file", str(params_file)]
     with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path), \
@@ -34,7 +35,7 @@ def test_sigterm_mid_trial_exits_130_keeps_results_and_resumes(params_file, ros_
                              log_dir=tmp_path, ready="trial 3 of")
         with search:
             time.sleep(0.5)  # into the trial: its bag is being recorded
-            search.proc.send_signal(signal.SIGTERM)
+            search.proc.send_signal(signum)
             status = search.proc.wait(timeout=30)
         log = search.log()
         assert status == 130, log[-3000:]
