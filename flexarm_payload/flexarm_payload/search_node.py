@@ -6,7 +6,11 @@ then plant, records every topic of the lockstep trial to a bag (rosbag2 MCAP
 layout) until the controller's ``run_duration`` is reached, judges the trial
 and writes ``results.json`` / ``trials.csv``. The search itself
 (:func:`flexarm_payload.search.run_search`) is the one the in-process
-``flexarm-mlcc`` uses.
+``flexarm-mlcc`` uses. The plant and controller it drives are named by its
+``plant_node`` / ``controller_node`` parameters, relative to its namespace, so each
+of several namespaced arms has a search of its own. SIGINT or SIGTERM stops it with
+status 130: finished trials and results are kept, the unfinished bag is left as
+``.partial``, and a re-run resumes.
 """
 
 from __future__ import annotations
