@@ -113,8 +113,11 @@ def main() -> int:
         info["loadavg_at_end"] = list(os.getloadavg())
     except OSError:
         pass
-    RESULTS.write_text(json.dumps(dict(machine=info, modules=modules, results=results),
-                                  indent=2, default=str) + "\n")
+    document = dict(machine=info, modules=modules, results=results)
+    if RESULTS.exists():  # keep what other benchmarks wrote there (make soak: "soak")
+        previous = json.loads(RESULTS.read_text())
+        document.update({k: v for k, v in previous.items() if k not in document})
+    RESULTS.write_text(json.dumps(document, indent=2, default=str) + "\n")
     print(f"wrote {RESULTS.relative_to(REPO_ROOT)}", flush=True)
     return 0
 
