@@ -233,3 +233,14 @@ def test_choices_are_described_and_enforced_on_a_running_node(ros_env, tmp_path,
         assert reply.descriptors[0].additional_constraints == "one of: sat, sign"
         (refused,) = probe.set_parameters("controller", switching="bang")
         assert not refused.successful and "switching must be one of" in refused.reason
+
+
+# ------------------------------------------------------------------ discovery
+def test_a_node_without_a_discovery_range_stays_on_this_machine_and_says_so(ros_env, tmp_path):
+    env = {k: v for k, v in ros_env.items() if k != "ROS_AUTOMATIC_DISCOVERY_RANGE"}
+    with NodeProcess("flexarm-plant", env=env, log_dir=tmp_path) as plant:
+        plant.wait_for_log("ROS_AUTOMATIC_DISCOVERY_RANGE not set: using LOCALHOST discovery")
+    with NodeProcess("flexarm-plant", env=dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+                     log_dir=tmp_path) as plant:
+        time.sleep(0.5)
+        assert "ROS_AUTOMATIC_DISCOVERY_RANGE not set" not in plant.log()

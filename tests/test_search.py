@@ -126,11 +126,14 @@ def test_interrupted_search_resumes_without_repeating_trials(short_config, in_pr
 
 @pytest.mark.ros
 def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_process, ros_env, tmp_path):
+    """Controller and search on simulated time (use_sim_time: the plant's /clock)."""
     out = tmp_path / "graph"
     args = ["--ros-args", "--params-file", str(params_file)]
+    sim_time = ["-p", "use_sim_time:=true"]
     with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path), \
-            NodeProcess("flexarm-controller", *args, env=ros_env, log_dir=tmp_path):
-        result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env, timeout=600)
+            NodeProcess("flexarm-controller", *args, *sim_time, env=ros_env, log_dir=tmp_path):
+        result = run_to_exit("flexarm-search", *args, *sim_time, "-p", f"output_dir:={out}", env=ros_env,
+                             timeout=600)
     assert result.returncode == 0, result.stderr
     graph = json.loads((out / "results.json").read_text())
     local = json.loads((in_process[1] / "results.json").read_text())
