@@ -68,8 +68,8 @@ def test_cli_refuses_bad_settings_with_status_2(params_file, tmp_path, capsys):
 def test_recorder_keeps_each_sample_once_from_t0(tmp_path):
     """A previous trial's sample and heartbeat republishes (same stamp again) stay out of the bag."""
     probe = Probe("recorder_probe")
+    recorder = TrialRecorder(probe.node)
     try:
-        recorder = TrialRecorder(probe.node)
         publisher = probe.node.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, STREAM)
         probe.wait_for_subscribers(publisher)
         recorder.start(tmp_path / "bag", {}, 1_000_000)
@@ -79,6 +79,7 @@ def test_recorder_keeps_each_sample_once_from_t0(tmp_path):
         probe.wait_until(lambda: recorder.counts()[JOINT_STATES.name] == 4, what="four distinct samples")
         messages = recorder.stop()
     finally:
+        recorder.close()
         probe.close()
     expected = [t * 1_000_000 for t in (0, 1, 2, 3)]
     assert [t for t, _ in messages[JOINT_STATES.name]] == expected

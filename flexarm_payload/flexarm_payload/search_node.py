@@ -46,6 +46,10 @@ from .search import SearchConfig, run_search, trial_verdict
 from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
 
 
+def _never_called(_msg):
+    """The callback of the recorder's subscriptions: no executor spins their node."""
+
+
 class TrialRecorder:
     """Raw subscriptions to every trial topic; writes them to the current bag.
 
@@ -60,7 +64,15 @@ class TrialRecorder:
     the settle, and would shift the k-th rule. (The events executor does not hand out the
     source timestamp: the search node spins a single-threaded executor.) A trial whose
     messages do not match its steps is refused (:meth:`check`), never written as a wrong bag.
+
+    The subscriptions live on a node of their own that no executor spins: a thread of the
+    recorder takes their messages directly, with their message info (the events executor
+    does not hand that out, and the single-threaded executor's per-message cost made the
+    recorder the graph search's largest CPU load).
     """
+
+    #: the recorder's thread sleeps this long (s) when no subscription has a message
+    IDLE_POLL = 0.001
 
     def __init__(self, node: Node):
         self._lock = threading.Lock()
@@ -75,8 +87,46 @@ class TrialRecorder:
         self.last_command = self.last_news = time.monotonic()
         self._news = {topic.name: LockstepGate(from_zero=False) for topic in TRIAL_TOPICS if topic.stamped}
         self.bag_names = {topic.name: topic.in_namespace(node.get_namespace()) for topic in TRIAL_TOPICS}
-        self.subscriptions = [subscription(node, topic, self._callback(topic), STREAM, raw=True)
+        self._node = Node(f"{node.get_name()}_recorder", namespace=node.get_namespace(), context=node.context)
+        self.subscriptions = [subscription(self._node, topic, _never_called, STREAM, raw=True)
                               for topic in TRIAL_TOPICS]
+        self.failure = None  # what stopped the recorder's thread, if anything did
+        self._running = True
+        self._thread = threading.Thread(target=self._take_messages, name="recorder", daemon=True)
+        self._thread.start()
+
+    def _take_messages(self):
+        """Take every message of every trial topic as it arrives, until :meth:`close`."""
+        pairs = list(zip(TRIAL_TOPICS, self.subscriptions))
+        try:
+            while self._running:
+                took = False
+                for topic, sub in pairs:
+                    while (taken := self._take(sub)) is not None:
+                        self._on_message(topic, taken[0], taken[1]["source_timestamp"])
+                        took = True
+                if not took:
+                    time.sleep(self.IDLE_POLL)
+        except Exception as exc:  # noqa: BLE001 - kept for the trial to report (raise_failure)
+            if self._running and rclpy.ok():  # else: the context was shut down under the thread
+                self.failure = exc
+
+    def raise_failure(self) -> None:
+        """RuntimeError if the recorder's thread stopped with an error."""
+        if self.failure is not None:
+            raise RuntimeError(f"the recorder stopped: {self.failure!r}")
+
+    @staticmethod
+    def _take(sub):
+        """(CDR bytes, message info) of the next message of ``sub``, or None."""
+        with sub.handle:
+            return sub.handle.take_message(sub.msg_type, True)
+
+    def close(self) -> None:
+        """Stop taking messages and destroy the recorder's node."""
+        self._running = False
+        self._thread.join(timeout=5)
+        self._node.destroy_node()
 
     def publisher_counts(self) -> dict:
         return {sub.topic_name: sub.get_publisher_count() for sub in self.subscriptions}
@@ -84,10 +134,6 @@ class TrialRecorder:
     def matched(self) -> bool:
         """Every trial topic has a publisher matched with this recorder."""
         return all(self.publisher_counts().values())
-
-    def _callback(self, topic):
-        """A raw subscription callback with message info (its DDS source timestamp)."""
-        return lambda data, info: self._on_message(topic, data, info["source_timestamp"])
 
     def _on_message(self, topic, data: bytes, sent_ns: int):
         t_ns = cdr_stamp_ns(data) if topic.stamped else None
@@ -244,6 +290,7 @@ class SearchNode(Node):
             deadline = time.monotonic() + self.value("trial_timeout")
             seen, last_change = -1, time.monotonic()
             while not self.recorder.complete(n):
+                self.recorder.raise_failure()
                 now, total = time.monotonic(), self.recorder.total()
                 if total != seen:
                     seen, last_change = total, now
@@ -335,6 +382,7 @@ def main(args=None):
         print("search interrupted: finished trials and results are kept", file=sys.stderr, flush=True)
         status = 130
     finally:
+        node.recorder.close()
         rclpy.try_shutdown()  # wakes the executor: the spinner returns before the node goes
         spinner.join(timeout=5)
         node.destroy_node()
