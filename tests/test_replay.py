@@ -93,15 +93,19 @@ def trial(ros_env_factory, tmp_path_factory, probe):
         probe.wait_until(lambda: all(sub.get_publisher_count() for sub in rec.subs.values()),
                          timeout=10, what="the probe matching every publisher")
         last = N * 1_000_000
-        # The plant <-> controller match is not observable from here: if the plant's reset
-        # published sample 0 before the controller matched it, the trial never starts (no
-        # heartbeat); resetting both again then starts a clean one.
+        # The plant <-> controller match is not observable from here; that both nodes' endpoints
+        # are in the graph makes it likely. If the plant's reset still published sample 0 before
+        # the controller matched it, the trial never starts (no heartbeat); resetting both again
+        # then starts a clean one (a generous start timeout: a trial that starts late under load
+        # must not be counted twice).
+        probe.wait_until(lambda: probe.node.count_subscribers(JOINTS) >= 2 and probe.node.count_subscribers(CMD) >= 2,
+                         timeout=10, what="the controller and the plant in the graph")
         for attempt in range(3):
             rec.clear()
             assert probe.call(Trigger, CONTROLLER_RESET, Trigger.Request()).success
             assert probe.call(Trigger, PLANT_RESET, Trigger.Request()).success
             try:
-                probe.wait_until(lambda: rec.count(JOINTS) >= 2, timeout=2, what="the trial to start")
+                probe.wait_until(lambda: rec.count(JOINTS) >= 2, timeout=8, what="the trial to start")
                 break
             except AssertionError:
                 if attempt == 2:
