@@ -25,7 +25,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import ParameterType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -37,13 +37,18 @@ from std_srvs.srv import Trigger
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLANT_SAMPLE_TOPICS,
                                RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
-                               cdr_stamp_ns, create_node, declare_settings, init, service_name,
+                               cdr_stamp_ns, create_node, declare_settings, init, make_executor, service_name,
                                spin, subscription)
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
 from .bag import BagWriter, is_finished
 from .search import SearchConfig, run_search, trial_verdict
 from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
+
+
+def _expected_count(topic, n: int) -> int:
+    """Messages of ``topic`` in an n-step trial: n + 1 plant samples, n answers."""
+    return n + 1 if topic in PLANT_SAMPLE_TOPICS else n
 
 
 def _never_called(_msg):
@@ -61,9 +66,8 @@ class TrialRecorder:
     (the plant's ``heartbeat_period``, when the controller lags) enters the bag; nor does any
     message *sent* before the trial started (DDS source timestamp): commands sent before the
     trial (the plant and controller's own start-up trial) were seen to reach this node after
-    the settle, and would shift the k-th rule. (The events executor does not hand out the
-    source timestamp: the search node spins a single-threaded executor.) A trial whose
-    messages do not match its steps is refused (:meth:`check`), never written as a wrong bag.
+    the settle, and would shift the k-th rule. A trial whose messages do not match its steps
+    is refused (:meth:`check`), never written as a wrong bag.
 
     The subscriptions live on a node of their own that no executor spins: a thread of the
     recorder takes their messages directly, with their message info (the events executor
@@ -176,15 +180,14 @@ class TrialRecorder:
     def complete(self, n: int) -> bool:
         """All messages of an n-step trial arrived (n + 1 samples, n answers)."""
         with self._lock:
-            return all(len(self.messages[topic.name]) >= (n + 1 if topic in PLANT_SAMPLE_TOPICS else n)
-                       for topic in TRIAL_TOPICS)
+            return all(len(self.messages[topic.name]) >= _expected_count(topic, n) for topic in TRIAL_TOPICS)
 
     def check(self, n: int) -> None:
         """RuntimeError unless an n-step trial has exactly n + 1 samples and n answers per topic
         (more answers than samples: commands of another trial were counted in)."""
         counts = self.counts()
         wrong = {topic.name: counts[topic.name] for topic in TRIAL_TOPICS
-                 if counts[topic.name] != (n + 1 if topic in PLANT_SAMPLE_TOPICS else n)}
+                 if counts[topic.name] != _expected_count(topic, n)}
         if wrong:
             raise RuntimeError(f"the trial's messages do not match its {n} steps: {wrong}")
 
@@ -364,7 +367,7 @@ def main(args=None):
     if node is None:
         rclpy.try_shutdown()
         raise SystemExit(2)
-    executor = SingleThreadedExecutor()  # hands out message info (source timestamps)
+    executor = make_executor()  # services and parameter calls only: the recorder takes its own messages
     executor.add_node(node)
     spinner = threading.Thread(target=spin, args=(executor,), daemon=True)
     spinner.start()
