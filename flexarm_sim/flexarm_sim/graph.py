@@ -28,6 +28,7 @@ import re
 import signal
 import struct
 import sys
+import threading
 from pathlib import Path
 from typing import NamedTuple
 
@@ -277,8 +278,19 @@ def _params_of(path, keys) -> dict:
 DEFAULT_DISCOVERY_RANGE = "LOCALHOST"
 
 
-def _raise_interrupt(signum, _frame):
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+class _Signals:
+    """SIGINT/SIGTERM of a flexarm process: while the main thread spins an executor the signal
+    only asks :func:`spin` to return (an exception raised under a callback that the executor's
+    C++ code called cannot pass through it); otherwise it raises KeyboardInterrupt there."""
+
+    stop = threading.Event()
+    main_thread_spins = False
+
+    @classmethod
+    def handle(cls, signum, _frame):
+        cls.stop.set()
+        if not cls.main_thread_spins:
+            raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def init(args=None) -> str | None:
@@ -286,9 +298,10 @@ def init(args=None) -> str | None:
 
     Discovery stays on this machine unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise
     (it is set to LOCALHOST when unset, before rcl reads it). rclpy's signal handlers are not
-    installed: SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, so that the
-    process stops its executor and destroys its node while the context is still valid (rclpy's
-    own handler shuts the context down under a running callback: "publisher's context is invalid").
+    installed: SIGINT and SIGTERM end :func:`spin` in the main thread, or raise
+    KeyboardInterrupt there when it does something else (the search), so that the process stops
+    its executor and destroys its node while the context is still valid (rclpy's own handler
+    shuts the context down under a running callback: "publisher's context is invalid").
     """
     note = None
     if not os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
@@ -296,7 +309,8 @@ def init(args=None) -> str | None:
         note = (f"ROS_AUTOMATIC_DISCOVERY_RANGE not set: using {DEFAULT_DISCOVERY_RANGE} discovery "
                 "(set it to SUBNET to reach other machines)")
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGINT raises KeyboardInterrupt already
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, _Signals.handle)
     return note
 
 
@@ -310,13 +324,20 @@ def make_executor():
 
 
 def spin(executor) -> None:
-    """Spin until shutdown. (EventsExecutor.spin() busy-waits and misses SIGINT in this
-    rclpy; a spin_once loop sleeps in the middleware and exits on shutdown.)"""
+    """Spin until shutdown, or in the main thread until SIGINT/SIGTERM (:func:`init`).
+    (EventsExecutor.spin() busy-waits and misses signals in this rclpy; a spin_once loop
+    sleeps in the middleware and returns at least every 0.2 s.)"""
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        _Signals.main_thread_spins = True
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not (main and _Signals.stop.is_set()):
             executor.spin_once(timeout_sec=0.2)
     except ExternalShutdownException:
         pass
+    finally:
+        if main:
+            _Signals.main_thread_spins = False
 
 
 def create_node(factory, note: str | None = None):
