@@ -4,7 +4,8 @@
 ``Simulator.step`` integrates with) one control period at a time under the
 controller's torque and records every sample. A :class:`ClosedLoopController` runs
 as one compiled call of its own :func:`flexarm_control.law.control_step` (the
-controller node's per-sample law); an :class:`OpenLoopController` as one compiled call
+controller node's per-sample law), a :class:`~flexarm_control.tip_tracking.TipTrackingController`
+likewise with :func:`~flexarm_control.tip_tracking.tip_tracking_step`; an :class:`OpenLoopController` as one compiled call
 over its torque table; any other controller (ComputedTorqueController, subclasses)
 through its Python ``step`` inside the same loop skeleton with the compiled plant
 step. numba compiles with fastmath off (no reassociation, no FMA contraction), so
@@ -31,8 +32,9 @@ from flexarm_sim import FlexibleArm, jit_cache, kernels
 from flexarm_sim.kinematics import planar_fk
 from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError, Simulator
 
-from . import law, nominal, observer
+from . import law, nominal, observer, tip_tracking
 from .controllers import ClosedLoopController, OpenLoopController
+from .tip_tracking import TipTrackingController
 from .law import mode_selection
 
 __all__ = ["run_closed_loop", "run_closed_loop_batch", "is_compiled", "PlantData", "TrialRecord"]
@@ -145,6 +147,23 @@ def _smc_trial(plant, x, nsteps, control, state, ref, sel, rec):
 
 
 @njit(cache=True, nogil=True)
+def _tip_tracking_trial(plant, x, nsteps, control, state, ref, rec):
+    """The closed loop with :func:`tip_tracking.tip_tracking_step`; returns (status, k)."""
+    n = x.shape[0] // 2
+    nj = ref.q.shape[1]
+    ws = _plant_workspace(n, nj)
+    zero = np.zeros(nj)
+    no_modes = np.zeros(rec.q_f_hat.shape[1])
+    for k in range(nsteps + 1):
+        tip_tracking.tip_tracking_step(control, state, x[:nj], x[n:n + nj], ref, k)
+        _record_sample(k, x, plant, rec, state.u, state.u_raw, zero, state.saturated, no_modes, no_modes)
+        status = _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
+        if status != _OK:
+            return status, k
+    return _OK, nsteps
+
+
+@njit(cache=True, nogil=True)
 def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
     """The loop for a torque table (one row per sample) clamped at the measured q̇_r."""
     n = x.shape[0] // 2
@@ -163,12 +182,12 @@ def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
     return _OK, nsteps
 
 
-jit_cache.refresh_on_change(__name__, depends_on=(kernels, nominal, observer, law))
+jit_cache.refresh_on_change(__name__, depends_on=(kernels, nominal, observer, law, tip_tracking))
 
 
 def is_compiled(controller) -> bool:
     """True if :func:`run_closed_loop` runs this controller as one compiled call."""
-    return type(controller) in (ClosedLoopController, OpenLoopController)
+    return type(controller) in (ClosedLoopController, OpenLoopController, TipTrackingController)
 
 
 # ------------------------------------------------------------------- driver
@@ -250,6 +269,9 @@ def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period
     if kind is ClosedLoopController:
         ref = controller.reference.at_times(t)
         status, k = _smc_trial(plant, x, nsteps, controller.law, controller.state, ref, sel, rec)
+    elif kind is TipTrackingController:
+        status, k = _tip_tracking_trial(plant, x, nsteps, controller.law, controller.state,
+                                        controller.grid, rec)
     elif kind is OpenLoopController:
         status, k = _open_loop_trial(plant, x, nsteps, controller.torque_table(t),
                                      (controller.stall, controller.no_load), rec)

@@ -15,9 +15,10 @@ from flexarm_sim.plant_settings import CONTROL_PERIOD, DEFAULT_ARM
 
 from .controllers import ClosedLoopController, ComputedTorqueController, OpenLoopController
 from .defaults import DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY
+from .tip_tracking import TipTrackingController
 from .trajectories import TRAJECTORY_SCHEMA, make_trajectory
 
-CONTROL_MODES = ("smc", "open_loop", "computed_torque")
+CONTROL_MODES = ("smc", "open_loop", "computed_torque", "tip_tracking")
 _YAO1993 = TRAJECTORY_SCHEMA["yao1993"].optional
 
 SETTINGS = (
@@ -47,6 +48,17 @@ SETTINGS = (
       for k, v in DEFAULT_OBSERVER_GAINS.items()),
     Setting("kp", 100.0, "computed_torque: position gain (1/s^2).", 0.0, 1e6),
     Setting("kd", 20.0, "computed_torque: rate gain (1/s).", 0.0, 1e6),
+    Setting("tip_tracking.omega", 0.0, "tip_tracking: joint-loop bandwidth ω (rad/s) of the M_rr-scaled PD "
+            "about the deflection-compensated reference; 0: tip_tracking.bandwidth_ratio × the nominal "
+            "model's first locked-joint mode at the reference's start (payload_estimate).", 0.0, 1e4),
+    Setting("tip_tracking.bandwidth_ratio", 1.0 / 3.0, "tip_tracking: ω / first locked-joint mode of the "
+            "nominal model when tip_tracking.omega is 0 (keeps the collocated loop below the first mode).",
+            1e-3, 1.0),
+    Setting("tip_tracking.zeta", 1.0, "tip_tracking: damping ratio ζ of the joint loop.", 0.0, 10.0),
+    Setting("tip_tracking.rolloff_hz", 20.0, "tip_tracking: corner frequency (Hz) of the first-order "
+            "roll-off of the feedback torque.", 1e-3, 1e5),
+    Setting("tip_tracking.iterations", 3, "tip_tracking: alternations of the quasi-static modes f̄ and the "
+            "deflection-compensated reference q_d (offline, at build).", 1, 50),
     Setting("trajectory.type", DEFAULT_TRAJECTORY["type"], "Reference trajectory.",
             choices=tuple(TRAJECTORY_SCHEMA)),
     Setting("trajectory.q0", list(DEFAULT_TRAJECTORY["q0"]), "quintic: start joint angles (rad)."),
@@ -105,6 +117,13 @@ def build_controller(values: dict, plant_modes_per_link=None):
         raise ValueError(f"feedforward applies to control_mode smc, not {mode!r}")
     if mode == "open_loop":
         return OpenLoopController(arm, traj, control_period=dt, duration=duration)
+    if mode == "tip_tracking":
+        if values["payload_max"] > values["payload_estimate"]:
+            raise ValueError("tip_tracking models one payload (payload_estimate); payload_max applies to smc")
+        return TipTrackingController(
+            arm, traj, control_period=dt, payload=values["payload_estimate"], duration=duration,
+            **{k: values[f"tip_tracking.{k}"] for k in ("omega", "bandwidth_ratio", "zeta", "rolloff_hz",
+                                                        "iterations")})
     if mode == "computed_torque":
         return ComputedTorqueController(arm, traj, control_period=dt, kp=values["kp"], kd=values["kd"],
                                         payload=payload, duration=duration)

@@ -1,0 +1,164 @@
+"""Tip-tracking two-degree-of-freedom control: slow-model feed-forward + compliant joint loop.
+
+Siciliano & Book's composite control, slow part (MLCC paper eq. 2 partitioned as in
+:mod:`flexarm_control.nominal`): offline, :func:`flexarm_control.quasi_static.slow_reference`
+gives the deflection-compensated joint reference q_d(t) (the deflected tip of the
+quasi-static model on the rigid reference's tip path) and the slow torque τ_ff(t). Online,
+per control sample, a collocated joint loop well below the first flexible mode::
+
+    v   = −ω² (q_r − q_d) − 2 ζ ω (q̇_r − q̇_d)
+    y  ← y + a (M_rr(q_d, f̄) v − y),   a = 1 − exp(−2π f_c Δt)        (first-order roll-off)
+    u   = clamp(τ_ff + y)                                          (motor envelope, eq. 42–43)
+
+M_rr scales the PD so each joint loop has the bandwidth ω about the reference; the
+roll-off at f_c keeps the loop's output away from the higher modes. The loop is
+collocated (joint angles and rates only), so it is passive with respect to the
+flexible modes; ω is chosen below the first locked-joint mode of the nominal model
+(:func:`loop_bandwidth`). :func:`tip_tracking_step` is the one per-sample law: the
+controller node's ``step`` and the compiled trial runner both call it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from flexarm_sim import FlexibleArm, jit_cache, kernels
+
+from . import quasi_static
+from .controllers import SampledReference, StepResult, _motor_limits
+
+
+class TipTrackingLaw(NamedTuple):
+    """Constants of the online law."""
+    omega: float             # joint-loop bandwidth ω (rad/s)
+    zeta: float              # joint-loop damping ratio ζ
+    alpha: float             # roll-off filter coefficient a = 1 − exp(−2π f_c Δt)
+    stall: np.ndarray        # (nj,) motor stall torques
+    no_load: np.ndarray      # (nj,) motor no-load speeds
+
+
+class TipReference(NamedTuple):
+    """The slow reference on the control grid; rows past the last repeat it (at rest)."""
+    q: np.ndarray            # (k, nj) q_d
+    qd: np.ndarray           # (k, nj) q̇_d
+    tau_ff: np.ndarray       # (k, nj) τ_ff
+    Mrr: np.ndarray          # (k, nj, nj) M_rr(q_d, f̄)
+
+
+class TipTrackingState(NamedTuple):
+    """What the law carries from sample to sample, and the outputs of the last sample."""
+    y: np.ndarray            # (nj,) roll-off filter state (feedback torque)
+    v: np.ndarray            # (nj,) scratch: the PD acceleration
+    u_raw: np.ndarray        # (nj,) law output
+    u: np.ndarray            # (nj,) clamped torque
+    saturated: np.ndarray    # (nj,) bool
+
+
+def tip_tracking_state(nj) -> TipTrackingState:
+    """A zeroed :class:`TipTrackingState` for nj joints."""
+    return TipTrackingState(np.zeros(nj), np.zeros(nj), np.zeros(nj), np.zeros(nj), np.zeros(nj, np.bool_))
+
+
+@njit(cache=True, nogil=True, inline='always')
+def tip_tracking_step(law, state, q_r, qd_r, ref, k):
+    """One control sample at grid row k (clipped to the table): PD about (q_d, q̇_d) scaled by
+    M_rr, roll-off, τ_ff added, motor clamp. Results in state.u, state.u_raw, state.saturated."""
+    nj = q_r.shape[0]
+    kk = min(k, ref.q.shape[0] - 1)
+    w2 = law.omega * law.omega
+    c = 2.0 * law.zeta * law.omega
+    v, y, u_raw, a = state.v, state.y, state.u_raw, law.alpha
+    q_d, qd_d, Mrr, tau_ff = ref.q, ref.qd, ref.Mrr, ref.tau_ff
+    for i in range(nj):
+        v[i] = -(w2 * (q_r[i] - q_d[kk, i]) + c * (qd_r[i] - qd_d[kk, i]))
+    for i in range(nj):
+        fb = 0.0
+        for j in range(nj):
+            fb += Mrr[kk, i, j] * v[j]
+        y[i] += a * (fb - y[i])
+        u_raw[i] = tau_ff[kk, i] + y[i]
+    kernels.clamp_torques(u_raw, qd_r, law.stall, law.no_load, state.u, state.saturated)
+
+
+@njit(cache=True, nogil=True)
+def tip_tracking_sample(law, state, q_r, qd_r, ref, k):
+    """:func:`tip_tracking_step` as a call from Python (the controller node's path)."""
+    tip_tracking_step(law, state, q_r, qd_r, ref, k)
+
+
+jit_cache.refresh_on_change(__name__, depends_on=(kernels,))
+
+
+def loop_bandwidth(arm: FlexibleArm, q_r, ratio: float) -> float:
+    """ω = ratio × the first locked-joint natural frequency (rad/s) of ``arm`` at joint angles q_r."""
+    q = np.zeros(arm.n_dof)
+    q[:arm.n_joints] = q_r
+    if arm.n_modes == 0:
+        raise ValueError("tip_tracking needs a nominal model with modes (modes_per_link >= 1) "
+                         "to place its joint loop below the first mode, or an explicit omega")
+    return float(ratio * arm.natural_frequencies(q)[0])
+
+
+class TipTrackingController:
+    """Slow-model feed-forward on the deflection-compensated reference + compliant joint loop.
+
+    ``arm_ctrl``: the nominal model (its payload: ``payload``, default the arm's own);
+    ``omega`` (rad/s; 0: ``bandwidth_ratio`` × the nominal model's first locked-joint mode
+    at the start of the reference), ``zeta``, ``rolloff_hz`` (f_c), ``iterations`` (f̄ ↔ q_d
+    alternations). The offline part is computed here (cached per payload and reference, see
+    :func:`flexarm_control.quasi_static.slow_reference`); ``reset`` and ``step`` allocate
+    nothing in the law. ``step(t, q_r, qd_r, q_f_meas)``: q_f_meas is not used (the loop is
+    collocated); an off-grid t takes the nearest control sample's row.
+    """
+
+    measured_selection = None
+
+    def __init__(self, arm_ctrl: FlexibleArm, trajectory, *, control_period=1e-3, payload=None,
+                 duration=None, omega=0.0, bandwidth_ratio=1.0 / 3.0, zeta=1.0, rolloff_hz=20.0,
+                 iterations=3):
+        self.arm = arm_ctrl
+        self.dt = float(control_period)
+        self.trajectory = trajectory
+        self.payload = float(arm_ctrl.payload_mass if payload is None else payload)
+        nominal = arm_ctrl.with_payload(self.payload, arm_ctrl.payload_inertia)
+        self.omega = float(omega) if omega > 0.0 else loop_bandwidth(nominal, trajectory.q_start,
+                                                                     bandwidth_ratio)
+        T = trajectory.duration if duration is None else float(duration)
+        rows = min(int(round(T / self.dt)) + 2, int(round(trajectory.duration / self.dt)) + 3)
+        self.slow = quasi_static.slow_reference(nominal, trajectory, self.dt, rows, iterations)
+        s = self.slow
+        self.grid = TipReference(s.q, s.qd, s.tau_ff, s.Mrr)
+        self.reference = SampledReference(trajectory, self.dt, duration)  # the rigid reference
+        alpha = 1.0 - math.exp(-2.0 * math.pi * float(rolloff_hz) * self.dt)
+        self.law = TipTrackingLaw(self.omega, float(zeta), alpha, *_motor_limits(arm_ctrl))
+        self.state = tip_tracking_state(arm_ctrl.n_joints)
+        self._zeros = np.zeros(arm_ctrl.n_modes)
+        self.reset()
+
+    def reset(self):
+        """Back to t = 0: the roll-off filter and the last torque at zero."""
+        for a in (self.state.y, self.state.u, self.state.u_raw):
+            a[:] = 0.0
+
+    @property
+    def last_tau(self) -> np.ndarray:
+        """The clamped torque of the last sample (zeros after a reset)."""
+        return self.state.u.copy()
+
+    def row_index(self, t) -> int:
+        """The grid row of time t (nearest control sample, 0 before the start)."""
+        return max(0, int(round(float(t) / self.dt)))
+
+    def step(self, t, q_r, qd_r, q_f_meas=None) -> StepResult:
+        """One control sample at time t (:func:`tip_tracking_step`)."""
+        st = self.state
+        tip_tracking_sample(self.law, st, np.ascontiguousarray(q_r, dtype=float),
+                            np.ascontiguousarray(qd_r, dtype=float), self.grid, self.row_index(t))
+        q_ref, qd_ref, _ = self.reference(t)
+        nj = self.arm.n_joints
+        return StepResult(st.u.copy(), st.u_raw.copy(), np.zeros(nj), st.saturated.copy(),
+                          self._zeros.copy(), self._zeros.copy(), q_ref, qd_ref)
