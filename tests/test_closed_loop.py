@@ -92,6 +92,17 @@ def test_batch_equals_single_runs():
                                              T, DT), rec)
 
 
+def test_tip_tracking_batch_equals_single_runs_and_the_stepwise_loop():
+    """control_mode tip_tracking: threads of the batch = single compiled runs = the per-sample loop."""
+    arm, payloads, tt = plant(0.0), [0.0, 6.0], {"control_mode": "tip_tracking"}
+    batch = closed_loop.run_closed_loop_batch(arm, payloads, T, DT, settings=tt)
+    for m, rec in zip(payloads, batch):
+        c = build_controller(dict(tt, payload_estimate=m))
+        assert closed_loop.is_compiled(c)
+        assert_same(closed_loop.run_closed_loop(plant(m), c, T, DT), rec)
+        assert_same(simulate_closed_loop(plant(m), c, T, DT), rec)
+
+
 def test_open_loop_compiled_and_computed_torque_fallback():
     arm = plant(1.0)
     traj = make_trajectory(DEFAULT_TRAJECTORY)

@@ -3,6 +3,7 @@
 import json
 import subprocess
 
+import numpy as np
 import pytest
 import yaml
 from rosbags.rosbag2 import Reader
@@ -177,6 +178,45 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
         mcap = next((out / "trials").glob("*/*.mcap"))
         check = subprocess.run([str(doctor), "doctor", str(mcap)], capture_output=True, text=True)
         assert check.returncode == 0, check.stdout + check.stderr
+
+
+@pytest.mark.ros
+def test_graph_search_of_tip_tracking_equals_in_process_bit_for_bit(ros_env, tmp_path):
+    """control_mode tip_tracking: the same MLCC and trials through the graph; one trial's
+    commands and joint states in its bag equal the in-process trial's records bit for bit."""
+    from flexarm_payload.search import in_process_trial
+    sections = {node: dict(p) for node, p in SHORT.items()}
+    sections["controller"] = dict(SHORT["controller"], control_mode="tip_tracking")
+    sections["search"] = dict(SHORT["search"], controller_follows_payload=True)
+    params = tmp_path / "tip_tracking.yaml"
+    params.write_text(yaml.safe_dump({node: {"ros__parameters": p} for node, p in sections.items()}))
+    config = config_from_sections(load_params_file(params))
+    local = run_search(config, tmp_path / "local", log=lambda _: None)
+    out = tmp_path / "graph"
+    args = ["--ros-args", "--params-file", str(params)]
+    with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path), \
+            NodeProcess("flexarm-controller", *args, env=ros_env, log_dir=tmp_path):
+        result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env, timeout=600)
+    assert result.returncode == 0, result.stderr
+    graph = json.loads((out / "results.json").read_text())
+    assert graph["mlcc_closed_loop_kg"] == local["mlcc_closed_loop_kg"], (graph["trials"], result.stderr[-4000:])
+    assert [(g["payload_kg"], g["passed"]) for g in graph["trials"]] == \
+        [(p["payload_kg"], p["passed"]) for p in local["trials"]]
+    for g, p in zip(graph["trials"], local["trials"]):
+        assert g["max_deviation_m"] == pytest.approx(p["max_deviation_m"], rel=1e-12)
+    trial = max(graph["trials"], key=lambda t: t["max_torque_ratio"])  # the envelope's clamp at work
+    _, rec = in_process_trial(config, trial["payload_kg"])
+    n = 1000
+    commands, positions = [], []
+    with Reader(out / trial["bag"]) as reader:
+        store = get_typestore(Stores.ROS2_JAZZY)
+        for conn, _t, raw in reader.messages():
+            if conn.topic == "/effort_controller/commands":
+                commands.append(store.deserialize_cdr(raw, conn.msgtype).data)
+            elif conn.topic == "/joint_states":
+                positions.append(store.deserialize_cdr(raw, conn.msgtype).position)
+    assert np.array_equal(np.array(commands), rec["tau"][:n])
+    assert np.array_equal(np.array(positions), rec["q"][:n + 1, :2])
 
 
 @pytest.mark.ros
