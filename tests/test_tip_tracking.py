@@ -161,3 +161,15 @@ def test_compiled_runner_equals_the_stepwise_loop(m, estimate):
     for a, b in zip(ref_state, c.state):
         assert np.array_equal(a, b)
     assert got["saturated"].any() == (m == 6.5)
+
+
+def test_demo_task_closed_loop_carries_more_than_the_open_loop(repo_root, tmp_path):
+    """flexarm-mlcc's in-process search on the demo task (R_p = 10 mm, payload known, as the search
+    sets it): issue 12's target closed/open >= 1.45."""
+    from flexarm_payload.cli import config_from_sections, load_params_file
+    from flexarm_payload.search import run_search
+    sections = load_params_file(repo_root / "flexarm_payload" / "config" / "demo.yaml")
+    sections["controller"]["control_mode"] = "tip_tracking"
+    doc = run_search(config_from_sections(sections), tmp_path, log=lambda _: None)
+    assert doc["closed_loop"]["monotonic"] and doc["closed_loop"]["status"] == "found"
+    assert doc["mlcc_closed_loop_kg"] >= 1.45 * doc["mlcc_open_loop_kg"], doc["mlcc_closed_loop_kg"]
