@@ -173,3 +173,15 @@ def test_demo_task_closed_loop_carries_more_than_the_open_loop(repo_root, tmp_pa
     doc = run_search(config_from_sections(sections), tmp_path, log=lambda _: None)
     assert doc["closed_loop"]["monotonic"] and doc["closed_loop"]["status"] == "found"
     assert doc["mlcc_closed_loop_kg"] >= 1.45 * doc["mlcc_open_loop_kg"], doc["mlcc_closed_loop_kg"]
+
+
+def test_modal_trajectory_for_a_payload_grid_is_the_controllers_own():
+    """m ↦ f̄(t; m) is what the controller built for m uses; link 1's deflection grows with the
+    payload (link 2's pinned–pinned mode has its node at the payload and hardly changes)."""
+    c = build_controller(dict(TT, payload_estimate=3.0))
+    arm = FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_modes(1))
+    rows = c.slow.f.shape[0]
+    f_of_m = quasi_static.modal_trajectory(arm, c.trajectory, DT, rows)
+    assert np.array_equal(f_of_m(3.0), c.slow.f)
+    peaks = [np.abs(f_of_m(m)).max(axis=0) for m in (0.0, 2.0, 4.0, 6.0)]
+    assert np.all(np.diff(np.array(peaks)[:, 0]) > 0)

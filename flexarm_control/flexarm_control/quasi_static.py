@@ -26,9 +26,10 @@ with q̇_d, q̈_d, f̄̇, f̄̈ by second-order finite differences on the contro
 the reference is at rest after its motion). All dynamics come from
 ``flexarm_sim.kernels.mass_bias`` (the plant's own kernel).
 
-:func:`quasi_static_modes` is the public f̄(t; m) for a payload m (what a payload
-identifier precomputes on a payload grid); :func:`slow_reference` the whole offline
-computation, cached per (arm, payload, reference, grid).
+:func:`quasi_static_modes` is the public f̄ for a payload m along any joint motion;
+:func:`slow_reference` the whole offline computation, cached per (arm, payload, reference,
+grid); :func:`modal_trajectory` its f̄(t; m) as a function of m (what a payload identifier
+precomputes on a payload grid).
 """
 
 from __future__ import annotations
@@ -290,3 +291,9 @@ def slow_reference(arm: FlexibleArm, trajectory, control_period, rows, iteration
     while len(_CACHE) > _CACHE_SIZE:
         _CACHE.popitem(last=False)
     return out
+
+
+def modal_trajectory(arm: FlexibleArm, trajectory, control_period, rows, iterations=3):
+    """The function m ↦ f̄(t_k; m), k < rows, of :func:`slow_reference` (the f̄ the tip-tracking
+    controller built for payload m uses): a payload identifier's templates on a payload grid."""
+    return lambda m: slow_reference(arm, trajectory, control_period, rows, iterations, payload=float(m)).f
