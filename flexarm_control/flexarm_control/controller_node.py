@@ -22,13 +22,12 @@ from __future__ import annotations
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
+from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
-                               OBSERVER_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, declare_settings,
-                               publisher, run_node, stamp_ns, subscription)
+                               OBSERVER_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, cdr_stamp_ns,
+                               declare_settings, publisher, run_node, subscription)
 from flexarm_sim.refusals import RefusalLog, Refused
 
 from .measurements import Plausibility, further_modes, select
@@ -56,11 +55,21 @@ class ControllerNode(Node):
         self.refusals = RefusalLog(self.get_logger().warning)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        # messages taken and published as CDR bytes (flexarm_sim.cdr), each of a fixed shape
+        n, n_modes = arm.n_joints, arm.n_modes
+        self.joints_codec = JointStateCodec(self.joint_names, n, n, n)
+        self.strain_codec = JointStateCodec(self.mode_names, n_modes)
+        self.command_codec = Float64MultiArrayCodec(n)
+        self.estimate_codec = JointStateCodec(self.mode_names, n_modes, n_modes)
+        rows = len(DIAGNOSTIC_FIELDS)
+        self.diagnostics_codec = Float64MultiArrayCodec(
+            1 + rows * n, ((",".join(DIAGNOSTIC_FIELDS), rows, rows * n), (",".join(self.joint_names), n, n)),
+            data_offset=1)  # data[0] is the sample time
         self.pub_cmd = publisher(self, EFFORT_COMMANDS)
         self.pub_est = publisher(self, OBSERVER_ESTIMATE)
         self.pub_diag = publisher(self, CONTROLLER_DIAGNOSTICS)
-        subscription(self, JOINT_STATES, self._on_joints)
-        subscription(self, STRAIN_GAUGES, self._on_strain)
+        subscription(self, JOINT_STATES, self._on_joints, raw=True)
+        subscription(self, STRAIN_GAUGES, self._on_strain, raw=True)
         self.create_service(Trigger, RESET, self._on_reset)
         self.latest_joints = self.latest_strain = None
         self.gate = self._new_gate()
@@ -104,21 +113,28 @@ class ControllerNode(Node):
     def _new_gate(self) -> LockstepGate:
         return LockstepGate(from_zero=self._from_zero())
 
-    def _on_joints(self, msg: JointState):
+    def _on_joints(self, msg: bytes):
+        """A sensor_msgs/JointState of the joints, as CDR bytes."""
         self.latest_joints = msg
         self._try_answer()
 
-    def _on_strain(self, msg: JointState):
+    def _on_strain(self, msg: bytes):
+        """A sensor_msgs/JointState of the modes, as CDR bytes."""
         self.latest_strain = msg
         self._try_answer()
 
     def _try_answer(self):
-        joints, strain = self.latest_joints, self.latest_strain
-        if joints is None or strain is None:
+        if self.latest_joints is None or self.latest_strain is None:
             return
-        sample_ns = stamp_ns(joints.header.stamp)
-        if stamp_ns(strain.header.stamp) != sample_ns:
-            return  # wait for the matching sample
+        try:
+            sample_ns = cdr_stamp_ns(self.latest_joints)
+            if cdr_stamp_ns(self.latest_strain) != sample_ns:
+                return  # wait for the matching sample
+            joints = self.joints_codec.decode(self.latest_joints)
+            strain = self.strain_codec.decode(self.latest_strain)
+        except ValueError as exc:
+            self.refusals.report("malformed samples", f"sample not used: {exc}")
+            return
         if self.gate.last_ns is not None and sample_ns < self.gate.last_ns:
             self.refusals.report("samples going back", f"sample stamped {sample_ns} ns not used: "
                                  f"the last answered one is stamped {self.gate.last_ns} ns")
@@ -129,34 +145,19 @@ class ControllerNode(Node):
         if t_ns * 1e-9 >= self.values["run_duration"] - 1e-12:
             return  # the trial is over
         try:
-            q_r, qd_r = select(joints.name, joints.position, joints.velocity, self.joint_names, True)
-            q_f, _ = select(strain.name, strain.position, strain.velocity, self.mode_names, False,
-                            self.further_modes)
+            q_r, qd_r = select(joints[1], joints[2], joints[3], self.joint_names, True)
+            q_f, _ = select(strain[1], strain[2], strain[3], self.mode_names, False, self.further_modes)
             self.plausibility.check(q_r, qd_r, q_f)
         except Refused as exc:
             self.refusals.report(exc.kind, f"sample at t={t_ns * 1e-9:.6f} s (trial time) not used: {exc}")
             return
         self.gate.take(sample_ns)
         result = self.controller.step(t_ns * 1e-9, q_r, qd_r, q_f)
-        self.pub_cmd.publish(Float64MultiArray(data=result.tau.tolist()))
-        self._publish_estimate(joints.header.stamp, result)
-        self._publish_diagnostics(t_ns, result)
-
-    def _publish_estimate(self, header_stamp, result):
-        msg = JointState(name=self.mode_names, position=result.q_f_hat.tolist(),
-                         velocity=result.qd_f_hat.tolist())
-        msg.header.stamp = header_stamp
-        self.pub_est.publish(msg)
-
-    def _publish_diagnostics(self, t_ns, result):
-        n = len(self.joint_names)
+        self.pub_cmd.publish(self.command_codec.encode(result.tau))
+        self.pub_est.publish(self.estimate_codec.encode(sample_ns, result.q_f_hat, result.qd_f_hat))
         rows = (result.s, result.q_ref, result.qd_ref, result.tau_raw, result.tau,
                 np.asarray(result.saturated, dtype=float))
-        msg = Float64MultiArray(data=[t_ns * 1e-9] + np.concatenate(rows).tolist())
-        msg.layout.data_offset = 1  # data[0] is the sample time
-        msg.layout.dim = [MultiArrayDimension(label=",".join(DIAGNOSTIC_FIELDS), size=len(rows), stride=len(rows) * n),
-                          MultiArrayDimension(label=",".join(self.joint_names), size=n, stride=n)]
-        self.pub_diag.publish(msg)
+        self.pub_diag.publish(self.diagnostics_codec.encode([t_ns * 1e-9] + np.concatenate(rows).tolist()))
 
 
 def main(args=None):

@@ -23,18 +23,15 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import ParameterType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
+from flexarm_sim.cdr import decode_float64_multi_array, decode_joint_state, decode_point_stamped
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLANT_SAMPLE_TOPICS,
                                RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
                                cdr_stamp_ns, create_node, declare_settings, init, make_executor, service_name,
@@ -154,7 +151,7 @@ class TrialRecorder:
             elif topic is EFFORT_COMMANDS:
                 t_ns = len(self.messages[topic.name]) * self.period_ns  # the sample it answers
             else:  # diagnostics: data[0] is the sample time (s)
-                t_ns = round(deserialize_message(data, Float64MultiArray).data[0] * 1e9)
+                t_ns = round(decode_float64_multi_array(data)[0] * 1e9)
             self.messages[topic.name].append((t_ns, data))
             self._writer.write_serialized(self.bag_names[topic.name], data, t_ns)
 
@@ -311,20 +308,21 @@ class SearchNode(Node):
         return self._verdict(config, payload, messages, n), (str(bag_path) if self.value("record_bags") else None)
 
     def _verdict(self, config, payload, messages, n):
-        joints = {t: deserialize_message(d, JointState) for t, d in messages[JOINT_STATES.name]}
-        tips = {t: deserialize_message(d, PointStamped) for t, d in messages[TIP_POSITION.name]}
-        diag = [deserialize_message(d, Float64MultiArray).data for _, d in messages[CONTROLLER_DIAGNOSTICS.name]]
+        # (stamp, names, position, velocity, effort), (stamp, x, y, z), data
+        joints = {t: decode_joint_state(d) for t, d in messages[JOINT_STATES.name]}
+        tips = {t: decode_point_stamped(d) for t, d in messages[TIP_POSITION.name]}
+        diag = [decode_float64_multi_array(d) for _, d in messages[CONTROLLER_DIAGNOSTICS.name]]
         stamps = [k * self.period_ns for k in range(n + 1)]
         missing = [s for s in stamps if s not in joints or s not in tips]
         if missing:
             raise RuntimeError(f"trial lost samples at {missing[:5]} ns")
-        nj = len(joints[0].position)
+        nj = len(joints[0][2])
         by_time = {int(round(row[0] * 1e9 / self.period_ns)): np.asarray(row[1 + nj:1 + 2 * nj]) for row in diag}
         t = np.arange(n) * self.period_ns * 1e-9
-        tip = np.array([[tips[s].point.x, tips[s].point.y] for s in stamps[:n]])
+        tip = np.array([tips[s][1:3] for s in stamps[:n]])
         q_ref = np.array([by_time[k] for k in range(n)])
-        tau = np.array([joints[s].effort for s in stamps[1:]])  # applied over [t_k, t_k+1)
-        qd = np.array([joints[s].velocity for s in stamps[:n]])
+        tau = np.array([joints[s][4] for s in stamps[1:]])  # applied over [t_k, t_k+1)
+        qd = np.array([joints[s][3] for s in stamps[:n]])
         return trial_verdict(config, payload, t, tip, q_ref, tau, qd)
 
     def settle(self, timeout: float = 60.0):

@@ -17,19 +17,18 @@ second, with the count held back (flexarm_sim.refusals).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from .cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock
 from .graph import (CLOCK, COMMAND_QUEUE, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET,
-                    STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher, run_node, stamp, subscription)
+                    STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher, run_node, subscription)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
 from .plant_settings import APPLIED_AT_RESET, ARM, PLANT_SETTINGS, validate_plant_settings
@@ -51,11 +50,17 @@ class PlantNode(Node):
         self._sim_settings = dict(substeps=values["substeps"], integrator=values["integrator"])
         self.joint_names = self.base_arm.joint_names()
         self.mode_names = self.base_arm.mode_names()
+        n = self.base_arm.n_joints
+        # messages published and taken as CDR bytes (flexarm_sim.cdr), each of a fixed shape
+        self.codecs = {JOINT_STATES.name: JointStateCodec(self.joint_names, n, n, n),
+                       STRAIN_GAUGES.name: JointStateCodec(self.mode_names, self.base_arm.n_modes),
+                       TIP_POSITION.name: PointStampedCodec("base"),
+                       EFFORT_COMMANDS.name: Float64MultiArrayCodec(n)}
 
         #: the sample's publishers in the order of PLANT_SAMPLE_TOPICS (clock only in lockstep)
         self.publishers_by_topic = {t.name: publisher(self, t) for t in PLANT_SAMPLE_TOPICS
                                     if t is not CLOCK or self.mode == "lockstep"}
-        subscription(self, EFFORT_COMMANDS, self._on_command, COMMAND_QUEUE)
+        subscription(self, EFFORT_COMMANDS, self._on_command, COMMAND_QUEUE, raw=True)
         self.steady = RclClock(clock_type=ClockType.STEADY_TIME)
         self.refusals = RefusalLog(self.get_logger().warning)
         self.create_service(Trigger, RESET, self._on_reset)
@@ -107,9 +112,14 @@ class PlantNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def _on_command(self, msg: Float64MultiArray):
-        data = list(msg.data)
-        if data and all(np.isnan(v) for v in data):
+    def _on_command(self, msg: bytes):
+        """A std_msgs/Float64MultiArray command, as CDR bytes."""
+        try:
+            data = self.codecs[EFFORT_COMMANDS.name].decode(msg)
+        except ValueError as exc:
+            self.refusals.report("malformed commands", f"command rejected: {exc}")
+            return
+        if data and all(math.isnan(v) for v in data):
             return  # forward_command_controller convention: an all-NaN command is ignored
         try:
             tau = validate_command(data, self.sim.arm.n_joints)
@@ -162,18 +172,13 @@ class PlantNode(Node):
             measured_q = measured_q + pos_std * self.rng.standard_normal(n)
             measured_qd = measured_qd + vel_std * self.rng.standard_normal(n)
             measured_f = measured_f + strain_std * self.rng.standard_normal(arm.n_modes)
-        header_stamp = stamp(t_ns)
-        strain = JointState(name=self.mode_names, position=measured_f.tolist())
-        joints = JointState(name=self.joint_names, position=measured_q.tolist(),
-                            velocity=measured_qd.tolist(), effort=sim.applied_torque.tolist())
         tip = arm.tip_position(q)
-        point = PointStamped()
-        point.header.frame_id = "base"
-        point.point.x, point.point.y = float(tip[0]), float(tip[1])
-        for msg in (strain, joints, point):
-            msg.header.stamp = header_stamp
-        messages = {CLOCK.name: Clock(clock=header_stamp), STRAIN_GAUGES.name: strain,
-                    TIP_POSITION.name: point, JOINT_STATES.name: joints}
+        codecs = self.codecs
+        messages = {CLOCK.name: encode_clock(t_ns),
+                    STRAIN_GAUGES.name: codecs[STRAIN_GAUGES.name].encode(t_ns, measured_f),
+                    TIP_POSITION.name: codecs[TIP_POSITION.name].encode(t_ns, float(tip[0]), float(tip[1])),
+                    JOINT_STATES.name: codecs[JOINT_STATES.name].encode(t_ns, measured_q, measured_qd,
+                                                                       sim.applied_torque)}
         for name, pub in self.publishers_by_topic.items():
             pub.publish(messages[name])
 
