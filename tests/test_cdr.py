@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from flexarm_sim.cdr import (Float64MultiArrayCodec, JointStateCodec, PointStampedCodec,
+from flexarm_sim.cdr import (Float64MultiArrayCodec, JointStateCodec, JointStateDecoder, PointStampedCodec,
                              decode_float64_multi_array, decode_joint_state, decode_point_stamped, encode_clock)
 from flexarm_sim.graph import stamp
 
@@ -184,3 +184,15 @@ def test_a_codec_decodes_its_own_shape_and_any_other():
         assert command.decode(data) == decode_float64_multi_array(data)
     with pytest.raises(ValueError):
         command.decode(b"\x00\x01\x00\x00\x01")
+
+
+def test_a_decoder_learns_the_shape_of_what_it_decodes():
+    decoder = JointStateDecoder()
+    messages = [JointStateCodec(("link1_mode1", "link1_mode2"), 2, frame_id="arm").encode(t, [t * 1.0, 2.0])
+                for t in range(3)]
+    messages.append(JointStateCodec(("joint1",), 1, 1, 1).encode(3, [1.0], [2.0], [3.0]))
+    messages.append(bytes(serialize_message(JointState(name=["joint1"], position=[4.0]))))
+    for data in messages * 2:
+        assert decoder.decode(data) == decode_joint_state(data)
+    with pytest.raises(ValueError):
+        decoder.decode(messages[0][:-3])

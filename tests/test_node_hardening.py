@@ -196,7 +196,8 @@ def test_a_reset_after_the_waypoints_file_is_gone_keeps_the_controller_alive(ros
 def test_a_burst_of_different_bad_commands_logs_each_kind(ros_env, tmp_path, probe):
     with NodeProcess("flexarm-plant", "--ros-args", "-p", "heartbeat_period:=60.0", env=ros_env,
                      log_dir=tmp_path) as plant:
-        probe.wait_for_subscribers(probe.commands)
+        # the probe's own subscription to the commands counts too: wait for the plant's as well
+        probe.wait_until(lambda: probe.commands.get_subscription_count() > 1, what="the plant's subscription")
         for _ in range(3):
             probe.commands.publish(Float64MultiArray(data=[1.0]))
             probe.commands.publish(Float64MultiArray(data=[float("inf"), 0.0]))

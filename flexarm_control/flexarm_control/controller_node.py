@@ -24,7 +24,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec
+from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, JointStateDecoder
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
                                OBSERVER_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, cdr_stamp_ns,
                                declare_settings, publisher, run_node, subscription)
@@ -57,8 +57,7 @@ class ControllerNode(Node):
 
         # messages taken and published as CDR bytes (flexarm_sim.cdr), each of a fixed shape
         n, n_modes = arm.n_joints, arm.n_modes
-        self.joints_codec = JointStateCodec(self.joint_names, n, n, n)
-        self.strain_codec = JointStateCodec(self.mode_names, n_modes)
+        self.joints_decoder, self.strain_decoder = JointStateDecoder(), JointStateDecoder()  # the plant's shapes
         self.command_codec = Float64MultiArrayCodec(n)
         self.estimate_codec = JointStateCodec(self.mode_names, n_modes, n_modes)
         rows = len(DIAGNOSTIC_FIELDS)
@@ -130,8 +129,8 @@ class ControllerNode(Node):
             sample_ns = cdr_stamp_ns(self.latest_joints)
             if cdr_stamp_ns(self.latest_strain) != sample_ns:
                 return  # wait for the matching sample
-            joints = self.joints_codec.decode(self.latest_joints)
-            strain = self.strain_codec.decode(self.latest_strain)
+            joints = self.joints_decoder.decode(self.latest_joints)
+            strain = self.strain_decoder.decode(self.latest_strain)
         except ValueError as exc:
             self.refusals.report("malformed samples", f"sample not used: {exc}")
             return

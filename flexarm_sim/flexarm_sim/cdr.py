@@ -119,11 +119,30 @@ class JointStateCodec(_Codec):
         """(stamp ns, names, position, velocity, effort) of a JointState (any shape: the fixed one
         fast); ValueError if it is malformed."""
         values = self._match(data)
-        if values is None:
-            return decode_joint_state(data)
+        return decode_joint_state(data) if values is None else self._values(values)
+
+    def _values(self, values) -> tuple:
         (sec, nanosec), *arrays = values
         arrays = iter(arrays)
         return (sec * _NS + nanosec, self.names, *(next(arrays) if n else () for n in self.sizes))
+
+
+class JointStateDecoder:
+    """Decodes JointStates fast when they keep the shape of the last one (a publisher's are of
+    one shape): the shape of a message that does not match is learned from it."""
+
+    def __init__(self):
+        self._codec = None
+
+    def decode(self, data: bytes) -> tuple:
+        """(stamp ns, names, position, velocity, effort); ValueError if the message is malformed."""
+        if self._codec is not None:
+            values = self._codec._match(data)
+            if values is not None:
+                return self._codec._values(values)
+        frame_id, decoded = _read_joint_state(data)
+        self._codec = JointStateCodec(decoded[1], *map(len, decoded[2:]), frame_id=frame_id)
+        return decoded
 
 
 class PointStampedCodec(_Codec):
@@ -247,11 +266,16 @@ def decode_float64_multi_array(data: bytes) -> tuple:
 def decode_joint_state(data: bytes) -> tuple:
     """(stamp ns, names, position, velocity, effort) of a sensor_msgs/JointState; ValueError if
     it is malformed."""
+    return _read_joint_state(data)[1]
+
+
+def _read_joint_state(data: bytes) -> tuple:
+    """(frame_id, (stamp ns, names, position, velocity, effort))."""
     reader = _Reader(data)
     t_ns = reader.stamp_ns()
-    reader.string()  # frame_id
+    frame_id = reader.string()
     names = tuple(reader.string() for _ in range(reader.count()))
-    return t_ns, names, reader.doubles(), reader.doubles(), reader.doubles()
+    return frame_id, (t_ns, names, reader.doubles(), reader.doubles(), reader.doubles())
 
 
 def decode_point_stamped(data: bytes) -> tuple:
