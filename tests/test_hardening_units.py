@@ -99,19 +99,17 @@ def controller_node():
 
 
 def run_node_trial(node, n: int) -> None:
-    """controller/reset, then samples 0 .. n-1 ms as the plant publishes them."""
-    from sensor_msgs.msg import JointState
+    """controller/reset, then samples 0 .. n-1 ms as the plant publishes them (CDR bytes)."""
     from std_srvs.srv import Trigger
 
-    from flexarm_sim.graph import stamp
+    from flexarm_sim.cdr import JointStateCodec
 
+    strain = JointStateCodec(["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"], 4)
+    joints = JointStateCodec(JOINTS, 2, 2, 2)
     assert node._on_reset(Trigger.Request(), Trigger.Response()).success
     for k in range(n):
-        strain = JointState(name=["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"], position=[0.0] * 4)
-        joints = JointState(name=JOINTS, position=[0.0, 0.0], velocity=[0.0, 0.0])
-        strain.header.stamp = joints.header.stamp = stamp(k * 1_000_000)
-        node._on_strain(strain)
-        node._on_joints(joints)
+        node._on_strain(strain.encode(k * 1_000_000, [0.0] * 4))
+        node._on_joints(joints.encode(k * 1_000_000, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
 
 
 def resident_kb() -> int:

@@ -15,6 +15,7 @@ make the controller's state non-finite (the observer integrates what it is given
 
 from __future__ import annotations
 
+import functools
 import re
 
 import numpy as np
@@ -37,20 +38,25 @@ def select(msg_names, position, velocity, names, with_velocity: bool, extra=lamb
     """(positions, velocities or None) of ``names`` from a JointState's arrays; Refused
     if the message's names repeat one, lack one of ``names`` or hold one that is neither a name
     nor ``extra`` (a predicate), or an array does not match the names."""
-    msg_names = list(msg_names)
+    idx = _index(tuple(msg_names), tuple(names), extra)
+    pos = np.asarray(position, dtype=float)
+    vel = np.asarray(velocity, dtype=float)
+    if pos.size != len(msg_names) or (with_velocity and vel.size != len(msg_names)):
+        raise Refused("samples with wrong sizes", "position/velocity arrays do not match the names")
+    return pos[idx], (vel[idx] if with_velocity else None)
+
+
+@functools.lru_cache(maxsize=32)  # a publisher sends one list of names: checked once
+def _index(msg_names: tuple, names: tuple, extra) -> list:
+    """Where each of ``names`` is in ``msg_names``; Refused as :func:`select` says."""
     faults = {"missing": [n for n in names if n not in msg_names],
               "unknown": [n for n in msg_names if n not in names and not extra(n)],
               "repeated": sorted({n for n in msg_names if msg_names.count(n) > 1})}
     found = {what: names_found for what, names_found in faults.items() if names_found}
     if found:
         said = ", ".join(f"{what} {names_found}" for what, names_found in found.items())
-        raise Refused(f"samples with {next(iter(found))} names", f"{said} in {msg_names}")
-    pos = np.asarray(position, dtype=float)
-    vel = np.asarray(velocity, dtype=float)
-    if pos.size != len(msg_names) or (with_velocity and vel.size != len(msg_names)):
-        raise Refused("samples with wrong sizes", "position/velocity arrays do not match the names")
-    idx = [msg_names.index(n) for n in names]
-    return pos[idx], (vel[idx] if with_velocity else None)
+        raise Refused(f"samples with {next(iter(found))} names", f"{said} in {list(msg_names)}")
+    return [msg_names.index(n) for n in names]
 
 
 class Plausibility:
@@ -62,7 +68,7 @@ class Plausibility:
 
     def check(self, q_r, qd_r, q_f) -> None:
         """Refused unless the sample (joint angles, rates, modal amplitudes) is plausible."""
-        if not (np.all(np.isfinite(q_r)) and np.all(np.isfinite(qd_r)) and np.all(np.isfinite(q_f))):
+        if not np.isfinite(np.concatenate((q_r, qd_r, q_f))).all():
             raise Refused("non-finite samples", "NaN or inf in the measurement")
         if np.any(np.abs(qd_r) > self.rate_max):
             raise Refused("implausible samples", f"joint rates {qd_r.tolist()} rad/s beyond "
