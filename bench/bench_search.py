@@ -8,9 +8,14 @@
 * ``search_graph_vs_round_trip_s``: the same graph search time; baseline: the DDS round-trip
   limit of its trials, trials × 3001 lockstep round trips timed in the same run against the null
   plant (``bench/null_plant.py`` and an echo controller, ``plant_lockstep_rtf_dds``'s baseline).
+
+The graph figures also give ``cpu_s``: the CPU seconds (user + system) that the plant, the
+controller and the search process each spent during the search.
 """
 
 import json
+import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -53,6 +58,18 @@ def _timed_search(config, **kwargs):
         return time.perf_counter() - start, doc
 
 
+def _cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) of the running process ``pid`` so far."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def run() -> list[dict]:
     config = _config()
     in_process_trial(config, 0.0)  # compile before timing
@@ -69,16 +86,20 @@ def run() -> list[dict]:
                 Proc([str(BIN / "flexarm-controller"), *args], logs, "controller ready", deadline) as ctrl:
             plant.wait_ready()
             ctrl.wait_ready()
+            cpu = [_cpu_s(plant.proc.pid), _cpu_s(ctrl.proc.pid), _children_cpu_s()]
             start = time.perf_counter()
             search = subprocess.run([str(BIN / "flexarm-search"), *args, "-p", f"output_dir:={logs}/out",
                                      "-p", "open_loop:=false"], env=ros_env(), timeout=deadline.left(),
                                     capture_output=True, text=True)
             graph = time.perf_counter() - start
+            cpu = dict(zip(("plant", "controller", "search"),
+                           (round(b - a, 2) for a, b in zip(cpu, [_cpu_s(plant.proc.pid), _cpu_s(ctrl.proc.pid),
+                                                                  _children_cpu_s()]))))
             if search.returncode != 0:
                 raise RuntimeError(f"graph search failed ({search.returncode}): {search.stderr[-2000:]}")
         graph_doc = json.loads((Path(logs) / "out" / "results.json").read_text())
     extra = dict(trials=len(graph_doc["trials"]), mlcc_kg=graph_doc["mlcc_closed_loop_kg"],
-                 same_mlcc=graph_doc["mlcc_closed_loop_kg"] == doc["mlcc_closed_loop_kg"])
+                 same_mlcc=graph_doc["mlcc_closed_loop_kg"] == doc["mlcc_closed_loop_kg"], cpu_s=cpu)
     out.append(result("search_graph_s", graph, "s", fast, "in-process search", higher_is_better=False, **extra))
     out.append(result("search_graph_vs_round_trip_s", graph, "s", _round_trip_limit(extra["trials"], config.duration),
                       "DDS round-trip limit (null plant, same trials)", higher_is_better=False, **extra))
