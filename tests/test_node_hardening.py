@@ -213,7 +213,8 @@ def test_a_flood_of_commands_is_applied_in_full(ros_env, tmp_path, probe):
     try:
         with NodeProcess("flexarm-plant", "--ros-args", "-p", "heartbeat_period:=60.0", env=ros_env,
                          log_dir=tmp_path):
-            probe.wait_for_subscribers(publisher)
+            # the probe's own subscription to the commands counts too: wait for the plant's as well
+            probe.wait_until(lambda: publisher.get_subscription_count() > 1, what="the plant's subscription")
             clear(probe)
             for _ in range(flood):
                 publisher.publish(Float64MultiArray(data=[0.0, 0.0]))

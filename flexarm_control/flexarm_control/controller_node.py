@@ -7,14 +7,14 @@ on ``effort_controller/commands``, the observer estimate on
 after ``run_duration`` are not answered: in lockstep that ends a trial.
 
 Refused, and logged per kind at most once a second with the count held back
-(flexarm_sim.refusals): samples whose names or sizes are wrong or whose values
-are implausible (flexarm_control.measurements), and samples stamped before the
+(flexarm_sim.refusals): malformed samples, samples whose names or sizes are wrong or
+whose values are implausible (flexarm_control.measurements), and samples stamped before the
 last one answered in the trial. Settings are checked by building their controller
 when they are set; that controller (its waypoints file read then) takes over at the
 next reset, which builds nothing: a file deleted or changed afterwards does not
 matter until ``trajectory.file`` is set again. With ``use_sim_time`` the node clock
 follows the plant's ``clock``; the controller's work does not depend on it (trial
-time is the stamp).
+time is the stamp). Messages are taken and published as CDR bytes (flexarm_sim.cdr).
 """
 
 from __future__ import annotations

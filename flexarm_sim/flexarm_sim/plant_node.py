@@ -11,8 +11,10 @@ applies zero torque when commands stop.
 The heartbeat, watchdog and realtime timers, and the time of the last command
 they compare with, run on the steady clock, never on the node's clock: with
 ``use_sim_time`` that clock only advances with the plant's own ``clock``, i.e.
-with commands. Refused commands are logged per kind of fault at most once a
-second, with the count held back (flexarm_sim.refusals).
+with commands. Refused commands (malformed ones too) are logged per kind of fault
+at most once a second, with the count held back (flexarm_sim.refusals).
+Messages are taken and published as CDR bytes (flexarm_sim.cdr): the same messages,
+without building message objects.
 """
 
 from __future__ import annotations
