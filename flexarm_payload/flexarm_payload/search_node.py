@@ -97,13 +97,15 @@ class TrialRecorder:
         self._thread.start()
 
     def _take_messages(self):
-        """Take every message of every trial topic as it arrives, until :meth:`close`."""
+        """Take every message of every trial topic as it arrives, until :meth:`close`: one message
+        of each topic in turn, so that a recorder lagging the lockstep loop still takes the topics'
+        messages about in log-time order (the bag writer reorders a bounded number)."""
         pairs = list(zip(TRIAL_TOPICS, self.subscriptions))
         try:
             while self._running:
                 took = False
                 for topic, sub in pairs:
-                    while (taken := self._take(sub)) is not None:
+                    if (taken := self._take(sub)) is not None:
                         self._on_message(topic, taken[0], taken[1]["source_timestamp"])
                         took = True
                 if not took:
