@@ -31,7 +31,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
 
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
-from flexarm_sim.cdr import decode_float64_multi_array, decode_joint_state, decode_point_stamped
+from flexarm_sim.cdr import JointStateDecoder, decode_float64_multi_array, decode_point_stamped
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLANT_SAMPLE_TOPICS,
                                RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
                                cdr_stamp_ns, create_node, declare_settings, init, make_executor, service_name,
@@ -311,7 +311,8 @@ class SearchNode(Node):
 
     def _verdict(self, config, payload, messages, n):
         # (stamp, names, position, velocity, effort), (stamp, x, y, z), data
-        joints = {t: decode_joint_state(d) for t, d in messages[JOINT_STATES.name]}
+        decoder = JointStateDecoder()  # one shape: decoded fast after the first
+        joints = {t: decoder.decode(d) for t, d in messages[JOINT_STATES.name]}
         tips = {t: decode_point_stamped(d) for t, d in messages[TIP_POSITION.name]}
         diag = [decode_float64_multi_array(d) for _, d in messages[CONTROLLER_DIAGNOSTICS.name]]
         stamps = [k * self.period_ns for k in range(n + 1)]
