@@ -96,6 +96,22 @@ def _linearise(states, taus, dt, substeps, km, m_p, i_p, eps, A, B, S, P, C):
 
 
 @njit(cache=True, nogil=True)
+def _rollout(x0, ff, q_ref, qd_ref, kp, kd, dt, substeps, km, m_p, i_p, states, taus):
+    """The plant under τ_k = ff_k − kp (q_k − q_ref,k) − kd (q̇_k − q̇_ref,k) on the joints,
+    τ_k held over the period (kernels.rk4_ws): states[0] = x0, states[k+1] after τ_k."""
+    n = x0.shape[0] // 2
+    nj = ff.shape[1]
+    ws = kernels.workspace(n)
+    x = x0.copy()
+    states[0] = x
+    for k in range(ff.shape[0]):
+        for j in range(nj):
+            taus[k, j] = ff[k, j] - kp[j] * (x[j] - q_ref[k, j]) - kd[j] * (x[n + j] - qd_ref[k, j])
+        kernels.rk4_ws(x, taus[k], dt, substeps, km, m_p, i_p, ws)
+        states[k + 1] = x
+
+
+@njit(cache=True, nogil=True)
 def _tips(states, km, P):
     """Flexible tip positions of the rows of ``states`` (kernels.tip_position)."""
     n = states.shape[1] // 2
@@ -126,6 +142,7 @@ class BoundSettings:
     active: float = 0.7
     corrections: int = 3
     prox: float = 1.0
+    feedback_bandwidth: float = 5.0
 
 
 @dataclasses.dataclass
@@ -155,7 +172,8 @@ class _Task:
         self.N = int(round(config.duration / self.dt))
         self.t = np.arange(self.N) * self.dt
         self.traj = config.trajectory()
-        q_ref = self.traj.sample(self.t)[0]
+        q_ref, qd_ref, _ = self.traj.sample(self.t)
+        self.q_ref, self.qd_ref = np.ascontiguousarray(q_ref), np.ascontiguousarray(qd_ref)
         self.tip_ref = planar_fk(q_ref, [lk.length for lk in self.arm.params.links])
         self.n, self.nj = self.arm.n_dof, self.arm.n_joints
         self.x0 = np.zeros(2 * self.n)
@@ -169,14 +187,24 @@ class _Task:
             raise ValueError(f'hold must be >= 1, got {settings.hold!r}')
         self.nb = -(-self.N // self.hold)            # torque blocks
         self.block = np.arange(self.N) // self.hold  # block of each sample
+        # joint PD around the reference (a parameterisation of the history, not a controller:
+        # it keeps the long-horizon sensitivities small); rigid joint inertias at the start
+        M = self.arm.with_payload(settings.m_start).mass_matrix(self.x0[:self.n])
+        w = float(settings.feedback_bandwidth)
+        inertia = np.diag(M)[:self.nj]
+        self.kp, self.kd = inertia * w ** 2, 2.0 * 0.7 * inertia * w
+        self.K = np.zeros((self.nj, 2 * self.n))
+        self.K[np.arange(self.nj), np.arange(self.nj)] = self.kp
+        self.K[np.arange(self.nj), self.n + np.arange(self.nj)] = self.kd
 
     def rollout(self, U, m):
-        """States (N+1, 2n) of the plant under the block torques U (nb, nj), no clamp."""
-        taus = np.ascontiguousarray(U[self.block])
+        """States (N+1, 2n) and torques (N, nj) of the plant under the block feed-forward U
+        (nb, nj) plus the joint PD (:func:`_rollout`), no clamp."""
+        ff = np.ascontiguousarray(U[self.block])
         states = np.empty((self.N + 1, 2 * self.n))
-        applied = np.empty_like(taus)
-        kernels.rollout(self.x0, taus, self.dt, self.substeps, self.arm.kernel_model, float(m),
-                        self.i_p, self.stall, self.no_load, False, states, applied)
+        taus = np.empty_like(ff)
+        _rollout(self.x0, ff, self.q_ref, self.qd_ref, self.kp, self.kd, self.dt, self.substeps,
+                 self.arm.kernel_model, float(m), self.i_p, states, taus)
         return states, taus
 
     def violation(self, states, taus, margin):
@@ -196,7 +224,8 @@ class _Task:
 def _sensitivities(task: _Task, states, taus, m, eps):
     """Tip distances g (N,), their gradients (N, nv) and the joint rates' gradients (N, nj, nv)
     with respect to z = [δU (nb·nj), δm] along a rollout (forward recursion of the step
-    Jacobians, G_{k+1} = A_k G_k + B_k E_k)."""
+    Jacobians through the joint PD: dτ_k/dz = E_k − K G_k, G_{k+1} = A_k G_k + B_k dτ_k/dz + S_k e_m),
+    and the torques' gradients (N, nj, nv)."""
     N, n, nj, nb = task.N, task.n, task.nj, task.nb
     nx = 2 * n
     A = np.empty((N, nx, nx))
@@ -212,17 +241,19 @@ def _sensitivities(task: _Task, states, taus, m, eps):
     nrm = np.divide(d, g[:, None], out=np.zeros_like(d), where=g[:, None] > 0)
     tip_grad = np.zeros((N, nv))
     qd_grad = np.zeros((N, nj, nv))
+    tau_grad = np.zeros((N, nj, nv))
     G = np.zeros((nx, nv))
     for k in range(N):
-        if k:
-            w = (task.block[k - 1] + 1) * nj          # columns that can be non-zero
-            G[:, :w] = A[k - 1] @ G[:, :w]
-            G[:, -1] = A[k - 1] @ G[:, -1] + S[k - 1]
-            b = task.block[k - 1] * nj
-            G[:, b:b + nj] += B[k - 1]
+        w = (task.block[k] + 1) * nj                  # columns that can be non-zero
+        T = -task.K @ G                               # dτ_k/dz = E_k − K G_k
+        b = task.block[k] * nj
+        T[:, b:b + nj] += np.eye(nj)
         tip_grad[k] = nrm[k] @ (C[k] @ G[:n])
         qd_grad[k] = G[n:n + nj]
-    return g, tip_grad, qd_grad
+        tau_grad[k] = T
+        G[:, :w] = A[k] @ G[:, :w] + B[k] @ T[:, :w]
+        G[:, -1] = A[k] @ G[:, -1] + B[k] @ T[:, -1] + S[k]
+    return g, tip_grad, qd_grad, tau_grad
 
 
 def _lp(task: _Task, states, taus, m, trust, trust_m, s: BoundSettings, rows_in, m_free=True):
@@ -231,7 +262,7 @@ def _lp(task: _Task, states, taus, m, trust, trust_m, s: BoundSettings, rows_in,
     rollout of the step checks every row. ``m_free=False``: δm = 0 and the LP only minimises
     the slack (a correction step)."""
     N, n, nj, nb = task.N, task.n, task.nj, task.nb
-    g, tip_grad, qd_grad = _sensitivities(task, states, taus, m, s.eps)
+    g, tip_grad, qd_grad, tau_grad = _sensitivities(task, states, taus, m, s.eps)
     nv = nb * nj + 1
     rows, rhs = [], []
     lim = 1.0 - 2.0 * s.margin   # tighter than the acceptance test (violation at 1 × margin)
@@ -240,9 +271,7 @@ def _lp(task: _Task, states, taus, m, trust, trust_m, s: BoundSettings, rows_in,
     rhs.append(lim - g[tk] / task.r_p)
     qd = states[:N, n:n + nj]
     for j in range(nj):
-        e = np.zeros((N, nv))
-        e[np.arange(N), task.block * nj + j] = 1.0
-        grad = (e + task.K2[j] * qd_grad[:, j]) / task.K1[j]
+        grad = (tau_grad[:, j] + task.K2[j] * qd_grad[:, j]) / task.K1[j]
         val = (taus[:, j] + task.K2[j] * qd[:, j]) / task.K1[j]
         for side, sign in enumerate((1.0, -1.0)):
             ek = np.flatnonzero(rows_in[1][side, j])
