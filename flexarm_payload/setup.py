@@ -34,6 +34,7 @@ setup(
             'flexarm-study = flexarm_payload.study.cli:main',
             'plan = flexarm_payload.planner.cli:main',
             'flexarm-plan = flexarm_payload.planner.cli:main',
+            'flexarm-bound = flexarm_payload.planner.bound_cli:main',
         ],
     },
 )

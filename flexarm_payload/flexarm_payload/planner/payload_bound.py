@@ -11,16 +11,20 @@ the joint speed q̇(t_k) (MLCC eq. 42–43) and the flexible tip within R_p of t
 Method: sequential linear programming on the exact discrete plant, max m subject to
 x_{k+1} = Φ(x_k, τ_k, m), where Φ is the plant's own integrator step
 (:func:`flexarm_sim.kernels.rk4_ws`, the map :class:`flexarm_sim.simulator.Simulator` applies),
-x_0 at rest at the start of the reference. Each iterate is a rollout of the plant (so the
-dynamics hold exactly); the LP linearises the rollout in sparse multiple-shooting form
-(δx_{k+1} = A_k δx_k + B_k δτ_k + s_k δm, Jacobians by central differences of Φ), the
-envelope rows are exact in (τ, q̇), the tip rows are the linearised distance
-|p_k − r_k| + n_kᵀ C_k δq_k ≤ R_p. An ℓ∞ elastic slack keeps every LP feasible; steps are
-accepted on the merit −m + μ·violation of the true rollout, with a box trust region on δτ and δm
-(Fletcher's Sℓ1QP in its LP form). ``hold`` > 1 restricts τ to blocks of ``hold`` samples
-(a coarser torque mesh, for the mesh-convergence check). The solution is a local optimum of
-a non-convex problem: a bound in the sense "a history that carries this much exists", and
-an upper bound for controllers only as far as no better local optimum exists.
+x_0 at rest at the start of the reference. The history is parameterised as a block-wise
+feed-forward U plus a fixed joint PD around the reference, τ_k = U_b(k) − K (x_k − x_ref,k):
+any U gives a torque history (the recorded τ_k, replayed open loop they give the same motion),
+and the PD keeps the sensitivities of a 3 s horizon of an undamped arm small. Each iterate is a
+rollout of the plant, so the dynamics hold exactly; the LP linearises the rollout (Jacobians
+of Φ by central differences, chained through the PD), with the envelope rows
+±(τ_k + K2 q̇_k) ≤ K1 and the tip rows |p_k − r_k| + n_kᵀ C_k δq_k ≤ R_p (both normalised), an
+ℓ∞ elastic slack, a box trust region on δU and δm and an ℓ1 proximal cost on δU (keeps the
+LP's steps off the box's corners). A step that leaves the feasible set is corrected by up to
+``corrections`` LPs at fixed m (minimum slack) and accepted only if the corrected rollout is
+feasible with more payload. ``hold`` sets the torque mesh (samples per block), for the
+mesh-convergence check. The result is a local optimum of a non-convex problem: "a history
+that carries this much exists"; an upper bound for controllers as far as no better local
+optimum exists.
 """
 
 from __future__ import annotations
@@ -47,9 +51,11 @@ __all__ = ['BoundSettings', 'PayloadBound', 'payload_bound', 'bound_verdict', 'r
 
 
 @njit(cache=True, nogil=True)
-def _linearise(states, taus, dt, substeps, km, m_p, i_p, eps, A, B, S, P, C):
-    """Central-difference Jacobians of the plant step along a rollout: A_k = ∂Φ/∂x, B_k = ∂Φ/∂τ,
-    S_k = ∂Φ/∂m at (x_k, τ_k, m_p); P_k the flexible tip at x_k, C_k = ∂tip/∂q there."""
+def _linearise(states, taus, dt, substeps, km, m_p, i_p, eps, out):
+    """Central-difference Jacobians of the plant step along a rollout into out = (A, B, S, P, C):
+    A_k = ∂Φ/∂x, B_k = ∂Φ/∂τ, S_k = ∂Φ/∂m at (x_k, τ_k, m_p); P_k the flexible tip at x_k,
+    C_k = ∂tip/∂q there."""
+    A, B, S, P, C = out
     nx = states.shape[1]
     n = nx // 2
     nj = taus.shape[1]
@@ -96,9 +102,12 @@ def _linearise(states, taus, dt, substeps, km, m_p, i_p, eps, A, B, S, P, C):
 
 
 @njit(cache=True, nogil=True)
-def _rollout(x0, ff, q_ref, qd_ref, kp, kd, dt, substeps, km, m_p, i_p, states, taus):
-    """The plant under τ_k = ff_k − kp (q_k − q_ref,k) − kd (q̇_k − q̇_ref,k) on the joints,
-    τ_k held over the period (kernels.rk4_ws): states[0] = x0, states[k+1] after τ_k."""
+def _rollout(x0, ff, ref, gains, dt, substeps, km, m_p, i_p, states, taus):
+    """The plant under τ_k = ff_k − kp (q_k − q_ref,k) − kd (q̇_k − q̇_ref,k) on the joints
+    (ref = (q_ref, q̇_ref), gains = (kp, kd)), τ_k held over the period (kernels.rk4_ws):
+    states[0] = x0, states[k+1] after τ_k."""
+    q_ref, qd_ref = ref
+    kp, kd = gains
     n = x0.shape[0] // 2
     nj = ff.shape[1]
     ws = kernels.workspace(n)
@@ -203,7 +212,7 @@ class _Task:
         ff = np.ascontiguousarray(U[self.block])
         states = np.empty((self.N + 1, 2 * self.n))
         taus = np.empty_like(ff)
-        _rollout(self.x0, ff, self.q_ref, self.qd_ref, self.kp, self.kd, self.dt, self.substeps,
+        _rollout(self.x0, ff, (self.q_ref, self.qd_ref), (self.kp, self.kd), self.dt, self.substeps,
                  self.arm.kernel_model, float(m), self.i_p, states, taus)
         return states, taus
 
@@ -234,7 +243,7 @@ def _sensitivities(task: _Task, states, taus, m, eps):
     P = np.empty((N, 2))
     C = np.empty((N, 2, n))
     _linearise(np.ascontiguousarray(states), taus, task.dt, task.substeps, task.arm.kernel_model,
-               float(m), task.i_p, eps, A, B, S, P, C)
+               float(m), task.i_p, eps, (A, B, S, P, C))
     nv = nb * nj + 1
     d = P - task.tip_ref
     g = np.linalg.norm(d, axis=1)
