@@ -265,11 +265,12 @@ def _sensitivities(task: _Task, states, taus, m, eps):
     return g, tip_grad, qd_grad, tau_grad
 
 
-def _lp(task: _Task, states, taus, m, trust, trust_m, s: BoundSettings, rows_in, m_free=True):
+def _lp(task: _Task, states, taus, m, trust, trust_m, s: BoundSettings, rows_in, m_step='free'):
     """The LP of one SLP step: (δU (nb, nj), δm, slack) or None. Only the rows of the working
     set ``rows_in`` (tip (N,), envelope (2, nj, N) booleans; see :func:`_near`) enter; the
-    rollout of the step checks every row. ``m_free=False``: δm = 0 and the LP only minimises
-    the slack (a correction step)."""
+    rollout of the step checks every row. ``m_step``: 'free' (maximise m), 'fixed' (δm = 0,
+    minimise the slack: a correction) or 'down' (δm ≤ 0, minimise the slack: restoration of
+    an infeasible iterate)."""
     N, n, nj, nb = task.N, task.n, task.nj, task.nb
     g, tip_grad, qd_grad, tau_grad = _sensitivities(task, states, taus, m, s.eps)
     nv = nb * nj + 1
@@ -290,10 +291,11 @@ def _lp(task: _Task, states, taus, m, trust, trust_m, s: BoundSettings, rows_in,
     A_ub = np.hstack([A_ub, -np.ones((A_ub.shape[0], 1))])      # the elastic slack
     b_ub = np.concatenate(rhs)
     cost = np.zeros(nv + 1)
-    cost[nv - 1] = -1.0 if m_free else 0.0
+    cost[nv - 1] = -1.0 if m_step == 'free' else 0.0
     cost[nv] = s.mu
     du = np.tile(trust * task.K1, nb)
-    dm = (max(-trust_m, -m), trust_m) if m_free else (0.0, 0.0)
+    dm = {'free': (max(-trust_m, -m), trust_m), 'fixed': (0.0, 0.0),
+          'down': (max(-trust_m, -m), 0.0)}[m_step]
     # δU = p − q with 0 ≤ p, q ≤ trust·K1 and an ℓ1 proximal cost on p + q: a step to the
     # box's corner in every torque costs s.prox · trust_m kg (keeps LP steps off the corners)
     nu = nv - 1
@@ -359,7 +361,8 @@ def payload_bound(config, settings: BoundSettings = BoundSettings(), guess=None,
     log = []
     converged, msg = False, 'max_iter'
     for k in range(int(s.max_iter)):
-        step = _lp(task, it.states, it.taus, it.m, trust, trust_m, s, rows_in)
+        step = _lp(task, it.states, it.taus, it.m, trust, trust_m, s, rows_in,
+                   'free' if it.viol == 0.0 else 'down')
         if step is None:
             msg = 'LP failed'
             break
@@ -367,7 +370,7 @@ def payload_bound(config, settings: BoundSettings = BoundSettings(), guess=None,
         rows_in = _grow(rows_in, _near(task, trial.states, trial.taus, s.active))
         n_corr = 0
         while trial.viol > 0.0 and it.viol == 0.0 and n_corr < s.corrections:
-            corr = _lp(task, trial.states, trial.taus, trial.m, trust, trust_m, s, rows_in, m_free=False)
+            corr = _lp(task, trial.states, trial.taus, trial.m, trust, trust_m, s, rows_in, 'fixed')
             if corr is None:
                 break
             trial = _Iterate(task, trial.U + corr[0], trial.m, s)
