@@ -53,7 +53,13 @@ def clamp_torques(tau, qd, stall, no_load, out, saturated):
 def cholesky_factor(A):
     """Cholesky factor of the SPD matrix A in place: its lower triangle becomes L (A = L Lᵀ);
     only the lower triangle of A is read, the strict upper triangle is left as it was."""
-    n = A.shape[0]
+    cholesky_factor_n(A, A.shape[0])
+
+
+@njit(cache=True, nogil=True, inline='always')
+def cholesky_factor_n(A, n):
+    """:func:`cholesky_factor` of the leading n × n block (n = A.shape[0]; a caller that
+    knows n at compile time, e.g. ``len(km.dims)``, gets the loops unrolled)."""
     for j in range(n):
         d = A[j, j]
         for k in range(j):
@@ -71,7 +77,12 @@ def cholesky_factor(A):
 def cholesky_solve(L, b, x):
     """x = (L Lᵀ)⁻¹ b by forward and back substitution (L: the lower triangle of
     :func:`cholesky_factor`'s result); x may not alias b."""
-    n = L.shape[0]
+    cholesky_solve_n(L, b, x, L.shape[0])
+
+
+@njit(cache=True, nogil=True, inline='always')
+def cholesky_solve_n(L, b, x, n):
+    """:func:`cholesky_solve` with the size n given (as :func:`cholesky_factor_n`)."""
     for i in range(n):
         v = b[i]
         for k in range(i):
@@ -107,6 +118,11 @@ class KernelModel(NamedTuple):
     seq_zeta: np.ndarray     # (S, Z): its inertia points, gravity points, then its tip
     seq_w: np.ndarray        # (S,)
     seq_kind: np.ndarray     # (S,) int: 0 inertia point, 1 gravity point, 2 link tip, 3 payload
+    kd_start: np.ndarray     # (n+1,) int: row i of K, D has its nonzero entries at kd_start[i]:kd_start[i+1]
+    kd_col: np.ndarray       # (E,) int: their columns
+    kd_k: np.ndarray         # (E,) K[i, kd_col]
+    kd_d: np.ndarray         # (E,) D[i, kd_col]
+    dims: tuple              # (0,) * n: len(dims) = n as a compile-time constant (sizes the loops)
 
 
 def plant_columns(angle, link_off, link_nm, n_dof: int) -> np.ndarray:
@@ -126,6 +142,17 @@ def plant_columns(angle, link_off, link_nm, n_dof: int) -> np.ndarray:
     if n_links:
         cols[-1] = n_dof
     return cols
+
+
+def sparse_rows(stiffness, damping):
+    """(kd_start, kd_col, kd_k, kd_d) of KernelModel: the entries (i, k) where K or D is
+    nonzero, row by row in column order (the others add K q + D q̇ = ±0 to sums that start
+    at +0: leaving them out changes no bit of a finite result)."""
+    K, D = np.asarray(stiffness, dtype=float), np.asarray(damping, dtype=float)
+    rows, cols = np.nonzero((K != 0.0) | (D != 0.0))
+    start = np.searchsorted(rows, np.arange(K.shape[0] + 1)).astype(np.int64)
+    return (start, cols.astype(np.int64), np.ascontiguousarray(K[rows, cols]),
+            np.ascontiguousarray(D[rows, cols]))
 
 
 def point_sequence(pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, with_gravity=True):
@@ -163,7 +190,18 @@ def point_sequence(pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, w
 # numba compiles with fastmath off (no reassociation, no FMA contraction).
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
+def _add_point(M, h, J, a, w, nc, full):
+    """h += w Jᵀ a, M += w Jᵀ J (full, else its lower triangle) over the columns < nc."""
+    for i in range(nc):
+        ji0 = w * J[0, i]
+        ji1 = w * J[1, i]
+        h[i] += ji0 * a[0] + ji1 * a[1]
+        for k in range(nc if full else i + 1):
+            M[i, k] += ji0 * J[0, k] + ji1 * J[1, k]
+
+
+@njit(cache=True, nogil=True, inline='always')
 def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
     """The one implementation of the dynamics; ws = (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3).
 
@@ -179,7 +217,7 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
     w = m_p at the tip).
     """
     M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3 = ws
-    n = q.shape[0]
+    n = len(km.dims)  # = q.shape[0], known at compile time
     n_links = km.link_off.shape[0]
     hs = dt / substeps
     once = full or accel_only
@@ -248,12 +286,10 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                         a[0] = z0 * aO[0] - om * om * rpx - 2.0 * om * c * vy
                         a[1] = z0 * aO[1] - om * om * rpy - 2.0 * om * s * vy
                     if kind == 0 or kind == 3:  # h += w Jᵀ a, M += w Jᵀ J
-                        for i in range(nc):
-                            ji0 = w * J[0, i]
-                            ji1 = w * J[1, i]
-                            h[i] += ji0 * a[0] + ji1 * a[1]
-                            for k in range(nc if full else i + 1):
-                                M[i, k] += ji0 * J[0, k] + ji1 * J[1, k]
+                        if nc == n:  # (the last link: the loops unrolled)
+                            _add_point(M, h, J, a, w, n, full)
+                        else:
+                            _add_point(M, h, J, a, w, nc, full)
                     if kind == 1 or kind == 3:  # V −= w g·r, h −= w Jᵀ g
                         if full:
                             potential -= w * (g[0] * r[0] + g[1] * r[1])
@@ -276,12 +312,13 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                 for i in range(n):
                     for k in range(n if full else i + 1):
                         M[i, k] += i_p * km.payload_omega[i] * km.payload_omega[k]
-            for i in range(n):
+            for i in range(n):  # the nonzero entries of K and D only (sparse_rows)
                 acc = 0.0
-                for k in range(n):
-                    acc += km.stiffness[i, k] * q[k] + km.damping[i, k] * qd[k]
+                for e in range(km.kd_start[i], km.kd_start[i + 1]):
+                    k = km.kd_col[e]
+                    acc += km.kd_k[e] * q[k] + km.kd_d[e] * qd[k]
                     if full:
-                        potential += 0.5 * q[i] * km.stiffness[i, k] * q[k]
+                        potential += 0.5 * q[i] * km.kd_k[e] * q[k]
                 h[i] += acc
             if full:
                 out[0] = r[0]
@@ -293,8 +330,8 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                 h[i] = -h[i]
             for i in range(tau.shape[0]):
                 h[i] += tau[i]
-            cholesky_factor(M)
-            cholesky_solve(M, h, kk[st])
+            cholesky_factor_n(M, n)
+            cholesky_solve_n(M, h, kk[st], n)
             if accel_only:
                 return
             # ---- the RK4 stage update
