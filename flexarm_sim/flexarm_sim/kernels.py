@@ -361,20 +361,41 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
 @njit(cache=True, nogil=True)
 def mass_bias(q, qd, km, m_p, i_p, M, h, out):
     """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy."""
+    mass_bias_ws(q, qd, km, m_p, i_p, M, h, out, np.empty(mass_bias_scratch(q.shape[0])))
+
+
+@njit(cache=True, nogil=True, inline='always')
+def mass_bias_scratch(n):
+    """Length of the scratch vector of :func:`mass_bias_ws` for n coordinates."""
+    return 4 * n + 8
+
+
+@njit(cache=True, nogil=True)
+def mass_bias_ws(q, qd, km, m_p, i_p, M, h, out, scratch):
+    """:func:`mass_bias` with its work arrays carved from ``scratch`` (length ≥
+    :func:`mass_bias_scratch`; no allocation)."""
     n = q.shape[0]
-    J = np.empty((2, n))
-    a = np.empty(2)
-    _dynamics(q, q, 1.0, 1, km, m_p, i_p,
-              (M, h, np.empty(2), np.empty((2, n)), np.empty(2), J, a, np.empty(2), J, q, qd, a, a),
-              out, True, False)
+    O = scratch[0:2]
+    aO = scratch[2:4]
+    a = scratch[4:6]
+    r = scratch[6:8]
+    JO = scratch[8:8 + 2 * n].reshape((2, n))
+    J = scratch[8 + 2 * n:8 + 4 * n].reshape((2, n))
+    _dynamics(q, q, 1.0, 1, km, m_p, i_p, (M, h, O, JO, aO, J, a, r, J, q, qd, a, a), out, True, False)
 
 
 @njit(cache=True, nogil=True)
 def workspace(n):
-    """Work arrays (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3) of rk4_ws for n coordinates."""
-    return (np.empty((n, n)), np.empty(n), np.empty(2), np.empty((2, n)), np.empty(2),
-            np.empty((2, n)), np.empty(2), np.empty(2), np.empty((4, n)), np.empty(n),
-            np.empty(n), np.empty(n), np.empty(n))
+    """Work arrays (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3) of rk4_ws for n coordinates
+    (disjoint views of one allocation)."""
+    buf = np.empty(n * n + 13 * n + 8)
+    o = n * n + 8
+    return (buf[0:n * n].reshape((n, n)), buf[o:o + n], buf[n * n:n * n + 2],
+            buf[o + n:o + 3 * n].reshape((2, n)), buf[n * n + 2:n * n + 4],
+            buf[o + 3 * n:o + 5 * n].reshape((2, n)), buf[n * n + 4:n * n + 6],
+            buf[n * n + 6:n * n + 8], buf[o + 5 * n:o + 9 * n].reshape((4, n)),
+            buf[o + 9 * n:o + 10 * n], buf[o + 10 * n:o + 11 * n], buf[o + 11 * n:o + 12 * n],
+            buf[o + 12 * n:o + 13 * n])
 
 
 @njit(cache=True, nogil=True)

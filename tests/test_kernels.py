@@ -1,0 +1,104 @@
+"""The compiled dynamics kernel's paths against each other and against the numpy reference."""
+
+import numpy as np
+import pytest
+
+from flexarm_sim import kernels
+from flexarm_sim.symbolic import mass_bias_np
+from flexarm_control.nominal import nominal_workspace
+
+from tests.test_model import ARMS, random_states
+
+
+def _reference_accel(km, m_p, i_p, q, qd, tau):
+    """q̈ from the independent numpy dynamics (flexarm_sim.symbolic) and LAPACK."""
+    M, h = mass_bias_np(km, m_p, i_p, q, qd)
+    b = -np.asarray(h, float)
+    b[:tau.shape[0]] += tau
+    return np.linalg.solve(np.asarray(M, float), b)
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_integrator_path_equals_full_path_bit_for_bit_and_reference(name):
+    """The RK4 path of the one dynamics pass (lower triangle of M, sparse K and D, no
+    allocation) gives q̈ bit for bit equal to the full path's M, h with the kernel's
+    Cholesky, and equal to the numpy reference to 1e-12."""
+    arm = ARMS[name]()
+    km, m_p, i_p, n = arm.kernel_model, arm.payload_mass, arm.payload_inertia, arm.n_dof
+    rng = np.random.default_rng(3)
+    for q, qd in random_states(arm, 10, rng):
+        tau = rng.normal(0.0, 20.0, arm.n_joints)
+        M, h, out = np.empty((n, n)), np.empty(n), np.empty(3)
+        kernels.mass_bias(q, qd, km, m_p, i_p, M, h, out)
+        M2, h2, out2 = np.empty((n, n)), np.empty(n), np.empty(3)
+        kernels.mass_bias_ws(q, qd, km, m_p, i_p, M2, h2, out2,
+                             np.full(kernels.mass_bias_scratch(n), np.nan))
+        assert np.array_equal(M, M2) and np.array_equal(h, h2) and np.array_equal(out, out2)
+        b = -h
+        b[:arm.n_joints] += tau
+        L, full = M.copy(), np.empty(n)
+        kernels.cholesky_factor(L)
+        kernels.cholesky_solve(L, b, full)
+        qdd = np.empty(n)
+        kernels.accel(q, qd, tau, km, m_p, i_p, qdd)
+        assert np.array_equal(qdd, full)
+        ref = _reference_accel(km, m_p, i_p, q, qd, tau)
+        assert np.max(np.abs(qdd - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_rk4_step_matches_numpy_rk4_of_the_reference_dynamics(name):
+    arm = ARMS[name]()
+    km, m_p, i_p, n = arm.kernel_model, arm.payload_mass, arm.payload_inertia, arm.n_dof
+    rng = np.random.default_rng(5)
+    dt, substeps = 1e-3, 4
+    for q, qd in random_states(arm, 3, rng):
+        tau = rng.normal(0.0, 20.0, arm.n_joints)
+        x = np.concatenate([q, qd])
+        y = kernels.rk4(x, tau, dt, substeps, km, m_p, i_p)
+
+        def f(s):
+            return np.concatenate([s[n:], _reference_accel(km, m_p, i_p, s[:n], s[n:], tau)])
+
+        z, hs = x.copy(), dt / substeps
+        for _ in range(substeps):
+            k1 = f(z)
+            k2 = f(z + 0.5 * hs * k1)
+            k3 = f(z + 0.5 * hs * k2)
+            k4 = f(z + hs * k3)
+            z = z + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        assert np.max(np.abs(y - z)) <= 1e-12 * max(1.0, np.max(np.abs(z)))
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_sparse_rows_hold_every_nonzero_entry_of_stiffness_and_damping(name):
+    km = ARMS[name]().kernel_model
+    n = len(km.dims)
+    assert km.stiffness.shape == (n, n)
+    K, D = np.zeros((n, n)), np.zeros((n, n))
+    for i in range(n):
+        for e in range(km.kd_start[i], km.kd_start[i + 1]):
+            K[i, km.kd_col[e]] = km.kd_k[e]
+            D[i, km.kd_col[e]] = km.kd_d[e]
+        assert np.all(np.diff(km.kd_col[km.kd_start[i]:km.kd_start[i + 1]]) > 0)
+    assert np.array_equal(K, km.stiffness) and np.array_equal(D, km.damping)
+
+
+def _disjoint(arrays):
+    spans = sorted((a.__array_interface__["data"][0], a.nbytes) for a in arrays if a.nbytes)
+    return all(s0 + n0 <= s1 for (s0, n0), (s1, _) in zip(spans, spans[1:]))
+
+
+@pytest.mark.parametrize("nj, nf", [(2, 0), (2, 2), (2, 4), (3, 3)])
+def test_workspaces_are_disjoint_views_of_the_right_shapes(nj, nf):
+    n = nj + nf
+    ws = kernels.workspace(n)
+    assert [a.shape for a in ws] == [(n, n), (n,), (2,), (2, n), (2,), (2, n), (2,), (2,), (4, n),
+                                     (n,), (n,), (n,), (n,)]
+    assert _disjoint(ws)
+    nw = nominal_workspace(nj, nf)
+    assert nw.M.shape == nw.M2.shape == (n, n) and nw.Mff.shape == (nf, nf)
+    assert nw.Mhat.shape == nw.A.shape == nw.B.shape == (nj, nj)
+    assert nw.mb.shape == (kernels.mass_bias_scratch(n),)
+    assert np.all(nw.q == 0.0) and np.all(nw.qd == 0.0)
+    assert _disjoint(list(nw))
