@@ -5,7 +5,6 @@ import pytest
 
 from flexarm_sim import kernels
 from flexarm_sim.symbolic import mass_bias_np
-from flexarm_control.nominal import nominal_workspace
 
 from tests.test_model import ARMS, random_states
 
@@ -20,8 +19,7 @@ def _reference_accel(km, m_p, i_p, q, qd, tau):
 
 @pytest.mark.parametrize("name", ARMS)
 def test_integrator_path_equals_full_path_bit_for_bit_and_reference(name):
-    """The RK4 path of the one dynamics pass (lower triangle of M, sparse K and D, no
-    allocation) gives q̈ bit for bit equal to the full path's M, h with the kernel's
+    """The RK4 path of the one dynamics pass (lower triangle of M, sparse K and D) gives q̈ bit for bit equal to the full path's M, h with the kernel's
     Cholesky, and equal to the numpy reference to 1e-12."""
     arm = ARMS[name]()
     km, m_p, i_p, n = arm.kernel_model, arm.payload_mass, arm.payload_inertia, arm.n_dof
@@ -30,10 +28,6 @@ def test_integrator_path_equals_full_path_bit_for_bit_and_reference(name):
         tau = rng.normal(0.0, 20.0, arm.n_joints)
         M, h, out = np.empty((n, n)), np.empty(n), np.empty(3)
         kernels.mass_bias(q, qd, km, m_p, i_p, M, h, out)
-        M2, h2, out2 = np.empty((n, n)), np.empty(n), np.empty(3)
-        kernels.mass_bias_ws(q, qd, km, m_p, i_p, M2, h2, out2,
-                             np.full(kernels.mass_bias_scratch(n), np.nan))
-        assert np.array_equal(M, M2) and np.array_equal(h, h2) and np.array_equal(out, out2)
         b = -h
         b[:arm.n_joints] += tau
         L, full = M.copy(), np.empty(n)
@@ -82,23 +76,3 @@ def test_sparse_rows_hold_every_nonzero_entry_of_stiffness_and_damping(name):
             D[i, km.kd_col[e]] = km.kd_d[e]
         assert np.all(np.diff(km.kd_col[km.kd_start[i]:km.kd_start[i + 1]]) > 0)
     assert np.array_equal(K, km.stiffness) and np.array_equal(D, km.damping)
-
-
-def _disjoint(arrays):
-    spans = sorted((a.__array_interface__["data"][0], a.nbytes) for a in arrays if a.nbytes)
-    return all(s0 + n0 <= s1 for (s0, n0), (s1, _) in zip(spans, spans[1:]))
-
-
-@pytest.mark.parametrize("nj, nf", [(2, 0), (2, 2), (2, 4), (3, 3)])
-def test_workspaces_are_disjoint_views_of_the_right_shapes(nj, nf):
-    n = nj + nf
-    ws = kernels.workspace(n)
-    assert [a.shape for a in ws] == [(n, n), (n,), (2,), (2, n), (2,), (2, n), (2,), (2,), (4, n),
-                                     (n,), (n,), (n,), (n,)]
-    assert _disjoint(ws)
-    nw = nominal_workspace(nj, nf)
-    assert nw.M.shape == nw.M2.shape == (n, n) and nw.Mff.shape == (nf, nf)
-    assert nw.Mhat.shape == nw.A.shape == nw.B.shape == (nj, nj)
-    assert nw.mb.shape == (kernels.mass_bias_scratch(n),)
-    assert np.all(nw.q == 0.0) and np.all(nw.qd == 0.0)
-    assert _disjoint(list(nw))

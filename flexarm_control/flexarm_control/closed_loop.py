@@ -1,6 +1,6 @@
 """The closed-loop trial runner: plant + controller + recording, one record format.
 
-:func:`run_closed_loop` advances the plant (``flexarm_sim.kernels.rk4_ws``, what
+:func:`run_closed_loop` advances the plant (``flexarm_sim.kernels.rk4_step``, what
 ``Simulator.step`` integrates with) one control period at a time under the
 controller's torque and records every sample. A :class:`ClosedLoopController` runs
 as one compiled call of its own :func:`flexarm_control.law.control_step` (the
@@ -67,14 +67,13 @@ class TrialRecord(NamedTuple):
 # ------------------------------------------------------------ compiled pieces
 class PlantWorkspace(NamedTuple):
     """Scratch of :func:`_plant_step`."""
-    rk4: tuple               # flexarm_sim.kernels.workspace(n_dof)
     y: np.ndarray            # (2 n_dof,) the state being integrated
     applied: np.ndarray      # (nj,) the clamped torque
 
 
 @njit(cache=True, nogil=True)
 def _plant_workspace(n, nj):
-    return PlantWorkspace(kernels.workspace(n), np.empty(2 * n), np.empty(nj))
+    return PlantWorkspace(np.empty(2 * n), np.empty(nj))
 
 
 @njit(cache=True, nogil=True)
@@ -86,13 +85,13 @@ def _plant_step(plant, x, u, ws, rec, k):
     for i in range(nj):
         if not np.isfinite(u[i]):
             return _BAD_COMMAND
-    applied, y, rk4 = ws.applied, ws.y, ws.rk4
+    applied, y = ws.applied, ws.y
     stall, no_load = plant.stall, plant.no_load
     for i in range(nj):
         applied[i] = kernels.clamped_torque(u[i], x[n + i], stall[i], no_load[i])
     for i in range(2 * n):
         y[i] = x[i]
-    kernels.rk4_ws(y, applied, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p, rk4)
+    kernels.rk4_step(y, applied, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p)
     for i in range(2 * n):
         if not np.isfinite(y[i]):
             return _BAD_STATE

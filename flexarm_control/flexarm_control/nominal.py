@@ -63,45 +63,17 @@ class NominalWorkspace(NamedTuple):
     x_f: np.ndarray    # (nf,) their solution
     b_n: np.ndarray    # (n,) right-hand side of the full forward dynamics (observer)
     x_n: np.ndarray    # (n,) its solution
-    mb: np.ndarray     # scratch of flexarm_sim.kernels.mass_bias_ws
-
-
-@njit(cache=True, nogil=True, inline='always')
-def _take(buf, o, size):
-    """(buf[o:o + size], o + size)."""
-    return buf[o:o + size], o + size
 
 
 @njit(cache=True, nogil=True)
 def nominal_workspace(nj, nf):
-    """A :class:`NominalWorkspace` for nj joints and nf modes (disjoint views of one allocation)."""
+    """A :class:`NominalWorkspace` for nj joints and nf modes."""
     n = nj + nf
-    buf = np.empty(2 * n * n + 3 * nj * nj + nf * nf + 6 * n + 3 * nj + 2 * nf + 3
-                   + kernels.mass_bias_scratch(n))
-    o = 0
-    q, o = _take(buf, o, n)
-    qd, o = _take(buf, o, n)
-    M, o = _take(buf, o, n * n)
-    h, o = _take(buf, o, n)
-    M2, o = _take(buf, o, n * n)
-    h2, o = _take(buf, o, n)
-    Mhat, o = _take(buf, o, nj * nj)
-    Nhat, o = _take(buf, o, nj)
-    A, o = _take(buf, o, nj * nj)
-    B, o = _take(buf, o, nj * nj)
-    Na, o = _take(buf, o, nj)
-    Nb, o = _take(buf, o, nj)
-    out3, o = _take(buf, o, 3)
-    Mff, o = _take(buf, o, nf * nf)
-    b_f, o = _take(buf, o, nf)
-    x_f, o = _take(buf, o, nf)
-    b_n, o = _take(buf, o, n)
-    x_n, o = _take(buf, o, n)
-    q[:] = 0.0
-    qd[:] = 0.0
-    return NominalWorkspace(q, qd, M.reshape((n, n)), h, M2.reshape((n, n)), h2,
-                            Mhat.reshape((nj, nj)), Nhat, A.reshape((nj, nj)), B.reshape((nj, nj)),
-                            Na, Nb, out3, Mff.reshape((nf, nf)), b_f, x_f, b_n, x_n, buf[o:])
+    return NominalWorkspace(np.zeros(n), np.zeros(n), np.empty((n, n)), np.empty(n),
+                            np.empty((n, n)), np.empty(n), np.empty((nj, nj)), np.empty(nj),
+                            np.empty((nj, nj)), np.empty((nj, nj)), np.empty(nj), np.empty(nj),
+                            np.empty(3), np.empty((nf, nf)), np.empty(nf), np.empty(nf),
+                            np.empty(n), np.empty(n))
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -176,8 +148,8 @@ def model_eval(model, ws):
     q, qd, M, h, Mhat, Nhat = ws.q, ws.qd, ws.M, ws.h, ws.Mhat, ws.Nhat
     if model.use_range:
         M2, h2, A, B, Na, Nb = ws.M2, ws.h2, ws.A, ws.B, ws.Na, ws.Nb
-        kernels.mass_bias_ws(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3, ws.mb)
-        kernels.mass_bias_ws(q, qd, model.km, model.m_hi, model.i_p, M2, h2, ws.out3, ws.mb)
+        kernels.mass_bias(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3)
+        kernels.mass_bias(q, qd, model.km, model.m_hi, model.i_p, M2, h2, ws.out3)
         schur(M, h, A, Na, ws)
         schur(M2, h2, B, Nb, ws)
         G = _geomean(A, B)
@@ -191,7 +163,7 @@ def model_eval(model, ws):
             for k in range(n):
                 M[i, k] = 0.5 * (M[i, k] + M2[i, k])
     else:
-        kernels.mass_bias_ws(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3, ws.mb)
+        kernels.mass_bias(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3)
         schur(M, h, Mhat, Nhat, ws)
 
 

@@ -361,41 +361,22 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
 @njit(cache=True, nogil=True)
 def mass_bias(q, qd, km, m_p, i_p, M, h, out):
     """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy."""
-    mass_bias_ws(q, qd, km, m_p, i_p, M, h, out, np.empty(mass_bias_scratch(q.shape[0])))
+    n = q.shape[0]
+    J = np.empty((2, n))
+    a = np.empty(2)
+    _dynamics(q, q, 1.0, 1, km, m_p, i_p,
+              (M, h, np.empty(2), np.empty((2, n)), np.empty(2), J, a, np.empty(2), J, q, qd, a, a),
+              out, True, False)
 
 
 @njit(cache=True, nogil=True, inline='always')
-def mass_bias_scratch(n):
-    """Length of the scratch vector of :func:`mass_bias_ws` for n coordinates."""
-    return 4 * n + 8
-
-
-@njit(cache=True, nogil=True)
-def mass_bias_ws(q, qd, km, m_p, i_p, M, h, out, scratch):
-    """:func:`mass_bias` with its work arrays carved from ``scratch`` (length ≥
-    :func:`mass_bias_scratch`; no allocation)."""
-    n = q.shape[0]
-    O = scratch[0:2]
-    aO = scratch[2:4]
-    a = scratch[4:6]
-    r = scratch[6:8]
-    JO = scratch[8:8 + 2 * n].reshape((2, n))
-    J = scratch[8 + 2 * n:8 + 4 * n].reshape((2, n))
-    _dynamics(q, q, 1.0, 1, km, m_p, i_p, (M, h, O, JO, aO, J, a, r, J, q, qd, a, a), out, True, False)
-
-
-@njit(cache=True, nogil=True)
 def workspace(n):
-    """Work arrays (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3) of rk4_ws for n coordinates
-    (disjoint views of one allocation)."""
-    buf = np.empty(n * n + 13 * n + 8)
-    o = n * n + 8
-    return (buf[0:n * n].reshape((n, n)), buf[o:o + n], buf[n * n:n * n + 2],
-            buf[o + n:o + 3 * n].reshape((2, n)), buf[n * n + 2:n * n + 4],
-            buf[o + 3 * n:o + 5 * n].reshape((2, n)), buf[n * n + 4:n * n + 6],
-            buf[n * n + 6:n * n + 8], buf[o + 5 * n:o + 9 * n].reshape((4, n)),
-            buf[o + 9 * n:o + 10 * n], buf[o + 10 * n:o + 11 * n], buf[o + 11 * n:o + 12 * n],
-            buf[o + 12 * n:o + 13 * n])
+    """Work arrays (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3) of the dynamics pass for n
+    coordinates (inlined: allocated in the caller, where the compiler sees that they are
+    fresh and alias nothing)."""
+    return (np.empty((n, n)), np.empty(n), np.empty(2), np.empty((2, n)), np.empty(2),
+            np.empty((2, n)), np.empty(2), np.empty(2), np.empty((4, n)), np.empty(n),
+            np.empty(n), np.empty(n), np.empty(n))
 
 
 @njit(cache=True, nogil=True)
@@ -410,9 +391,12 @@ def accel(q, qd, tau, km, m_p, i_p, qdd):
 
 
 @njit(cache=True, nogil=True)
-def rk4_ws(y, tau, dt, substeps, km, m_p, i_p, ws):
+def rk4_step(y, tau, dt, substeps, km, m_p, i_p):
     """Advance the state y = [q, q̇] in place by dt with ``substeps`` classical RK4
-    steps, τ held (ws = workspace(n); no allocation)."""
+    steps, τ held. The work arrays are allocated here, once per call: a workspace passed
+    in from outside could alias y or τ as far as the compiler knows, which keeps it from
+    holding values in registers across the stores of the pass (slower than the allocation)."""
+    ws = workspace(len(km.dims))
     _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, ws[2], False, False)
 
 
@@ -420,7 +404,7 @@ def rk4_ws(y, tau, dt, substeps, km, m_p, i_p, ws):
 def rk4(x, tau, dt, substeps, km, m_p, i_p):
     """Advance the state x = [q, q̇] by dt with ``substeps`` classical RK4 steps, τ held."""
     y = x.copy()
-    rk4_ws(y, tau, dt, substeps, km, m_p, i_p, workspace(x.shape[0] // 2))
+    rk4_step(y, tau, dt, substeps, km, m_p, i_p)
     return y
 
 
@@ -454,7 +438,6 @@ def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states,
     (:func:`clamp_torques`), held over the period, RK4; states[0] = x0, states[k+1] after τ_k."""
     n = x0.shape[0] // 2
     nj = taus.shape[1]
-    ws = workspace(n)
     x = x0.copy()
     states[0] = x
     tau = np.empty(nj)
@@ -465,7 +448,7 @@ def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states,
                 t = clamped_torque(t, x[n + j], stall[j], no_load[j])
             tau[j] = t
             applied[k, j] = t
-        rk4_ws(x, tau, dt, substeps, km, m_p, i_p, ws)
+        rk4_step(x, tau, dt, substeps, km, m_p, i_p)
         states[k + 1] = x
 
 
