@@ -19,7 +19,7 @@ def _reference_accel(km, m_p, i_p, q, qd, tau):
 
 @pytest.mark.parametrize("name", ARMS)
 def test_integrator_path_equals_full_path_bit_for_bit_and_reference(name):
-    """The RK4 path of the one dynamics pass (lower triangle of M, sparse K and D) gives q̈ bit for bit equal to the full path's M, h with the kernel's
+    """The RK4 path of the one dynamics pass (lower triangle of M, loops sized at compile time) gives q̈ bit for bit equal to the full path's M, h with the kernel's
     Cholesky, and equal to the numpy reference to 1e-12."""
     arm = ARMS[name]()
     km, m_p, i_p, n = arm.kernel_model, arm.payload_mass, arm.payload_inertia, arm.n_dof
@@ -62,17 +62,3 @@ def test_rk4_step_matches_numpy_rk4_of_the_reference_dynamics(name):
             k4 = f(z + hs * k3)
             z = z + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         assert np.max(np.abs(y - z)) <= 1e-12 * max(1.0, np.max(np.abs(z)))
-
-
-@pytest.mark.parametrize("name", ARMS)
-def test_sparse_rows_hold_every_nonzero_entry_of_stiffness_and_damping(name):
-    km = ARMS[name]().kernel_model
-    n = len(km.dims)
-    assert km.stiffness.shape == (n, n)
-    K, D = np.zeros((n, n)), np.zeros((n, n))
-    for i in range(n):
-        for e in range(km.kd_start[i], km.kd_start[i + 1]):
-            K[i, km.kd_col[e]] = km.kd_k[e]
-            D[i, km.kd_col[e]] = km.kd_d[e]
-        assert np.all(np.diff(km.kd_col[km.kd_start[i]:km.kd_start[i + 1]]) > 0)
-    assert np.array_equal(K, km.stiffness) and np.array_equal(D, km.damping)

@@ -118,10 +118,6 @@ class KernelModel(NamedTuple):
     seq_zeta: np.ndarray     # (S, Z): its inertia points, gravity points, then its tip
     seq_w: np.ndarray        # (S,)
     seq_kind: np.ndarray     # (S,) int: 0 inertia point, 1 gravity point, 2 link tip, 3 payload
-    kd_start: np.ndarray     # (n+1,) int: row i of K, D has its nonzero entries at kd_start[i]:kd_start[i+1]
-    kd_col: np.ndarray       # (E,) int: their columns
-    kd_k: np.ndarray         # (E,) K[i, kd_col]
-    kd_d: np.ndarray         # (E,) D[i, kd_col]
     dims: tuple              # (0,) * n: len(dims) = n as a compile-time constant (sizes the loops)
 
 
@@ -142,17 +138,6 @@ def plant_columns(angle, link_off, link_nm, n_dof: int) -> np.ndarray:
     if n_links:
         cols[-1] = n_dof
     return cols
-
-
-def sparse_rows(stiffness, damping):
-    """(kd_start, kd_col, kd_k, kd_d) of KernelModel: the entries (i, k) where K or D is
-    nonzero, row by row in column order (the others add K q + D q̇ = ±0 to sums that start
-    at +0: leaving them out changes no bit of a finite result)."""
-    K, D = np.asarray(stiffness, dtype=float), np.asarray(damping, dtype=float)
-    rows, cols = np.nonzero((K != 0.0) | (D != 0.0))
-    start = np.searchsorted(rows, np.arange(K.shape[0] + 1)).astype(np.int64)
-    return (start, cols.astype(np.int64), np.ascontiguousarray(K[rows, cols]),
-            np.ascontiguousarray(D[rows, cols]))
 
 
 def point_sequence(pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, with_gravity=True):
@@ -312,13 +297,12 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                 for i in range(n):
                     for k in range(n if full else i + 1):
                         M[i, k] += i_p * km.payload_omega[i] * km.payload_omega[k]
-            for i in range(n):  # the nonzero entries of K and D only (sparse_rows)
+            for i in range(n):
                 acc = 0.0
-                for e in range(km.kd_start[i], km.kd_start[i + 1]):
-                    k = km.kd_col[e]
-                    acc += km.kd_k[e] * q[k] + km.kd_d[e] * qd[k]
+                for k in range(n):
+                    acc += km.stiffness[i, k] * q[k] + km.damping[i, k] * qd[k]
                     if full:
-                        potential += 0.5 * q[i] * km.kd_k[e] * q[k]
+                        potential += 0.5 * q[i] * km.stiffness[i, k] * q[k]
                 h[i] += acc
             if full:
                 out[0] = r[0]

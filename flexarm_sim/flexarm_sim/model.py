@@ -136,7 +136,6 @@ class FlexibleArm:
             with_gravity=np.array([with_gravity], dtype=np.int64),
             **dict(zip(("seq_start", "seq_zeta", "seq_w", "seq_kind"), kernels.point_sequence(
                 pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, with_gravity))),
-            **dict(zip(("kd_start", "kd_col", "kd_k", "kd_d"), kernels.sparse_rows(stiffness, damping))),
             dims=(0,) * n)
 
     @property
