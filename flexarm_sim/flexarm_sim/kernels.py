@@ -53,7 +53,13 @@ def clamp_torques(tau, qd, stall, no_load, out, saturated):
 def cholesky_factor(A):
     """Cholesky factor of the SPD matrix A in place: its lower triangle becomes L (A = L Lᵀ);
     only the lower triangle of A is read, the strict upper triangle is left as it was."""
-    n = A.shape[0]
+    cholesky_factor_n(A, A.shape[0])
+
+
+@njit(cache=True, nogil=True, inline='always')
+def cholesky_factor_n(A, n):
+    """:func:`cholesky_factor` of the leading n × n block (n = A.shape[0]; a caller that
+    knows n at compile time, e.g. ``len(km.dims)``, gets the loops unrolled)."""
     for j in range(n):
         d = A[j, j]
         for k in range(j):
@@ -71,7 +77,12 @@ def cholesky_factor(A):
 def cholesky_solve(L, b, x):
     """x = (L Lᵀ)⁻¹ b by forward and back substitution (L: the lower triangle of
     :func:`cholesky_factor`'s result); x may not alias b."""
-    n = L.shape[0]
+    cholesky_solve_n(L, b, x, L.shape[0])
+
+
+@njit(cache=True, nogil=True, inline='always')
+def cholesky_solve_n(L, b, x, n):
+    """:func:`cholesky_solve` with the size n given (as :func:`cholesky_factor_n`)."""
     for i in range(n):
         v = b[i]
         for k in range(i):
@@ -107,6 +118,7 @@ class KernelModel(NamedTuple):
     seq_zeta: np.ndarray     # (S, Z): its inertia points, gravity points, then its tip
     seq_w: np.ndarray        # (S,)
     seq_kind: np.ndarray     # (S,) int: 0 inertia point, 1 gravity point, 2 link tip, 3 payload
+    dims: tuple              # (0,) * n: len(dims) = n as a compile-time constant (sizes the loops)
 
 
 def plant_columns(angle, link_off, link_nm, n_dof: int) -> np.ndarray:
@@ -163,7 +175,18 @@ def point_sequence(pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, w
 # numba compiles with fastmath off (no reassociation, no FMA contraction).
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
+def _add_point(M, h, J, a, w, nc, full):
+    """h += w Jᵀ a, M += w Jᵀ J (full, else its lower triangle) over the columns < nc."""
+    for i in range(nc):
+        ji0 = w * J[0, i]
+        ji1 = w * J[1, i]
+        h[i] += ji0 * a[0] + ji1 * a[1]
+        for k in range(nc if full else i + 1):
+            M[i, k] += ji0 * J[0, k] + ji1 * J[1, k]
+
+
+@njit(cache=True, nogil=True, inline='always')
 def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
     """The one implementation of the dynamics; ws = (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3).
 
@@ -179,7 +202,7 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
     w = m_p at the tip).
     """
     M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3 = ws
-    n = q.shape[0]
+    n = len(km.dims)  # = q.shape[0], known at compile time
     n_links = km.link_off.shape[0]
     hs = dt / substeps
     once = full or accel_only
@@ -248,12 +271,10 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                         a[0] = z0 * aO[0] - om * om * rpx - 2.0 * om * c * vy
                         a[1] = z0 * aO[1] - om * om * rpy - 2.0 * om * s * vy
                     if kind == 0 or kind == 3:  # h += w Jᵀ a, M += w Jᵀ J
-                        for i in range(nc):
-                            ji0 = w * J[0, i]
-                            ji1 = w * J[1, i]
-                            h[i] += ji0 * a[0] + ji1 * a[1]
-                            for k in range(nc if full else i + 1):
-                                M[i, k] += ji0 * J[0, k] + ji1 * J[1, k]
+                        if nc == n:  # (the last link: the loops unrolled)
+                            _add_point(M, h, J, a, w, n, full)
+                        else:
+                            _add_point(M, h, J, a, w, nc, full)
                     if kind == 1 or kind == 3:  # V −= w g·r, h −= w Jᵀ g
                         if full:
                             potential -= w * (g[0] * r[0] + g[1] * r[1])
@@ -293,8 +314,8 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                 h[i] = -h[i]
             for i in range(tau.shape[0]):
                 h[i] += tau[i]
-            cholesky_factor(M)
-            cholesky_solve(M, h, kk[st])
+            cholesky_factor_n(M, n)
+            cholesky_solve_n(M, h, kk[st], n)
             if accel_only:
                 return
             # ---- the RK4 stage update
@@ -332,9 +353,11 @@ def mass_bias(q, qd, km, m_p, i_p, M, h, out):
               out, True, False)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
 def workspace(n):
-    """Work arrays (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3) of rk4_ws for n coordinates."""
+    """Work arrays (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3) of the dynamics pass for n
+    coordinates (inlined: allocated in the caller, where the compiler sees that they are
+    fresh and alias nothing)."""
     return (np.empty((n, n)), np.empty(n), np.empty(2), np.empty((2, n)), np.empty(2),
             np.empty((2, n)), np.empty(2), np.empty(2), np.empty((4, n)), np.empty(n),
             np.empty(n), np.empty(n), np.empty(n))
@@ -352,9 +375,12 @@ def accel(q, qd, tau, km, m_p, i_p, qdd):
 
 
 @njit(cache=True, nogil=True)
-def rk4_ws(y, tau, dt, substeps, km, m_p, i_p, ws):
+def rk4_step(y, tau, dt, substeps, km, m_p, i_p):
     """Advance the state y = [q, q̇] in place by dt with ``substeps`` classical RK4
-    steps, τ held (ws = workspace(n); no allocation)."""
+    steps, τ held. The work arrays are allocated here, once per call: a workspace passed
+    in from outside could alias y or τ as far as the compiler knows, which keeps it from
+    holding values in registers across the stores of the pass (slower than the allocation)."""
+    ws = workspace(len(km.dims))
     _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, ws[2], False, False)
 
 
@@ -362,7 +388,7 @@ def rk4_ws(y, tau, dt, substeps, km, m_p, i_p, ws):
 def rk4(x, tau, dt, substeps, km, m_p, i_p):
     """Advance the state x = [q, q̇] by dt with ``substeps`` classical RK4 steps, τ held."""
     y = x.copy()
-    rk4_ws(y, tau, dt, substeps, km, m_p, i_p, workspace(x.shape[0] // 2))
+    rk4_step(y, tau, dt, substeps, km, m_p, i_p)
     return y
 
 
@@ -396,7 +422,6 @@ def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states,
     (:func:`clamp_torques`), held over the period, RK4; states[0] = x0, states[k+1] after τ_k."""
     n = x0.shape[0] // 2
     nj = taus.shape[1]
-    ws = workspace(n)
     x = x0.copy()
     states[0] = x
     tau = np.empty(nj)
@@ -407,7 +432,7 @@ def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states,
                 t = clamped_torque(t, x[n + j], stall[j], no_load[j])
             tau[j] = t
             applied[k, j] = t
-        rk4_ws(x, tau, dt, substeps, km, m_p, i_p, ws)
+        rk4_step(x, tau, dt, substeps, km, m_p, i_p)
         states[k + 1] = x
 
 

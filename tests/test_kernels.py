@@ -1,0 +1,64 @@
+"""The compiled dynamics kernel's paths against each other and against the numpy reference."""
+
+import numpy as np
+import pytest
+
+from flexarm_sim import kernels
+from flexarm_sim.symbolic import mass_bias_np
+
+from tests.test_model import ARMS, random_states
+
+
+def _reference_accel(km, m_p, i_p, q, qd, tau):
+    """q̈ from the independent numpy dynamics (flexarm_sim.symbolic) and LAPACK."""
+    M, h = mass_bias_np(km, m_p, i_p, q, qd)
+    b = -np.asarray(h, float)
+    b[:tau.shape[0]] += tau
+    return np.linalg.solve(np.asarray(M, float), b)
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_integrator_path_equals_full_path_bit_for_bit_and_reference(name):
+    """The RK4 path of the one dynamics pass (lower triangle of M, loops sized at compile time) gives q̈ bit for bit equal to the full path's M, h with the kernel's
+    Cholesky, and equal to the numpy reference to 1e-12."""
+    arm = ARMS[name]()
+    km, m_p, i_p, n = arm.kernel_model, arm.payload_mass, arm.payload_inertia, arm.n_dof
+    rng = np.random.default_rng(3)
+    for q, qd in random_states(arm, 10, rng):
+        tau = rng.normal(0.0, 20.0, arm.n_joints)
+        M, h, out = np.empty((n, n)), np.empty(n), np.empty(3)
+        kernels.mass_bias(q, qd, km, m_p, i_p, M, h, out)
+        b = -h
+        b[:arm.n_joints] += tau
+        L, full = M.copy(), np.empty(n)
+        kernels.cholesky_factor(L)
+        kernels.cholesky_solve(L, b, full)
+        qdd = np.empty(n)
+        kernels.accel(q, qd, tau, km, m_p, i_p, qdd)
+        assert np.array_equal(qdd, full)
+        ref = _reference_accel(km, m_p, i_p, q, qd, tau)
+        assert np.max(np.abs(qdd - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_rk4_step_matches_numpy_rk4_of_the_reference_dynamics(name):
+    arm = ARMS[name]()
+    km, m_p, i_p, n = arm.kernel_model, arm.payload_mass, arm.payload_inertia, arm.n_dof
+    rng = np.random.default_rng(5)
+    dt, substeps = 1e-3, 4
+    for q, qd in random_states(arm, 3, rng):
+        tau = rng.normal(0.0, 20.0, arm.n_joints)
+        x = np.concatenate([q, qd])
+        y = kernels.rk4(x, tau, dt, substeps, km, m_p, i_p)
+
+        def f(s):
+            return np.concatenate([s[n:], _reference_accel(km, m_p, i_p, s[:n], s[n:], tau)])
+
+        z, hs = x.copy(), dt / substeps
+        for _ in range(substeps):
+            k1 = f(z)
+            k2 = f(z + 0.5 * hs * k1)
+            k3 = f(z + 0.5 * hs * k2)
+            k4 = f(z + hs * k3)
+            z = z + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        assert np.max(np.abs(y - z)) <= 1e-12 * max(1.0, np.max(np.abs(z)))
