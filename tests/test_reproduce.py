@@ -21,7 +21,8 @@ import pytest
 
 from flexarm_control.trajectories import yao1993_trajectory
 from flexarm_payload.openloop import open_loop_mlcc
-from flexarm_payload.papers import mlcc2010, yao1993
+from flexarm_payload.report import compare_closed_loops
+from flexarm_payload.papers import mlcc2010, mlcc2010_controllers, yao1993
 from flexarm_payload.papers.common import Budget
 from flexarm_payload.search import run_search
 from flexarm_sim import ArmParams, FlexibleArm
@@ -113,12 +114,48 @@ def test_mlcc_config_uses_the_same_arm_for_plant_and_nominal_model():
 @pytest.mark.slow
 def test_the_sensitivity_grid_runs_as_a_study_with_the_serial_searches_results(tmp_path):
     grid = mlcc2010.run_grid(QUICK, tmp_path / "grid")
-    cells = [(a, r, t) for a in mlcc2010.MLCC_PAPER for r in QUICK.rp_grid for t in QUICK.t_grid
-             if not (r == mlcc2010.MLCC_RP and t == mlcc2010.MLCC_T)]
+    cells = [(a, r, t, c) for a in mlcc2010.MLCC_PAPER for r in QUICK.rp_grid for t in QUICK.t_grid
+             for c in mlcc2010.CONTROLLERS if not (r == mlcc2010.MLCC_RP and t == mlcc2010.MLCC_T)]
     assert sorted(grid) == sorted(cells)
-    arm, r_p, T = cells[-1]
-    serial = run_search(mlcc2010.mlcc_config(arm, QUICK, r_p=r_p, T=T, payload_max=mlcc2010.GRID_PAYLOAD_MAX),
-                        tmp_path / "serial", log=lambda _m: None)
-    assert grid[cells[-1]]["open"] == serial["mlcc_open_loop_kg"]
-    assert grid[cells[-1]]["closed"] == serial["mlcc_closed_loop_kg"]
-    assert grid[cells[-1]]["n_trials"] == len(serial["trials"])
+    for key in (cells[-2], cells[-1]):                        # the same cell with the SMC and with tip tracking
+        arm, r_p, T, mode = key
+        serial = run_search(mlcc2010.mlcc_config(arm, QUICK, r_p=r_p, T=T, payload_max=mlcc2010.GRID_PAYLOAD_MAX,
+                                                 control_mode=mode, open_loop=(mode == "smc")),
+                            tmp_path / f"serial_{mode}", log=lambda _m: None)
+        assert grid[key]["open"] == serial["mlcc_open_loop_kg"]
+        assert grid[key]["closed"] == serial["mlcc_closed_loop_kg"]
+        assert grid[key]["n_trials"] == len(serial["trials"])
+    assert cells[-1][3] == "tip_tracking" and grid[cells[-1]]["open"] is None     # open loop: the SMC's cell
+
+
+def test_tip_tracking_settles_at_no_load_on_2_and_3_mode_plants(tmp_path):
+    three = mlcc2010.arm_variant_file("mlcc_table1", tmp_path, 3)
+    for plant in ("mlcc_table1", str(three)):
+        config = mlcc2010.mlcc_config(plant, QUICK, controller_arm="mlcc_table1", control_mode="tip_tracking",
+                                      open_loop=False, hold=mlcc2010_controllers.NO_LOAD_HOLD)
+        assert config.duration == pytest.approx(mlcc2010.MLCC_T + 8.0)
+        hold = mlcc2010_controllers.no_load_hold(config)
+        assert hold["passed"] and hold["max_err"] < config.accuracy_bound
+        assert hold["residual"] < 1e-6                         # the vibration has died out: a stable loop
+        assert hold["residual"] < 1e-2 * hold["max_err"]
+
+
+def test_estimate_rows_apply_their_overrides_to_the_tip_tracking_main_case(tmp_path):
+    assert mlcc2010_controllers.estimate_error_rows(QUICK, tmp_path, cases=()) == []
+    cases = (("as the main case", {}, {}), ("R_p 5 mm", {"accuracy_bound": 0.005}, {}))
+    rows = mlcc2010_controllers.estimate_error_rows(QUICK, tmp_path, cases=cases)
+    assert [(a, label) for a, label, _s in rows] == [(a, c[0]) for a in mlcc2010.MLCC_PAPER for c in cases]
+    arm, _label, same = rows[0]
+    main = run_search(mlcc2010.mlcc_config(arm, QUICK, control_mode="tip_tracking", open_loop=False),
+                      tmp_path / "main", log=lambda _m: None)
+    assert same["closed"] == main["mlcc_closed_loop_kg"] and same["closed"] > 0
+    tight = rows[1][2]                                        # a tighter bound cannot carry more (monotonic search)
+    assert tight["monotonic"] is False or (tight["closed"] or 0.0) <= same["closed"]
+
+
+def test_smc_vs_tip_tracking_plots_at_the_same_payload(tmp_path):
+    configs = {c: mlcc2010.mlcc_config("mlcc_table1", QUICK, control_mode=m, open_loop=False)
+               for c, m in (("SMC", "smc"), ("tip tracking", "tip_tracking"))}
+    paths = compare_closed_loops(configs, 2.0, tmp_path, "cmp")
+    assert sorted(paths) == ["modes", "tip", "torques"]
+    assert all(p.exists() and p.stat().st_size > 10_000 for p in paths.values())

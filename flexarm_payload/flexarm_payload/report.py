@@ -49,7 +49,7 @@ from .openloop import open_loop_response
 from .results import RESULTS_FILE
 from .search import SearchConfig, in_process_trial
 
-__all__ = ["write_report", "PLOT_FILES", "SUMMARY_FILE"]
+__all__ = ["write_report", "compare_closed_loops", "PLOT_FILES", "SUMMARY_FILE"]
 
 PLOTS_DIR, SUMMARY_FILE = "plots", "summary.md"
 PLOT_FILES = {
@@ -88,6 +88,8 @@ class _Run:
     tau_raw: Optional[np.ndarray] = None      # closed loop: commanded before the clamp
     qd_f_hat: Optional[np.ndarray] = None     # closed loop: observer estimate (controller modes)
     verdict: object = None
+    name: Optional[str] = None                # label instead of "open/closed loop" (controller comparisons)
+    color: Optional[str] = None
 
     @property
     def deviation(self) -> np.ndarray:
@@ -95,6 +97,8 @@ class _Run:
 
     @property
     def label(self) -> str:
+        if self.name:
+            return f"{self.name}, {self.payload:.3f} kg"
         return f"{'open' if self.kind == 'open' else 'closed'} loop, {self.payload:.3f} kg"
 
 
@@ -185,7 +189,8 @@ def _end_of_motion(ax, ctx: _Context) -> None:
     ax.axvline(ctx.traj_duration, color="0.6", lw=0.8, ls=":", zorder=0)
 
 
-def _plot_modes(ctx: _Context, ol: Optional[_Run], cl: Optional[_Run], path: Path) -> Path:
+def _plot_modes(ctx: _Context, ol: Optional[_Run], cl: Optional[_Run], path: Path,
+                what: str = "open vs closed loop") -> Path:
     ncol = max(ctx.plant_modes)
     fig = _figure((max(8.0, 4.6 * ncol), 2.6 * ctx.nj + 0.6))
     axes = np.atleast_2d(fig.subplots(ctx.nj, ncol, sharex=True, squeeze=False))
@@ -199,7 +204,7 @@ def _plot_modes(ctx: _Context, ol: Optional[_Run], cl: Optional[_Run], path: Pat
             col = offsets[i] + j
             for run, color in ((ol, C_OPEN), (cl, C_CLOSED)):
                 if run is not None:
-                    ax.plot(run.t, 1e3 * run.q[:, col], color=color, lw=1.2, label=run.label)
+                    ax.plot(run.t, 1e3 * run.q[:, col], color=run.color or color, lw=1.2, label=run.label)
             _end_of_motion(ax, ctx)
             modelled = j < ctx.ctrl_modes
             ax.set_title(f"link {i + 1}, mode {j + 1}"
@@ -210,8 +215,7 @@ def _plot_modes(ctx: _Context, ol: Optional[_Run], cl: Optional[_Run], path: Pat
             if i == ctx.nj - 1:
                 ax.set_xlabel("time [s]")
     axes[0, 0].legend(fontsize=8, loc="best")
-    fig.suptitle("Flexible modes at the MLCC payloads: open vs closed loop "
-                 "(dotted: end of motion)", fontsize=11)
+    fig.suptitle(f"Flexible modes at the MLCC payloads: {what} (dotted: end of motion)", fontsize=11)
     return _save(fig, path)
 
 
@@ -220,7 +224,7 @@ def _plot_torques(ctx: _Context, ol: Optional[_Run], cl: Optional[_Run], path: P
     fig = _figure((max(8.0, 4.6 * len(runs) + 0.4), 2.6 * ctx.nj + 0.6))
     axes = fig.subplots(ctx.nj, len(runs), sharex=True, squeeze=False)
     for c, run in enumerate(runs):
-        color = C_OPEN if run.kind == "open" else C_CLOSED
+        color = run.color or (C_OPEN if run.kind == "open" else C_CLOSED)
         for i in range(ctx.nj):
             ax = axes[i, c]
             if run.tau_raw is not None:
@@ -302,7 +306,7 @@ def _nice_gain(x: float) -> float:
     return float(max(v * e for v in (1, 2, 5) if v * e <= x))
 
 
-def _plot_tip(ctx: _Context, runs: dict, path: Path) -> Path:
+def _plot_tip(ctx: _Context, runs: dict, path: Path, what: str = "open vs closed loop") -> Path:
     r_p = ctx.config.accuracy_bound
     fig = _figure((11, 5))
     ax_p, ax_d = fig.subplots(1, 2, width_ratios=[1, 1.25])
@@ -323,7 +327,7 @@ def _plot_tip(ctx: _Context, runs: dict, path: Path) -> Path:
         if run is None:
             continue
         shown = run.tip_ref + gain * (run.tip - run.tip_ref)
-        ax_p.plot(shown[:, 0], shown[:, 1], color=color, lw=1.2, label=f"actual, {run.label}")
+        ax_p.plot(shown[:, 0], shown[:, 1], color=run.color or color, lw=1.2, label=f"actual, {run.label}")
     ax_p.plot(*ref[0], "o", color=C_REF, ms=5)
     ax_p.plot(*ref[-1], "s", color=C_REF, ms=5)
     ax_p.set_aspect("equal", adjustable="datalim")
@@ -339,7 +343,8 @@ def _plot_tip(ctx: _Context, runs: dict, path: Path) -> Path:
               "closed_mlcc": (C_CLOSED, "-", 1.4), "closed_none": (C_CLOSED, "--", 0.9)}
     for key, run in runs.items():
         color, ls, lw = styles[key]
-        label = run.label if run.payload else f"{run.kind} loop, no load"
+        color = run.color or color
+        label = run.label if run.payload or run.name else f"{run.kind} loop, no load"
         ax_d.plot(run.t, 1e3 * run.deviation, color=color, ls=ls, lw=lw,
                   label=f"{label} (max {1e3 * float(np.max(run.deviation)):.2f} mm)")
     ax_d.axhline(1e3 * r_p, color=C_BOUND, ls="--", lw=1.2, label=f"$R_p$ = {1e3 * r_p:g} mm")
@@ -350,7 +355,7 @@ def _plot_tip(ctx: _Context, runs: dict, path: Path) -> Path:
     ax_d.set_title("Tip deviation vs accuracy bound (dotted: end of motion)", fontsize=10)
     ax_d.grid(alpha=0.3)
     ax_d.legend(fontsize=7.5, loc="best")
-    fig.suptitle("Desired vs actual end-effector path, open vs closed loop", fontsize=11)
+    fig.suptitle(f"Desired vs actual end-effector path, {what}", fontsize=11)
     return _save(fig, path)
 
 
@@ -497,6 +502,35 @@ def _load(out_dir: Path, summary: Optional[dict]) -> dict:
     if summary is not None:
         doc.update(summary)
     return doc
+
+
+def compare_closed_loops(configs: dict, payload: float, out_dir, prefix: str) -> dict:
+    """Two controllers' closed-loop trials at the same ``payload`` in the plots of
+    :func:`write_report` (modes, torques vs the envelope, tip path and deviation).
+
+    ``configs``: {label: SearchConfig}, two entries on the same plant and reference (first
+    drawn in blue, second in orange). Writes ``out_dir/<prefix>_<plot file>``; returns
+    {plot key: path}. A trial that diverges raises (the comparison needs both).
+    """
+    (name_a, cfg_a), (name_b, cfg_b) = configs.items()
+    params = cfg_a.plant_params(0.0)
+    ctx = _Context(config=cfg_a, doc={}, nj=params.n_joints,
+                   plant_modes=tuple(link.n_modes for link in params.links),
+                   ctrl_modes=int(cfg_a.controller["modes_per_link"]),
+                   traj_duration=float(cfg_a.trajectory().duration))
+    runs = []
+    for name, cfg, color in ((name_a, cfg_a, C_OPEN), (name_b, cfg_b, C_CLOSED)):
+        run = _closed_run(cfg, payload, ctx.nj)
+        run.name, run.color = name, color
+        runs.append(run)
+    what = f"{name_a} vs {name_b} at {payload:.3f} kg"
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {key: out_dir / f"{prefix}_{PLOT_FILES[key]}" for key in ("modes", "torques", "tip")}
+    _plot_modes(ctx, runs[0], runs[1], paths["modes"], what=what)
+    _plot_torques(ctx, runs[0], runs[1], paths["torques"])
+    _plot_tip(ctx, {"open_mlcc": runs[0], "closed_mlcc": runs[1]}, paths["tip"], what=what)
+    return paths
 
 
 def write_report(out_dir, config: Optional[SearchConfig] = None,

@@ -6,6 +6,8 @@ entry points of the library and the ``flexarm-plant`` / ``flexarm-controller`` /
 
 1. **Yao 1993** (:mod:`.yao1993`): the DLCC under the actuator constraint alone and under both;
 2. **MLCC paper, Tables 1 and 2** (:mod:`.mlcc2010`): open- and closed-loop MLCC, sensitivity grid;
+   2b. both controllers, SMC and tip tracking (:mod:`.mlcc2010_controllers`): grid, robustness,
+   no-load hold, SMC vs tip tracking plots;
 3. **observer and unmodelled modes** (MLCC Figs. 6-7);
 4. **the ROS graph** (plant + controller + search processes, one parameters file, ROS_DOMAIN_ID 57,
    localhost only): the Table 1 search, compared trial by trial with the in-process search;
@@ -27,7 +29,7 @@ import shutil
 import time
 from pathlib import Path
 
-from . import mlcc2010, robotica2009, yao1993
+from . import mlcc2010, mlcc2010_controllers, robotica2009, yao1993
 from .common import REPO, Budget, log, provenance
 
 
@@ -61,6 +63,7 @@ def main(argv=None) -> int:
         d.mkdir(parents=True)
     yao = yao1993.run(budget, plots)
     tables = mlcc2010.run_tables(budget, scratch, plots)
+    ctrl = mlcc2010_controllers.run_controllers(budget, tables, scratch, plots)
     obs = mlcc2010.run_observer(budget, tables, scratch)
     ros = None if args.no_ros else mlcc2010.run_ros(budget, scratch)
     ff = [robotica2009.run_feedforward(budget, scratch)]
@@ -74,7 +77,8 @@ def main(argv=None) -> int:
     robotica.write_text(robotica2009.document(study, f"{plots.name}/robotica2009") + "\n")
     seconds = time.perf_counter() - t0
     lines = (_header(budget, seconds, scratch) + yao1993.section(yao, doc_path)
-             + mlcc2010.tables_section(tables, budget, doc_path) + mlcc2010.observer_section(obs)
+             + mlcc2010.tables_section(tables, budget, doc_path)
+             + mlcc2010_controllers.controllers_section(tables, ctrl, budget, doc_path) + mlcc2010.observer_section(obs)
              + mlcc2010.ros_section(ros, budget))
     for number, res in zip(("5", "5b"), ff):
         lines += robotica2009.feedforward_section(res, number)

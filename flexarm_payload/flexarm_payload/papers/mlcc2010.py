@@ -41,6 +41,8 @@ MLCC_Q0, MLCC_QF, MLCC_T, MLCC_HOLD, MLCC_RP = [0.0, 0.0], [1.0, 0.5], 2.0, 1.0,
 #: upper end of the closed-loop search on the sensitivity grid (slower motions carry more)
 GRID_PAYLOAD_MAX = 40.0
 BIND = {"actuator": "act", "accuracy": "acc", None: "?"}
+#: the controllers of the grid (``controller.control_mode``): the paper's SMC and issue 12's tip tracking
+CONTROLLERS = ("smc", "tip_tracking")
 ROS_DOMAIN_ID = "57"
 
 
@@ -88,7 +90,7 @@ def mlcc_config(arm, budget: Budget, *, r_p=MLCC_RP, T=MLCC_T, hold=MLCC_HOLD, c
 def run_tables(budget: Budget, scratch: Path, plots: Path) -> dict:
     """MLCC Tables 1-2: the main case (with the report plots copied into ``plots``), Yao's eq. 28
     as the alternative motion, λ' > 0, and the R_p × T sensitivity grid."""
-    out: dict = {"main": {}, "alt": {}, "grid": {}, "lambda_p": {}}
+    out: dict = {"main": {}, "alt": {}, "grid": {}, "lambda_p": {}, "grid_by_controller": {}}
     for arm in MLCC_PAPER:
         log(f"MLCC paper, {arm}: main case")
         cfg = mlcc_config(arm, budget)
@@ -122,20 +124,28 @@ def run_tables(budget: Budget, scratch: Path, plots: Path) -> dict:
         lp = mlcc_config(arm, budget, open_loop=False, lambda_prime=0.05)
         out["lambda_p"][arm] = summarise(search(lp, scratch / f"{arm}_lambda_p"))
         out["grid"][arm, MLCC_RP, MLCC_T] = s                 # the main case
-    out["grid"].update(run_grid(budget, scratch / "grid"))
+    grid = run_grid(budget, scratch / "grid")
+    for mode in CONTROLLERS:
+        out["grid_by_controller"][mode] = {key[:3]: g for key, g in grid.items() if key[3] == mode}
+    out["grid"].update(out["grid_by_controller"]["smc"])
+    out["grid_by_controller"]["smc"] = out["grid"]         # with the SMC's main cases
     return out
 
 
-def run_grid(budget: Budget, folder: Path) -> dict:
-    """The R_p × T sensitivity grid of both arms (less the main cases) as one parameter study
-    on Dask (:mod:`flexarm_payload.study`, a LocalCluster of one worker per core)."""
-    configs = {(arm, r_p, T): mlcc_config(arm, budget, r_p=r_p, T=T, payload_max=GRID_PAYLOAD_MAX)
-               for arm in MLCC_PAPER for r_p in budget.rp_grid for T in budget.t_grid
+def run_grid(budget: Budget, folder: Path, controllers=CONTROLLERS) -> dict:
+    """The R_p × T sensitivity grid of both arms (less the main cases) for each controller
+    (``controller.control_mode`` as an axis) as one parameter study on Dask
+    (:mod:`flexarm_payload.study`, a LocalCluster of one worker per core).
+    Returns {(arm, R_p, T, control_mode): summary}."""
+    configs = {(arm, r_p, T, mode): mlcc_config(arm, budget, r_p=r_p, T=T, payload_max=GRID_PAYLOAD_MAX,
+                                                 control_mode=mode, open_loop=(mode == "smc"))
+               for arm in MLCC_PAPER for r_p in budget.rp_grid for T in budget.t_grid for mode in controllers
                if not (r_p == MLCC_RP and T == MLCC_T)}
     log(f"MLCC paper: sensitivity grid, {len(configs)} searches on {os.cpu_count()} Dask workers")
     if folder.exists():
         shutil.rmtree(folder)
-    study = study_from_configs("mlcc_rp_T_grid", ("arm", "accuracy_bound", "motion_time"), configs)
+    study = study_from_configs("mlcc_rp_T_grid", ("arm", "accuracy_bound", "motion_time", "control_mode"),
+                               configs)
     rows = run_study(study, folder, workers=os.cpu_count() or 1, log=lambda _msg: None)
     grid = {}
     for key, cell, row in zip(configs, study.cells, rows):
@@ -373,16 +383,19 @@ def _tables_claims(mlcc: dict, budget: Budget) -> list:
     return L
 
 
-def _grid_cell(s: dict) -> str:
-    o = f"{kg(s['open'], 2)} {BIND[s['open_binding']]}"
+def closed_cell(s: dict, open_kg) -> str:
+    """A grid cell's closed-loop MLCC with its binding and the ratio to ``open_kg`` (when both > 0)."""
     if s["closed"] is None:
         c = "0*" if s["status"] == "below_range" else "none"
     elif s["status"] == "above_range":
         c = f"≥ {kg(s['closed'], 2)}"
     else:
         c = f"{kg(s['closed'], 2)} {BIND[s['closed_binding']]}"
-    ratio = f" ({s['closed'] / s['open']:.2f})" if s["closed"] and s["open"] else ""
-    return f"{o} / {c}{ratio}"
+    return c + (f" ({s['closed'] / open_kg:.2f})" if s["closed"] and open_kg else "")
+
+
+def _grid_cell(s: dict) -> str:
+    return f"{kg(s['open'], 2)} {BIND[s['open_binding']]} / {closed_cell(s, s['open'])}"
 
 
 def _tables_grid(mlcc: dict, budget: Budget) -> list:
