@@ -143,7 +143,13 @@ def run_controllers(budget: Budget, tables: dict, scratch: Path, plots: Path) ->
 
 # ------------------------------------------------------------------ the document
 def _ratio(closed, open_):
-    return f"{closed / open_:.2f}" if closed and open_ else "—"
+    if closed and open_:
+        return f"{closed / open_:.2f}"
+    return "— (open loop 0 kg)" if closed and open_ is not None else "—"
+
+
+def _closed(s: dict) -> str:
+    return closed_text(s) + (f" ({s['closed_binding']})" if s["closed"] and s["closed_binding"] else "")
 
 
 def _main_rows(tables: dict, res: dict) -> list:
@@ -151,8 +157,7 @@ def _main_rows(tables: dict, res: dict) -> list:
     for arm in MLCC_PAPER:
         smc, tt = tables["main"][arm], res["main"][arm]
         rows.append((MLCC_PAPER[arm]["table"], f"{kg(smc['open'])} ({smc['open_binding']})",
-                     f"{closed_text(smc)} ({smc['closed_binding'] or '—'})", _ratio(smc["closed"], smc["open"]),
-                     f"{closed_text(tt)} ({tt['closed_binding'] or '—'})", _ratio(tt["closed"], smc["open"])))
+                     _closed(smc), _ratio(smc["closed"], smc["open"]), _closed(tt), _ratio(tt["closed"], smc["open"])))
     return table(("arm", "open loop [kg]", "SMC [kg]", "SMC closed/open", "tip tracking [kg]",
                   "tip tracking closed/open"), rows)
 
@@ -181,8 +186,8 @@ def _grid_lines(tables: dict, budget: Budget) -> list:
             L.append(f"* {MLCC_PAPER[arm]['table']}, {LABELS[mode]}: closed/open "
                      + (f"{min(rs):.2f}–{max(rs):.2f} (median {float(np.median(rs)):.2f}) over the {len(rs)} cells "
                         "with an open-loop MLCC > 0" if rs else "— (no cell with an open-loop MLCC > 0)")
-                     + f"; closed loop above open loop in {len(above)} of the {len(acc)} cells where the open loop "
-                     "is accuracy-limited.")
+                     + (f"; closed loop above open loop in {len(above)} of the {len(acc)} cells where the open "
+                        "loop is accuracy-limited." if acc else "; no cell with an accuracy-limited open loop."))
     return L + [""]
 
 
@@ -191,14 +196,13 @@ def _robust_lines(tables: dict, res: dict) -> list:
     for arm in MLCC_PAPER:
         smc, tt = res["robust"][arm, "smc"], res["robust"][arm, TT]
         rows.append((MLCC_PAPER[arm]["table"], f"plant {ROBUST_MODES} modes/link (controllers 1)",
-                     f"{kg(smc['open'])} ({smc['open_binding']})", f"{closed_text(smc)}",
-                     _ratio(smc["closed"], smc["open"]), f"{closed_text(tt)} ({tt['closed_binding'] or '—'})",
-                     _ratio(tt["closed"], smc["open"])))
+                     f"{kg(smc['open'])} ({smc['open_binding']})", _closed(smc),
+                     _ratio(smc["closed"], smc["open"]), _closed(tt), _ratio(tt["closed"], smc["open"])))
         for a, label, s in res["estimate"]:
             if a == arm:
                 o = tables["main"][arm]["open"]
                 rows.append((MLCC_PAPER[arm]["table"], label, f"{kg(o)}", "—", "—",
-                             f"{closed_text(s)} ({s['closed_binding'] or '—'})", _ratio(s["closed"], o)))
+                             _closed(s), _ratio(s["closed"], o)))
     L = ["### Robustness of tip tracking", "",
          f"Main case (R_p = {1e3 * MLCC_RP:g} mm, {MLCC_T:g} s + {MLCC_HOLD:g} s hold); closed/open against the "
          "open loop of the same plant.", ""]
