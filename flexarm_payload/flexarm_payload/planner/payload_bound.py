@@ -10,7 +10,7 @@ the joint speed q̇(t_k) (MLCC eq. 42–43) and the flexible tip within R_p of t
 
 Method: sequential linear programming on the exact discrete plant, max m subject to
 x_{k+1} = Φ(x_k, τ_k, m), where Φ is the plant's own integrator step
-(:func:`flexarm_sim.kernels.rk4_ws`, the map :class:`flexarm_sim.simulator.Simulator` applies),
+(:func:`flexarm_sim.kernels.rk4_step`, the map :class:`flexarm_sim.simulator.Simulator` applies),
 x_0 at rest at the start of the reference. The history is parameterised as a block-wise
 feed-forward U plus a fixed joint PD around the reference, τ_k = U_b(k) − K (x_k − x_ref,k):
 any U gives a torque history (the recorded τ_k, replayed open loop they give the same motion),
@@ -59,7 +59,6 @@ def _linearise(states, taus, dt, substeps, km, m_p, i_p, eps, out):
     nx = states.shape[1]
     n = nx // 2
     nj = taus.shape[1]
-    ws = kernels.workspace(n)
     yp = np.empty(nx)
     ym = np.empty(nx)
     tp = np.empty(nj)
@@ -73,22 +72,22 @@ def _linearise(states, taus, dt, substeps, km, m_p, i_p, eps, out):
             ym[:] = x
             yp[j] += eps
             ym[j] -= eps
-            kernels.rk4_ws(yp, taus[k], dt, substeps, km, m_p, i_p, ws)
-            kernels.rk4_ws(ym, taus[k], dt, substeps, km, m_p, i_p, ws)
+            kernels.rk4_step(yp, taus[k], dt, substeps, km, m_p, i_p)
+            kernels.rk4_step(ym, taus[k], dt, substeps, km, m_p, i_p)
             A[k, :, j] = (yp - ym) / (2.0 * eps)
         for j in range(nj):
             tp[:] = taus[k]
             tp[j] += eps
             yp[:] = x
-            kernels.rk4_ws(yp, tp, dt, substeps, km, m_p, i_p, ws)
+            kernels.rk4_step(yp, tp, dt, substeps, km, m_p, i_p)
             tp[j] -= 2.0 * eps
             ym[:] = x
-            kernels.rk4_ws(ym, tp, dt, substeps, km, m_p, i_p, ws)
+            kernels.rk4_step(ym, tp, dt, substeps, km, m_p, i_p)
             B[k, :, j] = (yp - ym) / (2.0 * eps)
         yp[:] = x
         ym[:] = x
-        kernels.rk4_ws(yp, taus[k], dt, substeps, km, m_p + eps, i_p, ws)
-        kernels.rk4_ws(ym, taus[k], dt, substeps, km, m_p - eps, i_p, ws)
+        kernels.rk4_step(yp, taus[k], dt, substeps, km, m_p + eps, i_p)
+        kernels.rk4_step(ym, taus[k], dt, substeps, km, m_p - eps, i_p)
         S[k] = (yp - ym) / (2.0 * eps)
         kernels.tip_position(x[:n], km, P[k])
         for j in range(n):
@@ -104,19 +103,18 @@ def _linearise(states, taus, dt, substeps, km, m_p, i_p, eps, out):
 @njit(cache=True, nogil=True)
 def _rollout(x0, ff, ref, gains, dt, substeps, km, m_p, i_p, states, taus):
     """The plant under τ_k = ff_k − kp (q_k − q_ref,k) − kd (q̇_k − q̇_ref,k) on the joints
-    (ref = (q_ref, q̇_ref), gains = (kp, kd)), τ_k held over the period (kernels.rk4_ws):
+    (ref = (q_ref, q̇_ref), gains = (kp, kd)), τ_k held over the period (kernels.rk4_step):
     states[0] = x0, states[k+1] after τ_k."""
     q_ref, qd_ref = ref
     kp, kd = gains
     n = x0.shape[0] // 2
     nj = ff.shape[1]
-    ws = kernels.workspace(n)
     x = x0.copy()
     states[0] = x
     for k in range(ff.shape[0]):
         for j in range(nj):
             taus[k, j] = ff[k, j] - kp[j] * (x[j] - q_ref[k, j]) - kd[j] * (x[n + j] - qd_ref[k, j])
-        kernels.rk4_ws(x, taus[k], dt, substeps, km, m_p, i_p, ws)
+        kernels.rk4_step(x, taus[k], dt, substeps, km, m_p, i_p)
         states[k + 1] = x
 
 
