@@ -182,6 +182,30 @@ def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
     return _OK, nsteps
 
 
+@njit(cache=True, nogil=True)
+def _identified_trial(plant, x, nsteps, control, state, ident, tables, sel, rec, est):
+    """The closed loop with :func:`tip_tracking.identified_step` (the measured q_f selected by
+    ``sel``); est[k] ← (m̂, σ_m, payload in use) after sample k; returns (status, k)."""
+    n = x.shape[0] // 2
+    nj = state.u.shape[0]
+    ws = _plant_workspace(n, nj)
+    zero = np.zeros(nj)
+    no_modes = np.zeros(rec.q_f_hat.shape[1])
+    q_f = np.empty(sel.shape[0])
+    law_, istate = ident
+    for k in range(nsteps + 1):
+        for j in range(sel.shape[0]):
+            q_f[j] = x[nj + sel[j]]
+        tip_tracking.identified_step(control, law_, istate, state, x[:nj], x[n:n + nj], q_f, tables, k)
+        for j in range(3):
+            est[k, j] = istate.out[j]
+        _record_sample(k, x, plant, rec, state.u, state.u_raw, zero, state.saturated, no_modes, no_modes)
+        status = _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
+        if status != _OK:
+            return status, k
+    return _OK, nsteps
+
+
 jit_cache.refresh_on_change(__name__, depends_on=(kernels, nominal, observer, law, tip_tracking))
 
 
@@ -262,13 +286,19 @@ def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period
                       np.array(plant_arm.params.no_load_speeds(), float))
     x = np.ascontiguousarray(sim.state, dtype=float).copy()
     kind = type(controller)
-    if isinstance(controller, ClosedLoopController):
+    est = None
+    if isinstance(controller, ClosedLoopController) or getattr(controller, "identification", None) is not None:
         sel = _selection(plant_arm, controller)
     else:
         sel = np.arange(plant_arm.n_modes, dtype=np.int64)
     if kind is ClosedLoopController:
         ref = controller.reference.at_times(t)
         status, k = _smc_trial(plant, x, nsteps, controller.law, controller.state, ref, sel, rec)
+    elif kind is TipTrackingController and controller.identification is not None:
+        idn = controller.identification
+        est = np.full((rows, 3), np.nan)
+        status, k = _identified_trial(plant, x, nsteps, controller.law, controller.state,
+                                      (idn.law, idn.state), idn.tables, sel, rec, est)
     elif kind is TipTrackingController:
         status, k = _tip_tracking_trial(plant, x, nsteps, controller.law, controller.state,
                                         controller.grid, rec)
@@ -282,6 +312,8 @@ def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period
     out = {"t": t, "q": rec.q, "qd": rec.qd, "tau": rec.tau, "tau_raw": rec.tau_raw, "s": rec.s,
            "saturated": rec.saturated, "qd_f_hat": rec.qd_f_hat, "q_f_hat": rec.q_f_hat,
            "tip": rec.tip}
+    if est is not None:
+        out["payload_estimate"] = est  # m̂, σ_m, payload in use after each sample
     out["tip_ref"] = planar_fk(traj.sample(t)[0], [lp.length for lp in plant_arm.params.links])
     out["tip_error"] = np.linalg.norm(out["tip"] - out["tip_ref"], axis=1)
     return out

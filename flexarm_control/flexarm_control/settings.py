@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from flexarm_sim import ArmParams, FlexibleArm
 from flexarm_sim.parameter_table import Setting, validate
 from flexarm_sim.plant_settings import CONTROL_PERIOD, DEFAULT_ARM
@@ -59,6 +61,21 @@ SETTINGS = (
             "roll-off of the feedback torque.", 1e-3, 1e5),
     Setting("tip_tracking.iterations", 3, "tip_tracking: alternations of the quasi-static modes f̄ and the "
             "deflection-compensated reference q_d (offline, at build).", 1, 50),
+    Setting("identification.enabled", False, "tip_tracking: identify the payload online from the measured "
+            "modal amplitudes (strain_gauges) and interpolate the feed-forward at the payload in use "
+            "(prior: payload_estimate)."),
+    Setting("identification.payload_min", 0.0, "identification: smallest payload of the grid (kg) on which "
+            "the slow reference and the identifier's templates are computed.", 0.0, 1e4),
+    Setting("identification.payload_max", 12.0, "identification: largest payload of the grid (kg); the "
+            "payload in use is clipped to [payload_min, payload_max].", 0.0, 1e4),
+    Setting("identification.points", 25, "identification: payloads of the grid (equally spaced); the "
+            "feed-forward is linear between them.", 2, 1000),
+    Setting("identification.prior_std", 1.0, "identification: standard deviation σ_0 (kg) of "
+            "payload_estimate; the payload in use is m_0 + σ_0²/(σ_0² + σ_m²) (m̂ − m_0).", 1e-9, 1e4),
+    Setting("identification.start", 0.0, "identification: time (s) before which the payload in use is "
+            "payload_estimate (the identifier accumulates from t = 0).", 0.0, 1e6),
+    Setting("identification.modes", "all", "identification: the measured modes in the fit: all of the "
+            "nominal model's, or link1 (the first link's only).", choices=("all", "link1")),
     Setting("trajectory.type", DEFAULT_TRAJECTORY["type"], "Reference trajectory.",
             choices=tuple(TRAJECTORY_SCHEMA)),
     Setting("trajectory.q0", list(DEFAULT_TRAJECTORY["q0"]), "quintic: start joint angles (rad)."),
@@ -103,6 +120,18 @@ def nominal_arm(values: dict) -> FlexibleArm:
     return FlexibleArm(params.with_payload(values["payload_estimate"]))
 
 
+def identification_options(values: dict):
+    """The ``identification`` argument of TipTrackingController (None when disabled)."""
+    if not values["identification.enabled"]:
+        return None
+    lo, hi = values["identification.payload_min"], values["identification.payload_max"]
+    if not hi > lo:
+        raise ValueError(f"identification: empty payload grid [{lo}, {hi}]")
+    return {"grid": np.linspace(lo, hi, int(values["identification.points"])),
+            "prior_std": values["identification.prior_std"], "start": values["identification.start"],
+            "modes": values["identification.modes"]}
+
+
 def build_controller(values: dict, plant_modes_per_link=None):
     """The controller object for these settings (all settings validated)."""
     values = with_defaults(values)
@@ -115,6 +144,8 @@ def build_controller(values: dict, plant_modes_per_link=None):
     mode = values["control_mode"]
     if values["feedforward"] and mode != "smc":
         raise ValueError(f"feedforward applies to control_mode smc, not {mode!r}")
+    if values["identification.enabled"] and mode != "tip_tracking":
+        raise ValueError(f"identification.enabled applies to control_mode tip_tracking, not {mode!r}")
     if mode == "open_loop":
         return OpenLoopController(arm, traj, control_period=dt, duration=duration)
     if mode == "tip_tracking":
@@ -122,6 +153,7 @@ def build_controller(values: dict, plant_modes_per_link=None):
             raise ValueError("tip_tracking models one payload (payload_estimate); payload_max applies to smc")
         return TipTrackingController(
             arm, traj, control_period=dt, payload=values["payload_estimate"], duration=duration,
+            identification=identification_options(values),
             **{k: values[f"tip_tracking.{k}"] for k in ("omega", "bandwidth_ratio", "zeta", "rolloff_hz",
                                                         "iterations")})
     if mode == "computed_torque":

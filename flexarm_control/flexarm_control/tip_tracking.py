@@ -28,8 +28,9 @@ from numba import njit
 
 from flexarm_sim import FlexibleArm, jit_cache, kernels
 
-from . import quasi_static
+from . import payload_identification, quasi_static
 from .controllers import SampledReference, StepResult, _motor_limits
+from .payload_identification import PayloadTemplates, identifier_sums, templates_on_grid
 
 
 class TipTrackingLaw(NamedTuple):
@@ -90,7 +91,91 @@ def tip_tracking_sample(law, state, q_r, qd_r, ref, k):
     tip_tracking_step(law, state, q_r, qd_r, ref, k)
 
 
-jit_cache.refresh_on_change(__name__, depends_on=(kernels,))
+class PayloadTables(NamedTuple):
+    """The slow reference on a payload grid: row g is :class:`TipReference` for payload m_g."""
+    q: np.ndarray            # (G, k, nj)
+    qd: np.ndarray           # (G, k, nj)
+    tau_ff: np.ndarray       # (G, k, nj)
+    Mrr: np.ndarray          # (G, k, nj, nj)
+
+
+class IdentificationLaw(NamedTuple):
+    """Constants of the identification: templates, measured modes, prior, switch-over."""
+    templates: PayloadTemplates
+    sel: np.ndarray          # (nm,) int64: the controller's modes in the fit (the templates' columns)
+    prior: float             # payload_estimate (kg)
+    prior_std: float         # its standard deviation σ_0 (kg)
+    start_row: int           # samples before this one use the prior alone
+
+
+class IdentificationState(NamedTuple):
+    """The identifier's running sums, scratch, the interpolated row, and its last output."""
+    sums: payload_identification.IdentifierSums
+    y: np.ndarray            # (nm,) scratch: the measured amplitudes in the fit
+    row: TipReference        # (1, ...) the feed-forward row at the payload in use
+    out: np.ndarray          # (4,) m̂, σ_m, payload in use m_u, samples in the fit
+
+
+def identification_state(n_grid, nm, nj) -> IdentificationState:
+    """A zeroed :class:`IdentificationState`."""
+    row = TipReference(np.zeros((1, nj)), np.zeros((1, nj)), np.zeros((1, nj)), np.zeros((1, nj, nj)))
+    return IdentificationState(identifier_sums(n_grid), np.zeros(nm), row, np.zeros(4))
+
+
+@njit(cache=True, nogil=True, inline='always')
+def payload_in_use(ident, m_hat, std, k):
+    """m_u: the prior until ``start_row``, then the precision-weighted blend of the prior and m̂,
+    m_u = m_0 + σ_0² / (σ_0² + σ_m²) (m̂ − m_0), clipped to the payload grid."""
+    masses = ident.templates.masses
+    m_u = ident.prior
+    if k >= ident.start_row and np.isfinite(m_hat) and np.isfinite(std):
+        v0 = ident.prior_std * ident.prior_std
+        m_u = ident.prior + v0 / (v0 + std * std) * (m_hat - ident.prior)
+    return min(max(m_u, masses[0]), masses[masses.shape[0] - 1])
+
+
+@njit(cache=True, nogil=True, inline='always')
+def interpolate_row(masses, tables, m, k, row):
+    """row ← the tables at grid row k (clipped), linear in m between the two grid payloads around m."""
+    G = masses.shape[0]
+    kk = min(k, tables.q.shape[1] - 1)
+    g = 0
+    while g < G - 2 and m > masses[g + 1]:
+        g += 1
+    s = (m - masses[g]) / (masses[g + 1] - masses[g])
+    nj = tables.q.shape[2]
+    for i in range(nj):
+        row.q[0, i] = (1.0 - s) * tables.q[g, kk, i] + s * tables.q[g + 1, kk, i]
+        row.qd[0, i] = (1.0 - s) * tables.qd[g, kk, i] + s * tables.qd[g + 1, kk, i]
+        row.tau_ff[0, i] = (1.0 - s) * tables.tau_ff[g, kk, i] + s * tables.tau_ff[g + 1, kk, i]
+        for j in range(nj):
+            row.Mrr[0, i, j] = (1.0 - s) * tables.Mrr[g, kk, i, j] + s * tables.Mrr[g + 1, kk, i, j]
+
+
+@njit(cache=True, nogil=True, inline='always')
+def identified_step(law, ident, istate, state, q_r, qd_r, q_f, tables, k):
+    """One control sample with identification: q_f's fitted modes into the least-squares sums
+    (:func:`payload_identification.accumulate`), the estimate, the payload in use
+    (:func:`payload_in_use`), the feed-forward interpolated there, :func:`tip_tracking_step`."""
+    y, sel = istate.y, ident.sel
+    for j in range(sel.shape[0]):
+        y[j] = q_f[sel[j]]
+    payload_identification.accumulate(ident.templates, istate.sums, k, y)
+    m_hat, std, _, n = payload_identification.estimate(ident.templates, istate.sums)
+    m_u = payload_in_use(ident, m_hat, std, k)
+    interpolate_row(ident.templates.masses, tables, m_u, k, istate.row)
+    tip_tracking_step(law, state, q_r, qd_r, istate.row, 0)
+    out = istate.out
+    out[0], out[1], out[2], out[3] = m_hat, std, m_u, n
+
+
+@njit(cache=True, nogil=True)
+def identified_sample(law, ident, istate, state, q_r, qd_r, q_f, tables, k):
+    """:func:`identified_step` as a call from Python (the controller node's path)."""
+    identified_step(law, ident, istate, state, q_r, qd_r, q_f, tables, k)
+
+
+jit_cache.refresh_on_change(__name__, depends_on=(kernels, payload_identification))
 
 
 def loop_bandwidth(arm: FlexibleArm, q_r, ratio: float) -> float:
@@ -103,6 +188,32 @@ def loop_bandwidth(arm: FlexibleArm, q_r, ratio: float) -> float:
     return float(ratio * arm.natural_frequencies(q)[0])
 
 
+class Identification(NamedTuple):
+    """What a controller with payload identification carries (see :func:`build_identification`)."""
+    law: IdentificationLaw
+    tables: PayloadTables
+    state: IdentificationState
+
+
+def build_identification(arm_ctrl: FlexibleArm, trajectory, dt, rows, iterations, *, prior, grid,
+                         prior_std, start, modes="all") -> Identification:
+    """The offline part on the payload grid ``grid`` (kg; cached per payload by
+    :func:`quasi_static.slow_reference`): feed-forward tables and the identifier's templates
+    f̄(t_k; m_g) over the motion's samples, of the modes ``modes`` (all, or link1: the first
+    link's modes only)."""
+    grid = np.asarray(grid, dtype=float)
+    slow = [quasi_static.slow_reference(arm_ctrl, trajectory, dt, rows, iterations, payload=float(m))
+            for m in grid]
+    tables = PayloadTables(*(np.ascontiguousarray(np.stack([getattr(s, a) for s in slow]))
+                             for a in ("q", "qd", "tau_ff", "Mrr")))
+    n_fit = min(rows, int(round(trajectory.duration / dt)) + 1)  # at rest after the motion f̄ = 0
+    sel = np.arange(arm_ctrl.n_modes if modes == "all" else arm_ctrl.links[0].n_modes, dtype=np.int64)
+    by_mass = {float(m): s.f for m, s in zip(grid, slow)}
+    templates = templates_on_grid(lambda m: by_mass[m][:n_fit][:, sel], grid)
+    law = IdentificationLaw(templates, sel, float(prior), float(prior_std), int(round(float(start) / dt)))
+    return Identification(law, tables, identification_state(grid.size, sel.size, arm_ctrl.n_joints))
+
+
 class TipTrackingController:
     """Slow-model feed-forward on the deflection-compensated reference + compliant joint loop.
 
@@ -111,15 +222,19 @@ class TipTrackingController:
     at the start of the reference), ``zeta``, ``rolloff_hz`` (f_c), ``iterations`` (f̄ ↔ q_d
     alternations). The offline part is computed here (cached per payload and reference, see
     :func:`flexarm_control.quasi_static.slow_reference`); ``reset`` and ``step`` allocate
-    nothing in the law. ``step(t, q_r, qd_r, q_f_meas)``: q_f_meas is not used (the loop is
-    collocated); an off-grid t takes the nearest control sample's row.
+    nothing in the law. ``step(t, q_r, qd_r, q_f_meas)``: an off-grid t takes the nearest
+    control sample's row; q_f_meas (the measured modal amplitudes, the controller's modes) is
+    used only by the payload identification: ``identification`` = the keyword arguments of
+    :func:`build_identification` (grid, prior_std, start, modes; the prior is ``payload``),
+    or None. With it the feed-forward follows the payload in use (:func:`identified_step`),
+    and :attr:`payload_estimate` is the last (m̂, σ_m, m_u, samples).
     """
 
     measured_selection = None
 
     def __init__(self, arm_ctrl: FlexibleArm, trajectory, *, control_period=1e-3, payload=None,
                  duration=None, omega=0.0, bandwidth_ratio=1.0 / 3.0, zeta=1.0, rolloff_hz=20.0,
-                 iterations=3):
+                 iterations=3, identification=None):
         self.arm = arm_ctrl
         self.dt = float(control_period)
         self.trajectory = trajectory
@@ -136,6 +251,10 @@ class TipTrackingController:
         alpha = 1.0 - math.exp(-2.0 * math.pi * float(rolloff_hz) * self.dt)
         self.law = TipTrackingLaw(self.omega, float(zeta), alpha, *_motor_limits(arm_ctrl))
         self.state = tip_tracking_state(arm_ctrl.n_joints)
+        self.identification = None
+        if identification is not None:
+            self.identification = build_identification(nominal, trajectory, self.dt, rows, iterations,
+                                                       prior=self.payload, **identification)
         self._zeros = np.zeros(arm_ctrl.n_modes)
         self.reset()
 
@@ -143,6 +262,16 @@ class TipTrackingController:
         """Back to t = 0: the roll-off filter and the last torque at zero."""
         for a in (self.state.y, self.state.u, self.state.u_raw):
             a[:] = 0.0
+        if self.identification is not None:
+            for a in (*self.identification.state.sums, self.identification.state.out):
+                a[:] = 0.0
+
+    @property
+    def payload_estimate(self):
+        """(m̂, σ_m, payload in use, samples) after the last sample; None without identification."""
+        if self.identification is None:
+            return None
+        return tuple(float(v) for v in self.identification.state.out)
 
     @property
     def last_tau(self) -> np.ndarray:
@@ -155,9 +284,13 @@ class TipTrackingController:
 
     def step(self, t, q_r, qd_r, q_f_meas=None) -> StepResult:
         """One control sample at time t (:func:`tip_tracking_step`)."""
-        st = self.state
-        tip_tracking_sample(self.law, st, np.ascontiguousarray(q_r, dtype=float),
-                            np.ascontiguousarray(qd_r, dtype=float), self.grid, self.row_index(t))
+        st, idn = self.state, self.identification
+        q_r, qd_r = np.ascontiguousarray(q_r, dtype=float), np.ascontiguousarray(qd_r, dtype=float)
+        if idn is None:
+            tip_tracking_sample(self.law, st, q_r, qd_r, self.grid, self.row_index(t))
+        else:
+            identified_sample(self.law, idn.law, idn.state, st, q_r, qd_r,
+                              np.ascontiguousarray(q_f_meas, dtype=float), idn.tables, self.row_index(t))
         q_ref, qd_ref, _ = self.reference(t)
         nj = self.arm.n_joints
         return StepResult(st.u.copy(), st.u_raw.copy(), np.zeros(nj), st.saturated.copy(),

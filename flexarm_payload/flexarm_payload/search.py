@@ -52,6 +52,7 @@ class SearchConfig:
     coarse_points: int = 6
     tolerance: float = 0.01
     controller_follows_payload: bool = True
+    payload_estimate_scale: float = 1.0
     open_loop: bool = True
     open_loop_initial_payload: float = 1.0
     control_period: float = CONTROL_PERIOD.default
@@ -67,6 +68,8 @@ class SearchConfig:
             (self.payload_max > self.payload_min and math.isfinite(self.payload_max),
              f"empty payload range [{self.payload_min}, {self.payload_max}]"),
             (self.tolerance > 0, f"tolerance must be > 0, got {self.tolerance}"),
+            (self.payload_estimate_scale > 0 and math.isfinite(self.payload_estimate_scale),
+             f"payload_estimate_scale must be > 0, got {self.payload_estimate_scale}"),
             (int(self.coarse_points) == self.coarse_points and self.coarse_points >= 2,
              f"coarse_points must be an integer >= 2, got {self.coarse_points}"),
             (self.open_loop_initial_payload > 0,
@@ -128,7 +131,7 @@ class SearchConfig:
     def controller_settings(self, payload: float) -> dict:
         settings = dict(self.controller)
         if self.controller_follows_payload:
-            settings["payload_estimate"] = float(payload)
+            settings["payload_estimate"] = float(payload) * self.payload_estimate_scale
         return settings
 
     def trajectory(self):

@@ -282,7 +282,8 @@ class SearchNode(Node):
         bag_path = self.output_dir / "trials" / f"trial_{index:03d}_{payload:.4f}kg"
         self.set_remote(self.plant, "payload_mass", payload)
         if config.controller_follows_payload:
-            self.set_remote(self.controller, "payload_estimate", payload)
+            self.set_remote(self.controller, "payload_estimate",
+                            config.controller_settings(payload)["payload_estimate"])
         self.reset(self.controller)  # from now on it answers only a new trial's sample at t = 0 ...
         time.sleep(RESET_SETTLE)  # ... and the commands it sent before have reached the plant
         n = int(round(config.duration * 1e9 / self.period_ns))

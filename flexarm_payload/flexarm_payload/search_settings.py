@@ -26,7 +26,10 @@ SEARCH_SETTINGS = (
     Setting("coarse_points", _CONFIG_DEFAULTS["coarse_points"], "Payloads of the coarse sweep.", 2, 1000),
     Setting("tolerance", _CONFIG_DEFAULTS["tolerance"], "Bisection tolerance (kg).", 1e-9, 1e3),
     Setting("controller_follows_payload", _CONFIG_DEFAULTS["controller_follows_payload"],
-            "Set the controller's payload_estimate to each trial payload."),
+            "Set the controller's payload_estimate to each trial payload (times payload_estimate_scale)."),
+    Setting("payload_estimate_scale", _CONFIG_DEFAULTS["payload_estimate_scale"],
+            "With controller_follows_payload: payload_estimate = this × the trial payload (1: the true "
+            "payload; e.g. 0.5 / 1.5 for a wrong estimate).", 1e-6, 1e3),
     Setting("open_loop", _CONFIG_DEFAULTS["open_loop"], "Also compute the open-loop MLCC (prescribed motion)."),
     Setting("open_loop_initial_payload", _CONFIG_DEFAULTS["open_loop_initial_payload"],
             "Initial load m_e of the open-loop iteration (kg).", 1e-9, 1e4),
