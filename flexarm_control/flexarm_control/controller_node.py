@@ -3,7 +3,8 @@
 Subscribes ``joint_states`` and ``strain_gauges``; for every state sample
 (both topics with the same stamp, answered once) publishes the clamped torque
 on ``effort_controller/commands``, the observer estimate on
-``observer/estimate`` and ``controller/diagnostics``. Samples stamped at or
+``observer/estimate`` and ``controller/diagnostics``, and with tip tracking's payload
+identification on, the estimate on ``controller/payload_estimate``. Samples stamped at or
 after ``run_duration`` are not answered: in lockstep that ends a trial.
 
 Refused, and logged per kind at most once a second with the count held back
@@ -27,7 +28,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
-                               OBSERVER_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, declare_settings,
+                               OBSERVER_ESTIMATE, PAYLOAD_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, declare_settings,
                                publisher, run_node, stamp_ns, subscription)
 from flexarm_sim.refusals import RefusalLog, Refused
 
@@ -59,6 +60,7 @@ class ControllerNode(Node):
         self.pub_cmd = publisher(self, EFFORT_COMMANDS)
         self.pub_est = publisher(self, OBSERVER_ESTIMATE)
         self.pub_diag = publisher(self, CONTROLLER_DIAGNOSTICS)
+        self.pub_payload = publisher(self, PAYLOAD_ESTIMATE)  # always offered: recorders match it
         subscription(self, JOINT_STATES, self._on_joints)
         subscription(self, STRAIN_GAUGES, self._on_strain)
         self.create_service(Trigger, RESET, self._on_reset)
@@ -141,6 +143,12 @@ class ControllerNode(Node):
         self.pub_cmd.publish(Float64MultiArray(data=result.tau.tolist()))
         self._publish_estimate(joints.header.stamp, result)
         self._publish_diagnostics(t_ns, result)
+        estimate = getattr(self.controller, "payload_estimate", None)
+        if estimate is not None:
+            msg = Float64MultiArray(data=[t_ns * 1e-9, *estimate])
+            msg.layout.data_offset = 1  # data[0] is the sample time
+            msg.layout.dim = [MultiArrayDimension(label="m_hat,std,m_in_use,samples", size=4, stride=4)]
+            self.pub_payload.publish(msg)
 
     def _publish_estimate(self, header_stamp, result):
         msg = JointState(name=self.mode_names, position=result.q_f_hat.tolist(),

@@ -289,8 +289,11 @@ class TipTrackingController:
         if idn is None:
             tip_tracking_sample(self.law, st, q_r, qd_r, self.grid, self.row_index(t))
         else:
-            identified_sample(self.law, idn.law, idn.state, st, q_r, qd_r,
-                              np.ascontiguousarray(q_f_meas, dtype=float), idn.tables, self.row_index(t))
+            q_f = np.ascontiguousarray(q_f_meas, dtype=float)
+            if q_f.shape != (self.arm.n_modes,):
+                raise ValueError(f"measured modal amplitudes: {self.arm.n_modes} values expected, "
+                                 f"got shape {q_f.shape}")
+            identified_sample(self.law, idn.law, idn.state, st, q_r, qd_r, q_f, idn.tables, self.row_index(t))
         q_ref, qd_ref, _ = self.reference(t)
         nj = self.arm.n_joints
         return StepResult(st.u.copy(), st.u_raw.copy(), np.zeros(nj), st.saturated.copy(),

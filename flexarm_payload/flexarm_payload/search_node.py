@@ -35,7 +35,8 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
-from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, PLANT_SAMPLE_TOPICS,
+from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, OPTIONAL_TRIAL_TOPICS,
+                               PAYLOAD_ESTIMATE, PLANT_SAMPLE_TOPICS,
                                RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
                                cdr_stamp_ns, create_node, declare_settings, init, make_executor, service_name,
                                spin, subscription)
@@ -46,8 +47,11 @@ from .search import SearchConfig, run_search, trial_verdict
 from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
 
 
-def _expected_count(topic, n: int) -> int:
-    """Messages of ``topic`` in an n-step trial: n + 1 plant samples, n answers."""
+def _expected_count(topic, n: int, optional=()) -> int:
+    """Messages of ``topic`` in an n-step trial: n + 1 plant samples, n answers (none on the
+    ``optional`` topics the controller does not publish in this trial)."""
+    if topic in OPTIONAL_TRIAL_TOPICS and topic not in optional:
+        return 0
     return n + 1 if topic in PLANT_SAMPLE_TOPICS else n
 
 
@@ -82,6 +86,7 @@ class TrialRecorder:
         self._lock = threading.Lock()
         self._writer = None
         self.period_ns = None
+        self.optional = ()  # the OPTIONAL_TRIAL_TOPICS of the trial being recorded
         self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
         self._trial = {}  # per stamped topic: the lockstep gate of the trial being recorded
         self._since_ns = 0
@@ -153,12 +158,13 @@ class TrialRecorder:
                     return  # before the trial's t = 0, or a heartbeat republish
             elif topic is EFFORT_COMMANDS:
                 t_ns = len(self.messages[topic.name]) * self.period_ns  # the sample it answers
-            else:  # diagnostics: data[0] is the sample time (s)
+            else:  # diagnostics, payload estimate: data[0] is the sample time (s)
                 t_ns = round(deserialize_message(data, Float64MultiArray).data[0] * 1e9)
             self.messages[topic.name].append((t_ns, data))
             self._writer.write_serialized(self.bag_names[topic.name], data, t_ns)
 
-    def start(self, bag_path: Path, custom_data: dict, period_ns: int):
+    def start(self, bag_path: Path, custom_data: dict, period_ns: int, optional=()):
+        """Record a new trial to ``bag_path``; ``optional``: the OPTIONAL_TRIAL_TOPICS it has."""
         writer = BagWriter(bag_path, overwrite=True, custom_data=custom_data)
         for topic in TRIAL_TOPICS:
             writer.add_topic(self.bag_names[topic.name], topic.type_name, "reliable")
@@ -166,6 +172,7 @@ class TrialRecorder:
             self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
             self._trial = {topic.name: LockstepGate() for topic in TRIAL_TOPICS if topic.stamped}
             self.period_ns = period_ns
+            self.optional = tuple(optional)
             self._since_ns = time.time_ns()  # DDS source timestamps: the same system clock
             self._writer = writer
 
@@ -180,14 +187,15 @@ class TrialRecorder:
     def complete(self, n: int) -> bool:
         """All messages of an n-step trial arrived (n + 1 samples, n answers)."""
         with self._lock:
-            return all(len(self.messages[topic.name]) >= _expected_count(topic, n) for topic in TRIAL_TOPICS)
+            return all(len(self.messages[topic.name]) >= _expected_count(topic, n, self.optional)
+                       for topic in TRIAL_TOPICS)
 
     def check(self, n: int) -> None:
         """RuntimeError unless an n-step trial has exactly n + 1 samples and n answers per topic
         (more answers than samples: commands of another trial were counted in)."""
         counts = self.counts()
         wrong = {topic.name: counts[topic.name] for topic in TRIAL_TOPICS
-                 if counts[topic.name] != _expected_count(topic, n)}
+                 if counts[topic.name] != _expected_count(topic, n, self.optional)}
         if wrong:
             raise RuntimeError(f"the trial's messages do not match its {n} steps: {wrong}")
 
@@ -287,8 +295,9 @@ class SearchNode(Node):
         self.reset(self.controller)  # from now on it answers only a new trial's sample at t = 0 ...
         time.sleep(RESET_SETTLE)  # ... and the commands it sent before have reached the plant
         n = int(round(config.duration * 1e9 / self.period_ns))
+        optional = (PAYLOAD_ESTIMATE,) if config.controller["identification.enabled"] else ()
         self.recorder.start(bag_path, {"payload_kg": repr(payload), "trial_index": str(index),
-                                       "config_digest": config.digest()}, self.period_ns)
+                                       "config_digest": config.digest()}, self.period_ns, optional)
         try:
             self.reset(self.plant)
             deadline = time.monotonic() + self.value("trial_timeout")
