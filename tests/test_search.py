@@ -182,12 +182,15 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
 
 @pytest.mark.ros
 def test_graph_search_of_tip_tracking_equals_in_process_bit_for_bit(ros_env, tmp_path):
-    """control_mode tip_tracking: the same MLCC and trials through the graph; one trial's
-    commands and joint states in its bag equal the in-process trial's records bit for bit."""
+    """control_mode tip_tracking with payload identification (prior = 0.5 × the trial payload):
+    the same MLCC and trials through the graph; one trial's commands, joint states and payload
+    estimates (controller/payload_estimate, in the bag) equal the in-process trial's records bit
+    for bit."""
     from flexarm_payload.search import in_process_trial
     sections = {node: dict(p) for node, p in SHORT.items()}
-    sections["controller"] = dict(SHORT["controller"], control_mode="tip_tracking")
-    sections["search"] = dict(SHORT["search"], controller_follows_payload=True)
+    sections["controller"] = dict(SHORT["controller"], control_mode="tip_tracking",
+                                  identification={"enabled": True})
+    sections["search"] = dict(SHORT["search"], controller_follows_payload=True, payload_estimate_scale=0.5)
     params = tmp_path / "tip_tracking.yaml"
     params.write_text(yaml.safe_dump({node: {"ros__parameters": p} for node, p in sections.items()}))
     config = config_from_sections(load_params_file(params))
@@ -207,16 +210,23 @@ def test_graph_search_of_tip_tracking_equals_in_process_bit_for_bit(ros_env, tmp
     trial = max(graph["trials"], key=lambda t: t["max_torque_ratio"])  # the envelope's clamp at work
     _, rec = in_process_trial(config, trial["payload_kg"])
     n = 1000
-    commands, positions = [], []
+    commands, positions, estimates = [], [], []
+    assert check_message_order(out / trial["bag"]) == []
     with Reader(out / trial["bag"]) as reader:
         store = get_typestore(Stores.ROS2_JAZZY)
-        for conn, _t, raw in reader.messages():
+        for conn, t_ns, raw in reader.messages():
             if conn.topic == "/effort_controller/commands":
                 commands.append(store.deserialize_cdr(raw, conn.msgtype).data)
             elif conn.topic == "/joint_states":
                 positions.append(store.deserialize_cdr(raw, conn.msgtype).position)
+            elif conn.topic == "/controller/payload_estimate":
+                data = store.deserialize_cdr(raw, conn.msgtype).data
+                assert round(data[0] * 1e9) == t_ns == len(estimates) * 1_000_000  # data[0]: the sample time
+                estimates.append(data[1:4])
     assert np.array_equal(np.array(commands), rec["tau"][:n])
     assert np.array_equal(np.array(positions), rec["q"][:n + 1, :2])
+    assert len(estimates) == n and np.array_equal(np.array(estimates), rec["payload_estimate"][:n], equal_nan=True)
+    assert abs(rec["payload_estimate"][n - 1, 0] - trial["payload_kg"]) < 0.05 * trial["payload_kg"] + 0.05
 
 
 @pytest.mark.ros
