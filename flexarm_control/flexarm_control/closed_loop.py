@@ -5,7 +5,9 @@
 controller's torque and records every sample. A :class:`ClosedLoopController` runs
 as one compiled call of its own :func:`flexarm_control.law.control_step` (the
 controller node's per-sample law), a :class:`~flexarm_control.tip_tracking.TipTrackingController`
-likewise with :func:`~flexarm_control.tip_tracking.tip_tracking_step`; an :class:`OpenLoopController` as one compiled call
+likewise with :func:`~flexarm_control.tip_tracking.tip_tracking_step` (with payload
+identification :func:`~flexarm_control.tip_tracking.identified_step`, the record then has
+``payload_estimate``: m̂, σ_m, payload in use after each sample); an :class:`OpenLoopController` as one compiled call
 over its torque table; any other controller (ComputedTorqueController, subclasses)
 through its Python ``step`` inside the same loop skeleton with the compiled plant
 step. numba compiles with fastmath off (no reassociation, no FMA contraction), so

@@ -16,6 +16,13 @@ collocated (joint angles and rates only), so it is passive with respect to the
 flexible modes; ω is chosen below the first locked-joint mode of the nominal model
 (:func:`loop_bandwidth`). :func:`tip_tracking_step` is the one per-sample law: the
 controller node's ``step`` and the compiled trial runner both call it.
+
+With payload identification (:func:`identified_step`, issue 12 item 2) the slow reference is
+computed on a payload grid m_0 < … < m_{G-1}; each sample the measured modal amplitudes enter
+the least-squares fit of :mod:`flexarm_control.payload_identification` against f̄(t_k; m_g), the
+payload in use m_u blends the prior and the estimate by their variances, and the row of
+(q_d, q̇_d, τ_ff, M_rr) is interpolated linearly in m between the two grid payloads around m_u
+(M and h are affine in the payload mass, f̄ nearly so) before :func:`tip_tracking_step`.
 """
 
 from __future__ import annotations
