@@ -209,7 +209,10 @@ def build_identification(arm_ctrl: FlexibleArm, trajectory, dt, rows, iterations
     f̄(t_k; m_g) over the motion's samples, of the modes ``modes`` (all, or link1: the first
     link's modes only)."""
     grid = np.asarray(grid, dtype=float)
-    slow = [quasi_static.slow_reference(arm_ctrl, trajectory, dt, rows, iterations, payload=float(m))
+    # the payload mass comes from ``payload``: one arm for every prior, so that the cache serves
+    # the grid to every controller of a search (results equal those of any arm carrying another mass)
+    grid_arm = arm_ctrl.with_payload(0.0, arm_ctrl.payload_inertia)
+    slow = [quasi_static.slow_reference(grid_arm, trajectory, dt, rows, iterations, payload=float(m))
             for m in grid]
     tables = PayloadTables(*(np.ascontiguousarray(np.stack([getattr(s, a) for s in slow]))
                              for a in ("q", "qd", "tau_ff", "Mrr")))
