@@ -28,8 +28,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
-                               OBSERVER_ESTIMATE, PAYLOAD_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, declare_settings,
-                               publisher, run_node, stamp_ns, subscription)
+                               OBSERVER_ESTIMATE, PAYLOAD_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate,
+                               declare_settings, publisher, run_node, stamp_ns, subscription)
 from flexarm_sim.refusals import RefusalLog, Refused
 
 from .measurements import Plausibility, further_modes, select
