@@ -1,9 +1,10 @@
-"""Controller node: SMC + observer (or open loop / computed torque) over ros2_control topics.
+"""Controller node: SMC + observer (or tip tracking, open loop, computed torque) over ros2_control topics.
 
 Subscribes ``joint_states`` and ``strain_gauges``; for every state sample
 (both topics with the same stamp, answered once) publishes the clamped torque
 on ``effort_controller/commands``, the observer estimate on
-``observer/estimate`` and ``controller/diagnostics``. Samples stamped at or
+``observer/estimate`` and ``controller/diagnostics``, and with tip tracking's payload
+identification on, the estimate on ``controller/payload_estimate``. Samples stamped at or
 after ``run_duration`` are not answered: in lockstep that ends a trial.
 
 Refused, and logged per kind at most once a second with the count held back
@@ -26,8 +27,8 @@ from std_srvs.srv import Trigger
 
 from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, JointStateDecoder
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
-                               OBSERVER_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate, cdr_stamp_ns,
-                               declare_settings, publisher, run_node, subscription)
+                               OBSERVER_ESTIMATE, PAYLOAD_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate,
+                               cdr_stamp_ns, declare_settings, publisher, run_node, subscription)
 from flexarm_sim.refusals import RefusalLog, Refused
 
 from .measurements import Plausibility, further_modes, select
@@ -35,6 +36,8 @@ from .settings import SETTINGS, build_controller, with_defaults
 
 #: rows of the diagnostics matrix (after data[0] = sample time)
 DIAGNOSTIC_FIELDS = ("s", "q_ref", "qd_ref", "tau_raw", "tau", "saturated")
+#: the values of a payload_estimate message after data[0] (the sample time)
+PAYLOAD_ESTIMATE_FIELDS = ("m_hat", "std", "m_in_use", "samples")
 #: settings that rebuild the controller when changed (applied at the next reset)
 _REBUILD_ON_RESET = {s.name for s in SETTINGS if not s.read_only}
 
@@ -67,6 +70,10 @@ class ControllerNode(Node):
         self.pub_cmd = publisher(self, EFFORT_COMMANDS)
         self.pub_est = publisher(self, OBSERVER_ESTIMATE)
         self.pub_diag = publisher(self, CONTROLLER_DIAGNOSTICS)
+        self.payload_codec = Float64MultiArrayCodec(
+            1 + len(PAYLOAD_ESTIMATE_FIELDS), ((",".join(PAYLOAD_ESTIMATE_FIELDS), len(PAYLOAD_ESTIMATE_FIELDS),
+                                                len(PAYLOAD_ESTIMATE_FIELDS)),), data_offset=1)
+        self.pub_payload = publisher(self, PAYLOAD_ESTIMATE)  # always offered: recorders match it
         subscription(self, JOINT_STATES, self._on_joints, raw=True)
         subscription(self, STRAIN_GAUGES, self._on_strain, raw=True)
         self.create_service(Trigger, RESET, self._on_reset)
@@ -157,6 +164,9 @@ class ControllerNode(Node):
         rows = (result.s, result.q_ref, result.qd_ref, result.tau_raw, result.tau,
                 np.asarray(result.saturated, dtype=float))
         self.pub_diag.publish(self.diagnostics_codec.encode([t_ns * 1e-9] + np.concatenate(rows).tolist()))
+        estimate = getattr(self.controller, "payload_estimate", None)
+        if estimate is not None:
+            self.pub_payload.publish(self.payload_codec.encode([t_ns * 1e-9, *estimate]))
 
 
 def main(args=None):
