@@ -31,11 +31,12 @@ NO_LOAD_HOLD = 8.0
 ROBUST_MODES = 3
 
 #: Payload-estimate error rows (issue 12 item 4): (label, search-setting overrides, controller-setting
-#: overrides) per case, applied to the tip-tracking main case. EMPTY on purpose: the search on main
-#: sets the controller's ``payload_estimate`` to the trial payload and has no setting for an estimate
-#: relative to it. Once the payload identifier lands with such a setting, add e.g.
-#: ("estimate ×0.5, identification on", {<that search setting>: 0.5}, {"identification.enabled": True}).
-ESTIMATE_CASES: tuple = ()
+#: overrides) per case, applied to the tip-tracking main case: the controller's payload estimate is
+#: ``payload_estimate_scale`` × the trial payload, with and without the payload identifier.
+ESTIMATE_CASES: tuple = tuple(
+    (f"estimate ×{scale:g}, identification {'on' if ident else 'off'}", {"payload_estimate_scale": scale},
+     {"identification.enabled": ident})
+    for ident in (True, False) for scale in (0.5, 1.5))
 
 
 def _copy_report_plots(files, plots: Path, prefix: str) -> dict:
