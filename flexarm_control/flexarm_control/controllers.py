@@ -46,7 +46,8 @@ def _per_joint(value, nj, name):
     return arr
 
 
-def _motor_limits(arm: FlexibleArm):
+def motor_limits(arm: FlexibleArm):
+    """(stall torques, no-load speeds) of the arm's motors, one per joint."""
     return (np.array(arm.params.stall_torques(), float), np.array(arm.params.no_load_speeds(), float))
 
 
@@ -216,7 +217,7 @@ class ClosedLoopController:
         self.measured_selection = (None if measured_modes_per_link is None else
                                    mode_selection(measured_modes_per_link, arm_ctrl.modes_per_link))
         self.law = ControlLaw(self.smc.model.data, self.smc.gains, self.observer.gains, self.observer_on,
-                              *_motor_limits(arm_ctrl), self.dt)
+                              *motor_limits(arm_ctrl), self.dt)
         o = self.observer
         self.state = controller_state(self.smc.phi, o.x1, o.x2, o.fhat)
         self.reset()
@@ -262,7 +263,7 @@ class ComputedTorqueController:
         self.kd = _per_joint(kd, arm_ctrl.n_joints, "kd")
         self.reference = SampledReference(trajectory, self.dt, duration)
         self.trajectory = trajectory
-        self._stall, self._no_load = _motor_limits(arm_ctrl)
+        self._stall, self._no_load = motor_limits(arm_ctrl)
 
     def reset(self):
         """Stateless: nothing to reset."""
@@ -307,7 +308,7 @@ class OpenLoopController:
                                         duration=round(T / self.dt) * self.dt)
         self.tau = self.motion["tau"]
         self.reference = SampledReference(trajectory, self.dt, duration)
-        self.stall, self.no_load = _motor_limits(arm_ctrl)
+        self.stall, self.no_load = motor_limits(arm_ctrl)
 
     def reset(self):
         """Stateless: nothing to reset."""

@@ -36,7 +36,7 @@ from numba import njit
 from flexarm_sim import FlexibleArm, jit_cache, kernels
 
 from . import payload_identification, quasi_static
-from .controllers import SampledReference, StepResult, _motor_limits
+from .controllers import SampledReference, StepResult, motor_limits
 from .payload_identification import PayloadTemplates, identifier_sums, templates_on_grid
 
 
@@ -259,7 +259,7 @@ class TipTrackingController:
         self.grid = TipReference(s.q, s.qd, s.tau_ff, s.Mrr)
         self.reference = SampledReference(trajectory, self.dt, duration)  # the rigid reference
         alpha = 1.0 - math.exp(-2.0 * math.pi * float(rolloff_hz) * self.dt)
-        self.law = TipTrackingLaw(self.omega, float(zeta), alpha, *_motor_limits(arm_ctrl))
+        self.law = TipTrackingLaw(self.omega, float(zeta), alpha, *motor_limits(arm_ctrl))
         self.state = tip_tracking_state(arm_ctrl.n_joints)
         self.identification = None
         if identification is not None:
