@@ -88,6 +88,18 @@ CONTROLLER_DIAGNOSTICS = Topic("controller/diagnostics", Float64MultiArray, stam
 #: data = [sample time (s), m̂ (kg), σ_m (kg), payload in use (kg), samples in the fit]
 PAYLOAD_ESTIMATE = Topic("controller/payload_estimate", Float64MultiArray, stamped=False)
 
+# -- the Quanser rig's recordings (flexarm_payload.realarm: bags converted from its export folders)
+#: the references of the rig's hub angles: JointState ``joint1..n``, position = reference (rad)
+RIG_HUB_REFERENCE = Topic("rig/hub_reference", JointState)
+#: the rig's deflection signals θ12, θ22: JointState ``link1..n``, position = the 2 Hz-filtered,
+#: bias-removed K_defl·strain (rad) the rig's controller feeds back; not raw gauge strain
+RIG_DEFLECTION_SIGNAL = Topic("rig/deflection_signal", JointState)
+#: measured motor currents: JointState ``joint1..n``, effort = current (A); NaN where a joint's
+#: recording does not cover the time (the commanded currents go on effort_controller/commands)
+RIG_MOTOR_CURRENT = Topic("rig/motor_current", JointState)
+#: every topic of a converted rig recording
+RIG_TOPICS = (JOINT_STATES, EFFORT_COMMANDS, RIG_HUB_REFERENCE, RIG_DEFLECTION_SIGNAL, RIG_MOTOR_CURRENT)
+
 #: every topic of a trial
 TRIAL_TOPICS = (CLOCK, JOINT_STATES, STRAIN_GAUGES, TIP_POSITION, EFFORT_COMMANDS, OBSERVER_ESTIMATE,
                 CONTROLLER_DIAGNOSTICS, PAYLOAD_ESTIMATE)
