@@ -35,6 +35,8 @@ setup(
             'plan = flexarm_payload.planner.cli:main',
             'flexarm-plan = flexarm_payload.planner.cli:main',
             'flexarm-bound = flexarm_payload.planner.bound_cli:main',
+            'flexarm-rig-to-bag = flexarm_payload.realarm.convert:main',
+            'flexarm-validate = flexarm_payload.realarm.validate:main',
         ],
     },
 )

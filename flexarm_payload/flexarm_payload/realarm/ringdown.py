@@ -80,11 +80,23 @@ def _spectral_peak(tau, y, band=BAND) -> float:
     return 2.0 * math.pi * float(f[sel][np.argmax(spec[sel])])
 
 
+def _jac(p, tau, n):
+    J = np.empty((tau.size, 1 + 4 * n))
+    J[:, 0] = 1.0
+    for m in range(n):
+        s, w, a, b = p[1 + 4 * m: 5 + 4 * m]
+        e, c, sn = np.exp(-s * tau), np.cos(w * tau), np.sin(w * tau)
+        J[:, 1 + 4 * m] = -tau * e * (a * c + b * sn)
+        J[:, 2 + 4 * m] = tau * e * (-a * sn + b * c)
+        J[:, 3 + 4 * m] = e * c
+        J[:, 4 + 4 * m] = e * sn
+    return J
+
+
 def _fit(tau, y, p0, n):
-    lo = [-np.inf] + [-50.0, 2 * math.pi * BAND[0] * 0.5, -np.inf, -np.inf] * n
-    hi = [np.inf] + [200.0, 2 * math.pi * BAND[1] * 1.5, np.inf, np.inf] * n
-    p0 = np.clip(p0, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
-    return least_squares(lambda p: _model(p, tau, n) - y, p0, bounds=(lo, hi), x_scale="jac")
+    """Levenberg–Marquardt (MINPACK) on all parameters, from ``p0``."""
+    return least_squares(lambda p: _model(p, tau, n) - y, p0, jac=lambda p: _jac(p, tau, n),
+                         method="lm", x_scale="jac")
 
 
 #: the modes looked for (Hz): the 2DSFL's first and second closed-loop modes lie in these
