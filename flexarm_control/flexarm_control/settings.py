@@ -17,10 +17,12 @@ from flexarm_sim.plant_settings import CONTROL_PERIOD, DEFAULT_ARM
 
 from .controllers import ClosedLoopController, ComputedTorqueController, OpenLoopController
 from .defaults import DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY
+from .state_feedback import (QUANSER_BIAS_TIMES, QUANSER_CURRENT_LIMITS, QUANSER_GAINS, FEEDBACKS,
+                             StateFeedbackController, chain_config, k_defl)
 from .tip_tracking import TipTrackingController
 from .trajectories import TRAJECTORY_SCHEMA, make_trajectory
 
-CONTROL_MODES = ("smc", "open_loop", "computed_torque", "tip_tracking")
+CONTROL_MODES = ("smc", "open_loop", "computed_torque", "tip_tracking", "state_feedback")
 _YAO1993 = TRAJECTORY_SCHEMA["yao1993"].optional
 
 SETTINGS = (
@@ -76,6 +78,22 @@ SETTINGS = (
             "payload_estimate (the identifier accumulates from t = 0).", 0.0, 1e6),
     Setting("identification.modes", "all", "identification: the measured modes in the fit: all of the "
             "nominal model's, or link1 (the first link's only).", choices=("all", "link1")),
+    Setting("state_feedback.gains", [g for row in QUANSER_GAINS for g in row], "state_feedback: LQR gains, "
+            "4 per joint on [θ, θ_defl, θ̇, θ̇_defl] (I = sat(K_1 r − K x)); default: the Quanser 2DSFL's K1, K2."),
+    Setting("state_feedback.feedback", "fsf", "state_feedback: fsf (full state) or psf (the deflection "
+            "terms zeroed).", choices=FEEDBACKS),
+    Setting("state_feedback.current_limit", list(QUANSER_CURRENT_LIMITS), "state_feedback: current limit "
+            "per joint (A)."),
+    Setting("state_feedback.bias_time", list(QUANSER_BIAS_TIMES), "state_feedback: gauge-bias averaging "
+            "time per joint (s); the deflection filter's input is 0 until then."),
+    Setting("state_feedback.k_defl", [0.0], "state_feedback: base strain to tip deflection angle per joint "
+            "(rad/strain); all zero: (2/3) L/T of each link of the arm file."),
+    Setting("state_feedback.deflection_hz", 2.0, "state_feedback: corner of the deflection low-pass (Hz).",
+            1e-3, 1e4),
+    Setting("state_feedback.deflection_zeta", 0.9, "state_feedback: damping ratio of the deflection low-pass.",
+            1e-3, 10.0),
+    Setting("state_feedback.rate_hz", 40.0, "state_feedback: corner of the hub-rate filter (Hz).", 1e-3, 1e4),
+    Setting("state_feedback.rate_zeta", 0.9, "state_feedback: damping ratio of the hub-rate filter.", 1e-3, 10.0),
     Setting("trajectory.type", DEFAULT_TRAJECTORY["type"], "Reference trajectory.",
             choices=tuple(TRAJECTORY_SCHEMA)),
     Setting("trajectory.q0", list(DEFAULT_TRAJECTORY["q0"]), "quintic: start joint angles (rad)."),
@@ -132,6 +150,31 @@ def identification_options(values: dict):
             "modes": values["identification.modes"]}
 
 
+def gauge_gains(params: ArmParams) -> np.ndarray:
+    """The base gauges' calibration gain per link from the arm file's sensor map (1 without one)."""
+    gains = np.ones(params.n_joints)
+    for g in getattr(getattr(params, "sensors", None), "strain_gauges", None) or ():
+        gains[int(g.link) - 1] = float(g.gain)
+    return gains
+
+
+def state_feedback_controller(values: dict, arm: FlexibleArm, traj, duration) -> StateFeedbackController:
+    """The ``state_feedback`` controller of these (validated) settings."""
+    n = arm.n_joints
+    gains = np.asarray(values["state_feedback.gains"], dtype=float)
+    if gains.size != 4 * n:
+        raise ValueError(f"state_feedback.gains needs 4 values per joint ({4 * n}), got {gains.size}")
+    kd = values["state_feedback.k_defl"]
+    if not any(kd):
+        kd = [k_defl(link.length, link.thickness) for link in arm.params.links]
+    config = chain_config(
+        k_defl_values=kd, gains=gains.reshape(n, 4), current_limit=values["state_feedback.current_limit"],
+        bias_time=values["state_feedback.bias_time"], feedback=values["state_feedback.feedback"],
+        dt=values["control_period"],
+        **{k: values[f"state_feedback.{k}"] for k in ("deflection_hz", "deflection_zeta", "rate_hz", "rate_zeta")})
+    return StateFeedbackController(arm, traj, config, gauge_gain=gauge_gains(arm.params), duration=duration)
+
+
 def build_controller(values: dict, plant_modes_per_link=None):
     """The controller object for these settings (all settings validated)."""
     values = with_defaults(values)
@@ -146,6 +189,8 @@ def build_controller(values: dict, plant_modes_per_link=None):
         raise ValueError(f"feedforward applies to control_mode smc, not {mode!r}")
     if values["identification.enabled"] and mode != "tip_tracking":
         raise ValueError(f"identification.enabled applies to control_mode tip_tracking, not {mode!r}")
+    if mode == "state_feedback":
+        return state_feedback_controller(values, arm, traj, duration)
     if mode == "open_loop":
         return OpenLoopController(arm, traj, control_period=dt, duration=duration)
     if mode == "tip_tracking":

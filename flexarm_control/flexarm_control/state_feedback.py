@@ -167,3 +167,52 @@ class StateFeedbackChain:
         self._defl = list(filter_step(*self._defl, u, self._wd, c.deflection_zeta, c.dt))
         self._rate = list(filter_step(*self._rate, hub_angle, self._wr, c.rate_zeta, c.dt))
         return ChainOutput(x, raw, cur)
+
+
+class StateFeedbackController:
+    """``control_mode: state_feedback``: the rig's chain and LQR law as a controller.
+
+    ``step(t, q_r, qd_r, q_f_meas, gauges=None)`` (the other controllers' signature): q_r are
+    the encoder hub angles; ``gauges`` the base gauges' readings (surface strain × the arm
+    file's gauge gain). Without ``gauges`` they are computed from the measured modal
+    amplitudes on the nominal model ``arm`` (−(T/2) w''(0) per link × ``gauge_gain``). The
+    command is the current (A) per joint (``tau`` of the result, the arm file's
+    ``command: current``); ``tau_raw`` before the limit. The reference is ``trajectory``'s
+    joint angles. ``config.dt`` must be the control period.
+    """
+
+    def __init__(self, arm, trajectory, config: ChainConfig, *, gauge_gain=1.0, duration=None):
+        if config.gains.shape[0] != arm.n_joints:
+            raise ValueError(f"state_feedback: {config.gains.shape[0]} stages of gains, the arm has "
+                             f"{arm.n_joints} joints")
+        self.arm, self.trajectory, self.config = arm, trajectory, config
+        self.dt = config.dt
+        self.duration = trajectory.duration if duration is None else float(duration)
+        self.gauge_gain = np.broadcast_to(np.asarray(gauge_gain, dtype=float), (arm.n_joints,)).copy()
+        self.measured_selection = None
+        self.chain = StateFeedbackChain(config)
+        self.last_output = None
+
+    def reset(self) -> None:
+        self.chain.reset()
+        self.last_output = None
+
+    def gauges_from_modes(self, q_f) -> np.ndarray:
+        """The base gauges' readings implied by modal amplitudes of the nominal model."""
+        q = np.zeros(self.arm.n_dof)
+        q[self.arm.n_joints:] = q_f
+        return self.gauge_gain * np.array(
+            [float(np.ravel(self.arm.strain(q, i, 0.0))[0]) for i in range(self.arm.n_joints)])
+
+    def step(self, t, q_r, qd_r, q_f_meas, gauges=None):
+        from .controllers import StepResult
+        q_ref, qd_ref, _ = self.trajectory.sample(float(t))
+        q_ref, qd_ref = np.asarray(q_ref, dtype=float), np.asarray(qd_ref, dtype=float)
+        if gauges is None:
+            gauges = self.gauges_from_modes(q_f_meas)
+        out = self.chain.step(float(t), q_r, gauges, q_ref)
+        self.last_output = out
+        zeros = np.zeros(self.arm.n_modes)
+        return StepResult(out.current, out.current_raw, np.zeros(self.arm.n_joints),
+                          np.abs(out.current_raw) > self.config.current_limit, zeros, zeros.copy(),
+                          q_ref, qd_ref)

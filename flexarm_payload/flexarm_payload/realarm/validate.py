@@ -24,12 +24,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from flexarm_control.state_feedback import FEEDBACKS, StateFeedbackChain
+from flexarm_control.state_feedback import FEEDBACKS
 
 from . import ringdown
 from .convert import read_recording
 from .export import Recording, RecordingError
-from .rig import rig_config
 
 #: issue 11's targets
 TARGETS = {"mode1_frequency_rel": 0.05, "mode2_frequency_rel": 0.10, "hub_rms_deg": 0.5,
@@ -55,37 +54,50 @@ def _plant(arm_params, dt, substeps):
 
 
 def _sensors(arm, q):
-    """(hub angles, gauge readings) of the plant at q: encoder angles of the hubs and the base
-    gauges' readings (the arm file's sensor map)."""
+    """(hub angles, base-gauge surface strains) of the plant at q."""
     hub = np.asarray(q[: arm.n_joints], dtype=float)
     gauges = np.array([float(np.ravel(arm.strain(q, i, 0.0))[0]) for i in range(arm.n_joints)])
     return hub, gauges
 
 
+def rig_controller(arm, recording: Recording, feedback: str = "fsf", **settings):
+    """The ``state_feedback`` controller of the rig for ``arm`` (a FlexibleArm), following the
+    recording's logged references (a waypoint table through them); ``settings``: further
+    ``state_feedback.*`` controller settings (dots as ``__``)."""
+    from flexarm_control.settings import state_feedback_controller, with_defaults
+    from flexarm_control.trajectories.waypoints import WaypointTrajectory
+    values = with_defaults({"control_mode": "state_feedback", "control_period": recording.dt,
+                            "state_feedback.feedback": feedback,
+                            **{k.replace("__", "."): v for k, v in settings.items()}})
+    traj = WaypointTrajectory(recording.t - recording.t[0], recording.hub_reference)
+    return state_feedback_controller(values, arm, traj, traj.duration)
+
+
 def simulate_recording(arm_params, recording: Recording, feedback: str = "fsf", *,
-                       substeps=None, chain_overrides=None, torque_per_amp=None) -> SimulatedRun:
+                       substeps=None, torque_per_amp=None, **settings) -> SimulatedRun:
     """The rig's closed loop around ``arm_params`` driven by ``recording``'s references.
 
     ``torque_per_amp`` (one per joint): for an arm whose motors take torque commands, the
     plant is sent ``torque_per_amp * current``; None: the current itself (``command: current``).
+    ``settings``: ``state_feedback.*`` controller settings (see :func:`rig_controller`).
     """
-    config = rig_config(arm_params, feedback, dt=recording.dt, **(chain_overrides or {}))
-    chain = StateFeedbackChain(config)
-    arm, sim = _plant(arm_params, config.dt, substeps)
+    arm, sim = _plant(arm_params, recording.dt, substeps)
+    controller = rig_controller(arm, recording, feedback, **settings)
     n, N = arm.n_joints, recording.t.size
     sim.reset(recording.hub_angle[0])
     hub = np.empty((N, n))
     defl, cur, tip = np.empty_like(hub), np.empty_like(hub), np.empty_like(hub)
     lengths = np.array([link.length for link in arm_params.links])
+    gain = controller.gauge_gain
     t0 = recording.t[0]
     for k in range(N):
         q = sim.q
-        hub[k], gauges = _sensors(arm, q)
+        hub[k], strain = _sensors(arm, q)
         tip[k] = [float(np.ravel(arm.deflection(q, i, lengths[i]))[0]) / lengths[i] for i in range(n)]
-        out = chain.step(recording.t[k] - t0, hub[k], gauges, recording.hub_reference[k])
-        defl[k], cur[k] = out.x[:, 1], out.current
+        result = controller.step(recording.t[k] - t0, hub[k], None, None, gauges=gain * strain)
+        defl[k], cur[k] = controller.last_output.x[:, 1], result.tau
         if k + 1 < N:
-            sim.step(out.current if torque_per_amp is None else np.asarray(torque_per_amp) * out.current)
+            sim.step(result.tau if torque_per_amp is None else np.asarray(torque_per_amp) * result.tau)
     return SimulatedRun(recording.t.copy(), hub, defl, cur, tip)
 
 
