@@ -122,7 +122,7 @@ def test_declared_choices_are_described_and_enforced(node):
 
     declare_settings(node, SETTINGS)
     assert node.describe_parameter("control_mode").additional_constraints == \
-        "one of: smc, open_loop, computed_torque, tip_tracking"
+        "one of: smc, open_loop, computed_torque, tip_tracking, state_feedback"
     (refused,) = node.set_parameters([Parameter("control_mode", value="pid")])
     assert not refused.successful and "control_mode must be one of" in refused.reason
     (accepted,) = node.set_parameters([Parameter("control_mode", value="open_loop")])

@@ -174,3 +174,25 @@ def test_rig_to_bag_cli(tmp_path, capsys):
     assert convert.main([str(FACTORY), "--out", str(tmp_path / "b")]) == 2   # two prefixes: choose one
     assert "mixed prefixes" in capsys.readouterr().err
     assert convert.main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "b")]) == 2
+
+
+def test_state_feedback_control_mode_builds_from_settings(runs):
+    """control_mode state_feedback from the controller's settings table: the same chain and law."""
+    from flexarm_control.settings import build_controller
+    with pytest.raises(ValueError, match="thickness"):
+        build_controller({"control_mode": "state_feedback", "arm": "mlcc_table1"})   # no thickness: no K_defl
+    ctrl = build_controller({"control_mode": "state_feedback", "arm": "mlcc_table1", "control_period": 0.002,
+                             "state_feedback.k_defl": [1.0, 1.0], "state_feedback.feedback": "psf",
+                             "trajectory.type": "quintic", "trajectory.q0": [0.0, 0.0],
+                             "trajectory.qf": [0.5, 0.2], "trajectory.duration": 1.0})
+    chain = StateFeedbackChain(chain_config(k_defl_values=[1.0, 1.0], feedback="psf"))
+    r = runs["psf"]
+    for k in range(300):
+        t = k * 0.002
+        res = ctrl.step(t, r.hub_angle[k], np.zeros(2), None, gauges=np.zeros(2))
+        ref = ctrl.trajectory.sample(t)[0]
+        np.testing.assert_allclose(res.tau, chain.step(t, r.hub_angle[k], np.zeros(2), ref).current, rtol=0, atol=0)
+    assert np.all(np.abs(res.tau) <= np.array([0.94, 1.2]))
+    with pytest.raises(ValueError, match="4 values per joint"):
+        build_controller({"control_mode": "state_feedback", "arm": "mlcc_table1", "state_feedback.k_defl": [1.0, 1.0],
+                          "state_feedback.gains": [1.0, 2.0]})
