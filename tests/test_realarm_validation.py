@@ -1,0 +1,79 @@
+"""flexarm-validate on the shipped recordings with the documented arm file (quanser_2dsfl)."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexarm_payload.realarm import convert, validate
+from flexarm_payload.realarm.export import read_export
+
+FACTORY = Path("/work/shared/realarm/quanser_2dsfl/factory")
+for _parent in Path(__file__).resolve().parents:
+    if (_parent / "shared" / "realarm" / "quanser_2dsfl" / "factory").is_dir():
+        FACTORY = _parent / "shared" / "realarm" / "quanser_2dsfl" / "factory"
+        break
+pytestmark = pytest.mark.skipif(not FACTORY.is_dir(), reason="the rig's recordings are not here")
+SLICE = "4.0"   # s: two windows of constant references
+
+
+def _finite(result):
+    for s in result["stages"]:
+        for key in ("hub_rms_error_deg", "deflection_rms_error_percent", "current_rms_error_a"):
+            assert math.isfinite(s[key]), key
+    for m in result["ringdown"]:
+        assert math.isfinite(m["measured"]["frequency_hz"]) and math.isfinite(m["simulated"]["frequency_hz"])
+    assert all(math.isfinite(f) and f > 0 for f in result["locked_joint_frequencies_hz"])
+    assert {t["pass"] for t in result["targets"]} <= {True, False}
+
+
+@pytest.mark.parametrize("feedback", ["fsf", "psf"])
+def test_validation_on_the_shipped_recordings(tmp_path, feedback, capsys):
+    out = tmp_path / feedback
+    assert validate.main(["--arm", "quanser_2dsfl", "--run", str(FACTORY), "--feedback", feedback,
+                          "--out", str(out), "--duration", SLICE]) == 0
+    result = json.loads((out / "validation.json").read_text())
+    assert result["feedback"] == feedback and result["prefix"] == feedback
+    assert result["duration_s"] == pytest.approx(float(SLICE), abs=0.003)
+    _finite(result)
+    assert (out / "stage1.png").is_file() and (out / "stage2.png").is_file()
+    assert "locked-joint frequencies" in capsys.readouterr().out
+
+
+def test_a_bag_is_a_run(tmp_path):
+    rec = read_export(FACTORY, "psf").sliced(2.5)
+    bag = convert.write_recording_bag(rec, tmp_path / "psf")
+    params = validate_params()
+    from_folder = validate.simulate_recording(params, rec, "psf")
+    from_bag = validate.simulate_recording(params, convert.read_recording(bag), "psf")
+    np.testing.assert_array_equal(from_folder.hub_angle, from_bag.hub_angle)
+    np.testing.assert_array_equal(from_folder.current, from_bag.current)
+    assert validate.main(["--arm", "quanser_2dsfl", "--run", str(bag), "--out", str(tmp_path / "v")]) == 0
+    assert json.loads((tmp_path / "v" / "validation.json").read_text())["feedback"] == "psf"
+
+
+def validate_params():
+    from flexarm_sim import ArmParams
+    return ArmParams.from_yaml("quanser_2dsfl")
+
+
+@pytest.mark.parametrize("args, reason", [
+    (["--run", "/nonexistent/run"], "no such bag"),
+    (["--run", str(FACTORY)], "mixed prefixes"),
+    (["--arm", "no_such_arm", "--run", str(FACTORY), "--feedback", "fsf"], "no built-in arm"),
+    (["--run", str(FACTORY), "--feedback", "fsf", "--duration", "0"], "--duration"),
+])
+def test_bad_input_exits_2_with_a_reason(tmp_path, capsys, args, reason):
+    argv = ["--arm", "quanser_2dsfl", "--out", str(tmp_path)] + args
+    assert validate.main(argv) == 2
+    assert reason in capsys.readouterr().err
+
+
+def test_the_simulated_loop_follows_the_reference():
+    """A sanity check of the rebuilt loop: the simulated hubs reach the references' plateaus."""
+    rec = read_export(FACTORY, "fsf").sliced(2.5)
+    run = validate.simulate_recording(validate_params(), rec, "fsf")
+    k = int(round(2.4 / rec.dt))
+    assert np.all(np.abs(run.hub_angle[k] - rec.hub_reference[k]) < math.radians(2.0))
