@@ -4,8 +4,8 @@ Generalised coordinates ``q = [q_1..q_n, q_11..q_1m1, q_21..]``: joint angles
 (relative, rad) then modal amplitudes link by link (m), as in the MLCC paper
 (q = [q_r; q_f], eq. 1–2), Yao 1993 (z, eq. 5) and Robotica 2009 (Q, eq. 3).
 The model is the Lagrangian assumed-modes model of those papers with payload
-mass and rotary inertia at the tip and lumped joint masses and hub inertias
-(Yao 1993 eq. 1–2); see :mod:`flexarm_sim.kernels` for the formulation.
+mass and rotary inertia at the tip, lumped joint masses and hub inertias
+(Yao 1993 eq. 1–2) and rigid tip bodies carried by the links' tip frames; see :mod:`flexarm_sim.kernels` for the formulation.
 """
 
 from __future__ import annotations
@@ -16,6 +16,40 @@ from . import kernels
 from .kinematics import planar_fk
 from .modes import LinkModes
 from .params import ArmParams
+
+
+def tip_loads(params: ArmParams) -> list[tuple[float, float, float]]:
+    """(m_t, S_t, J_t) of each link's tip load for ``clamped_loaded`` shapes: mass, first
+    moment and rotary inertia about the link tip, in the tip frame, at q = 0.
+
+    The load of link i is the rigid body that its tip carries when the joints are locked
+    and the outboard links are straight and rigid: its ``tip_body``, the next joint's
+    lumped mass and hub inertia, and the outboard links (each a uniform rod along the
+    tip frame's x axis) with their own loads; the last link carries the arm file's
+    payload. The model is exact for any basis; the load only chooses the basis (its
+    convergence), so the shapes stay those of the arm file's payload when
+    :meth:`FlexibleArm.with_payload` changes it.
+    """
+    links, joints = params.links, params.joints
+    loads = []
+    for i in range(len(links)):
+        bodies = []  # (mass, centre of mass along the tip frame's x, inertia about it)
+        start = 0.0  # where link k's root is, along link i's tip frame
+        for k in range(i, len(links)):
+            if k > i:
+                bodies.append((links[k].linear_density * links[k].length,
+                               start + 0.5 * links[k].length,
+                               links[k].linear_density * links[k].length ** 3 / 12.0))
+                start += links[k].length
+            body = links[k].tip_body
+            if body is not None:
+                bodies.append((body.mass, start + body.offset, body.inertia))
+            if k + 1 < len(links):
+                bodies.append((joints[k + 1].mass, start, joints[k + 1].hub_inertia))
+        bodies.append((params.payload.mass, start, params.payload.inertia))
+        loads.append((sum(m for m, _, _ in bodies), sum(m * x for m, x, _ in bodies),
+                      sum(j + m * x * x for m, x, j in bodies)))
+    return loads
 
 
 def _as_vector(name, value, size):
@@ -31,7 +65,8 @@ class FlexibleArm:
     def __init__(self, params: ArmParams):
         self.params = params
         self.links = [LinkModes(p.mode_shape, p.n_modes, p.length, p.linear_density,
-                                p.flexural_rigidity) for p in params.links]
+                                p.flexural_rigidity, load)
+                      for p, load in zip(params.links, tip_loads(params))]
         self.n_joints = params.n_joints
         self.modes_per_link = tuple(p.n_modes for p in params.links)
         self.n_modes = sum(self.modes_per_link)
@@ -102,6 +137,16 @@ class FlexibleArm:
                 # the next joint's lumped mass rides on this link's tip
                 pts[i].append((tip, p.joints[i + 1].mass))
                 gpts[i].append((tip, p.joints[i + 1].mass))
+            body = lp.tip_body
+            if body is not None and body.mass > 0.0:
+                # the tip body's centre of mass: [L + d, φ(L) + d φ'(L)] in the link frame, i.e.
+                # R(θ)[L, w(L)] + R(θ)[d, d α] with α = φ'(L) q: the small-slope composition of the
+                # kernel (the exact R(θ + α)[d, 0] differs by O(d α²))
+                com = tip.copy()
+                com[1] += body.offset
+                com[2:2 + link.n_modes] += body.offset * link.tip_slope
+                pts[i].append((com, body.mass))
+                gpts[i].append((com, body.mass))
 
         def pack(groups):
             start = np.cumsum([0] + [len(g) for g in groups]).astype(np.int64)
@@ -110,8 +155,12 @@ class FlexibleArm:
 
         pt_start, pt_zeta, pt_w = pack(pts)
         gp_start, gp_zeta, gp_w = pack(gpts)
-        rot_omega = np.array([angle[i] for i, j in enumerate(p.joints) if j.hub_inertia > 0.0])
-        rot_inertia = np.array([j.hub_inertia for j in p.joints if j.hub_inertia > 0.0])
+        # hub i rotates with link i; a tip body with its link's tip frame (θ_i + α_i)
+        rot = [(angle[i], j.hub_inertia) for i, j in enumerate(p.joints) if j.hub_inertia > 0.0]
+        rot += [(angle[i] + slope[i], lp.tip_body.inertia) for i, lp in enumerate(p.links)
+                if lp.tip_body is not None and lp.tip_body.inertia > 0.0]
+        rot_omega = np.array([row for row, _ in rot])
+        rot_inertia = np.array([inertia for _, inertia in rot])
         stiffness = np.zeros((n, n))
         damping = np.zeros((n, n))
         for i, (link, lp, jp) in enumerate(zip(self.links, p.links, p.joints)):
@@ -209,11 +258,10 @@ class FlexibleArm:
         return -0.5 * thickness * self.curvature(q, link, x)
 
     def _modal_field(self, q, link, x, derivative):
-        from .modes import mode_shapes
         q = _as_vector("q", q, self.n_dof)
         lm = self.links[link]
         off = self.mode_offsets()[link]
-        shapes = mode_shapes(lm.kind, lm.n_modes, lm.length, x)[derivative]
+        shapes = lm.shapes(x)[derivative]
         return q[off:off + lm.n_modes] @ shapes
 
     # ---------------------------------------------------------------- energy

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import yaml
 
-MODE_SHAPES = ("pinned_pinned", "clamped_free")
+MODE_SHAPES = ("pinned_pinned", "clamped_free", "clamped_loaded")
 
 
 class ParameterError(ValueError):
@@ -54,13 +54,39 @@ def _check_fields(record, checks: dict) -> None:
         object.__setattr__(record, name, check(name, getattr(record, name)))
 
 
+def _finite(name: str, value) -> float:
+    value = _number(name, value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{name} must be a finite number, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class TipBody:
+    """A rigid body fixed to a link's tip frame (the link frame rotated by the tip slope).
+
+    ``mass`` (kg) with its centre of mass at ``offset`` (m) along the tip frame's x axis,
+    ``inertia`` (kg m²) about that centre of mass.
+    """
+
+    mass: float = 0.0
+    inertia: float = 0.0
+    offset: float = 0.0
+
+    def __post_init__(self):
+        _check_fields(self, {"mass": _non_negative, "inertia": _non_negative, "offset": _finite})
+
+
 @dataclass(frozen=True)
 class LinkParams:
     """One Euler–Bernoulli link (MLCC paper eq. 1; Robotica 2009 eq. 1, 18–23).
 
     ``n_modes = 0`` makes the link rigid. ``modal_damping`` is the damping
     ratio ζ of each of the link's modes (0 = undamped, as in the seeds).
-    ``thickness`` (optional) converts curvature to surface strain.
+    ``thickness`` (optional) converts curvature to surface strain. ``tip_body``
+    (optional, :class:`TipBody`) is a rigid body carried by the link's tip frame.
+    ``mode_shape: clamped_loaded`` uses the clamped eigenfunctions of the link carrying
+    its tip load (:func:`flexarm_sim.model.tip_loads`).
     """
 
     length: float
@@ -70,8 +96,13 @@ class LinkParams:
     mode_shape: str = "pinned_pinned"
     modal_damping: float = 0.0
     thickness: float = 0.0
+    tip_body: TipBody | None = None
 
     def __post_init__(self):
+        if isinstance(self.tip_body, dict):
+            object.__setattr__(self, "tip_body", _build(TipBody, self.tip_body, "tip_body"))
+        elif self.tip_body is not None and not isinstance(self.tip_body, TipBody):
+            raise ParameterError(f"tip_body must be a mapping (mass, inertia, offset), got {self.tip_body!r}")
         _check_fields(self, {"length": _positive, "linear_density": _positive, "flexural_rigidity": _positive,
                              "modal_damping": _non_negative, "thickness": _non_negative})
         if (isinstance(self.n_modes, bool) or not isinstance(self.n_modes, numbers.Integral)
