@@ -75,8 +75,8 @@ class SearchConfig:
             (self.open_loop_initial_payload > 0,
              f"open_loop_initial_payload must be > 0, got {self.open_loop_initial_payload}"),
             (self.control_period > 0, f"control_period must be > 0, got {self.control_period}"),
-            (int(self.substeps) == self.substeps and self.substeps >= 1,
-             f"substeps must be an integer >= 1, got {self.substeps}"),
+            (int(self.substeps) == self.substeps and self.substeps >= 0,
+             f"substeps must be an integer >= 0 (0: auto), got {self.substeps}"),
         ]
         for ok, reason in checks:
             if not ok:

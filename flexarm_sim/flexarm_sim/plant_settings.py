@@ -40,7 +40,8 @@ PLANT_SETTINGS = (
             "Payload rotary inertia (kg m^2); applied at reset.", 0.0, 1e4),
     CONTROL_PERIOD,
     Setting("integrator", "rk4", "Integrator.", choices=INTEGRATORS, read_only=True),
-    Setting("substeps", DEFAULT_SUBSTEPS, "RK4 steps per control period.", 1, 10000, read_only=True),
+    Setting("substeps", DEFAULT_SUBSTEPS, "RK4 steps per control period; 0: auto, from the fastest "
+            "eigenvalue of the linearised arm (simulator.auto_substeps).", 0, 10000, read_only=True),
     Setting("initial_joint_positions", _arm_zeros, "Joint angles at reset (rad); applied at reset."),
     Setting("initial_joint_velocities", _arm_zeros, "Joint rates at reset (rad/s); applied at reset."),
     Setting("position_noise_std", 0.0, "Encoder noise std (rad).", 0.0, 1.0),

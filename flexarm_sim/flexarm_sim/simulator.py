@@ -16,9 +16,63 @@ from .motor import clamp_torque
 from .refusals import Refused
 
 INTEGRATORS = ("rk4", "dop853")
-#: RK4 steps per control period (accuracy and speed against a DOP853 reference: README,
-#: make bench's plant_accuracy_tip_mm_* and plant_rtf_in_process)
-DEFAULT_SUBSTEPS = 4
+#: ``substeps`` value meaning "chosen by :func:`auto_substeps`" (the default everywhere)
+AUTO_SUBSTEPS = 0
+DEFAULT_SUBSTEPS = AUTO_SUBSTEPS
+#: the fewest RK4 steps per control period :func:`auto_substeps` picks: the forced response's
+#: accuracy (tip within 1 µm of a DOP853 reference on the Table 1 arm at 4: README, make bench's
+#: plant_accuracy_tip_mm_*), which the eigenvalue bound alone does not measure
+MIN_AUTO_SUBSTEPS = 4
+#: RK4's stability limit on the real axis (|1 + z + z²/2 + z³/6 + z⁴/24| = 1 at z = −2.785;
+#: on the imaginary axis it is 2√2 = 2.83)
+RK4_STABILITY_LIMIT = 2.785
+#: h·max|λ| ≤ RK4_STABILITY_LIMIT / this: a factor 2 from the stability limit
+AUTO_SUBSTEPS_MARGIN = 2.0
+
+
+def linearised_spectral_radius(arm: FlexibleArm) -> float:
+    """max |λ| of the arm's dynamics linearised at q = 0, q̇ = 0 without payload, over the
+    joints free and the joints locked: λ of [[0, I], [−M⁻¹K, −M⁻¹D]] with D the modal damping
+    and joint friction plus the motor's back-EMF slope T_s/ω_nl on each joint rate (MLCC
+    eq. 42–43, when the torque is at the envelope). A payload only adds mass, which lowers
+    every frequency (Rayleigh), so this bound holds for every payload.
+    """
+    n, nj = arm.n_dof, arm.n_joints
+    M, h, out = np.empty((n, n)), np.empty(n), np.empty(3)
+    kernels.mass_bias(np.zeros(n), np.zeros(n), arm.kernel_model, 0.0, 0.0, M, h, out)
+    K = arm.kernel_model.stiffness
+    D = arm.kernel_model.damping.copy()
+    for i, joint in enumerate(arm.params.joints):
+        D[i, i] += joint.stall_torque / joint.no_load_speed
+    radius = 0.0
+    for block in (slice(0, n), slice(nj, n)):
+        m = block.stop - block.start
+        if m == 0:
+            continue
+        Mi_K = np.linalg.solve(M[block, block], K[block, block])
+        Mi_D = np.linalg.solve(M[block, block], D[block, block])
+        A = np.block([[np.zeros((m, m)), np.eye(m)], [-Mi_K, -Mi_D]])
+        radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return radius
+
+
+def auto_substeps(arm: FlexibleArm, control_period: float) -> int:
+    """RK4 steps per control period from the fastest eigenvalue of the linearised arm
+    (:func:`linearised_spectral_radius`): the fewest with h·max|λ| ≤ 2.785/2 (half RK4's
+    stability limit: the fastest, truncation-level mode stays stable and is damped numerically
+    by at most a few per cent per step; the slower, physical modes are accurate), and at least
+    :data:`MIN_AUTO_SUBSTEPS`. Independent of the payload (see the spectral radius)."""
+    bound = RK4_STABILITY_LIMIT / AUTO_SUBSTEPS_MARGIN
+    needed = int(np.ceil(float(control_period) * linearised_spectral_radius(arm) / bound))
+    return max(MIN_AUTO_SUBSTEPS, needed)
+
+
+def resolve_substeps(substeps, arm: FlexibleArm, control_period: float) -> int:
+    """``substeps`` as an int ≥ 1: :data:`AUTO_SUBSTEPS` (0) means :func:`auto_substeps`;
+    ValueError for a negative or non-integer value."""
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 0:
+        raise ValueError(f"substeps must be an integer >= 0 (0: auto), got {substeps!r}")
+    return auto_substeps(arm, control_period) if int(substeps) == AUTO_SUBSTEPS else int(substeps)
 
 
 class SimulationError(RuntimeError):
@@ -44,7 +98,7 @@ class Simulator:
     """Integrates a :class:`FlexibleArm` over fixed control periods.
 
     ``integrator="rk4"`` uses ``substeps`` classical Runge–Kutta steps per
-    period (compiled); ``"dop853"`` uses scipy's adaptive DOP853 with
+    period (compiled; 0 = :func:`auto_substeps`); ``"dop853"`` uses scipy's adaptive DOP853 with
     ``rtol``/``atol`` (slow; a reference).
     """
 
@@ -55,11 +109,9 @@ class Simulator:
             raise ValueError(f"control_period must be > 0, got {control_period!r}")
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-        if int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.arm = arm
         self.control_period = float(control_period)
-        self.substeps = int(substeps)
+        self.substeps = resolve_substeps(substeps, arm, self.control_period)
         self.integrator = integrator
         self.rtol, self.atol = rtol, atol
         self.apply_envelope = apply_envelope

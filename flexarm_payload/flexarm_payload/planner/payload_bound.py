@@ -43,7 +43,7 @@ from flexarm_sim import FlexibleArm, jit_cache, kernels
 from flexarm_sim.kinematics import planar_fk
 from flexarm_sim.motor import envelope_constants
 from flexarm_sim.prescribed import prescribed_motion
-from flexarm_sim.simulator import Simulator
+from flexarm_sim.simulator import Simulator, resolve_substeps
 
 from ..verdict import TrialVerdict, evaluate_trial
 
@@ -175,7 +175,7 @@ class _Task:
         self.arm = FlexibleArm(config.plant_params(0.0))
         self.i_p = float(self.arm.payload_inertia)
         self.dt = float(config.control_period)
-        self.substeps = int(config.substeps)
+        self.substeps = resolve_substeps(config.substeps, self.arm, self.dt)
         self.N = int(round(config.duration / self.dt))
         self.t = np.arange(self.N) * self.dt
         self.traj = config.trajectory()
