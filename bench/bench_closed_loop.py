@@ -25,7 +25,7 @@ from flexarm_sim.simulator import DEFAULT_SUBSTEPS
 
 DURATION = 3.0
 DT = 1e-3
-SUBSTEPS = DEFAULT_SUBSTEPS
+SUBSTEPS = DEFAULT_SUBSTEPS  # 0: auto (4 for the Table 1 arm)
 REPEATS = 3
 BATCH_PAYLOADS = tuple(float(m) for m in np.linspace(0.0, 7.0, 8))
 
