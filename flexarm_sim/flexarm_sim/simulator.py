@@ -20,8 +20,8 @@ INTEGRATORS = ("rk4", "dop853")
 AUTO_SUBSTEPS = 0
 DEFAULT_SUBSTEPS = AUTO_SUBSTEPS
 #: the fewest RK4 steps per control period :func:`auto_substeps` picks: the forced response's
-#: accuracy (tip within 1 µm of a DOP853 reference on the Table 1 arm at 4: README, make bench's
-#: plant_accuracy_tip_mm_*), which the eigenvalue bound alone does not measure
+#: accuracy against a DOP853 reference (README, make bench's plant_accuracy_tip_mm_*), which
+#: the eigenvalue bound alone does not measure
 MIN_AUTO_SUBSTEPS = 4
 #: RK4's stability limit on the real axis (|1 + z + z²/2 + z³/6 + z⁴/24| = 1 at z = −2.785;
 #: on the imaginary axis it is 2√2 = 2.83)
