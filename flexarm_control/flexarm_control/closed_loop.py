@@ -31,10 +31,11 @@ import numpy as np
 from numba import njit
 
 from flexarm_sim import FlexibleArm, jit_cache, kernels
+from flexarm_sim import sensors
 from flexarm_sim.kinematics import planar_fk
 from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError, Simulator
 
-from . import law, nominal, observer, tip_tracking
+from . import law, measurements, nominal, observer, tip_tracking
 from .controllers import ClosedLoopController, OpenLoopController
 from .tip_tracking import TipTrackingController
 from .law import mode_selection
@@ -69,6 +70,39 @@ class TrialRecord(NamedTuple):
 
 
 # ------------------------------------------------------------ compiled pieces
+class Sensing(NamedTuple):
+    """What the controller is given at a sample: the plant's sensor readings, converted to the
+    controller's coordinates (``active``), or the plant's coordinates selected by ``sel``."""
+    active: bool
+    sensors: sensors.SensorData          # the plant's sensor map
+    conv: measurements.ConversionData    # the controller's conversion
+    sel: np.ndarray                      # ideal sensors: plant q_f indices the controller sees
+    pos: np.ndarray                      # scratch: encoder angles, hub rates, gauge readings
+    vel: np.ndarray
+    strain: np.ndarray
+    q_r: np.ndarray                      # out: what the controller's step is given
+    qd_r: np.ndarray
+    q_f: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _measure(sg, x):
+    """sg.q_r, sg.qd_r, sg.q_f ← what the controller node would take from the plant at state x:
+    the readings (``sensors.read_sensors``) converted (``measurements.convert``), the same
+    compiled functions as the plant and controller nodes; ideal sensors: the coordinates."""
+    n = x.shape[0] // 2
+    nj = sg.q_r.shape[0]
+    if sg.active:
+        sensors.read_sensors(sg.sensors, x[:n], x[n:], sg.pos, sg.vel, sg.strain)
+        measurements.convert(sg.conv, sg.pos, sg.vel, sg.strain, sg.q_r, sg.qd_r, sg.q_f)
+        return
+    for i in range(nj):
+        sg.q_r[i] = x[i]
+        sg.qd_r[i] = x[n + i]
+    for j in range(sg.sel.shape[0]):
+        sg.q_f[j] = x[nj + sg.sel[j]]
+
+
 class PlantWorkspace(NamedTuple):
     """Scratch of :func:`_plant_step`."""
     y: np.ndarray            # (2 n_dof,) the state being integrated
@@ -128,17 +162,15 @@ def _record_sample(k, x, plant, rec, u, u_raw, s, saturated, x1, x2):
 
 
 @njit(cache=True, nogil=True)
-def _smc_trial(plant, x, nsteps, control, state, ref, sel, rec):
+def _smc_trial(plant, x, nsteps, control, state, ref, sg, rec):
     """The closed loop with :func:`law.control_step` for samples 0..nsteps; returns (status, k)."""
     n = x.shape[0] // 2
     nj = ref.q.shape[1]
     ws = _plant_workspace(n, nj)
-    q_f = np.empty(sel.shape[0])
-    law_ws = nominal.nominal_workspace(nj, sel.shape[0])
+    law_ws = nominal.nominal_workspace(nj, sg.q_f.shape[0])
     for k in range(nsteps + 1):
-        for j in range(sel.shape[0]):
-            q_f[j] = x[nj + sel[j]]
-        law.control_step(control, state, law_ws, x[:nj], x[n:n + nj], q_f, ref, k)
+        _measure(sg, x)
+        law.control_step(control, state, law_ws, sg.q_r, sg.qd_r, sg.q_f, ref, k)
         _record_sample(k, x, plant, rec, state.u, state.u_raw, state.s, state.saturated,
                        state.x1, state.x2)
         status = _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
@@ -148,7 +180,7 @@ def _smc_trial(plant, x, nsteps, control, state, ref, sel, rec):
 
 
 @njit(cache=True, nogil=True)
-def _tip_tracking_trial(plant, x, nsteps, control, state, ref, rec):
+def _tip_tracking_trial(plant, x, nsteps, control, state, ref, sg, rec):
     """The closed loop with :func:`tip_tracking.tip_tracking_step`; returns (status, k)."""
     n = x.shape[0] // 2
     nj = ref.q.shape[1]
@@ -156,7 +188,8 @@ def _tip_tracking_trial(plant, x, nsteps, control, state, ref, rec):
     zero = np.zeros(nj)
     no_modes = np.zeros(rec.q_f_hat.shape[1])
     for k in range(nsteps + 1):
-        tip_tracking.tip_tracking_step(control, state, x[:nj], x[n:n + nj], ref, k)
+        _measure(sg, x)
+        tip_tracking.tip_tracking_step(control, state, sg.q_r, sg.qd_r, ref, k)
         _record_sample(k, x, plant, rec, state.u, state.u_raw, zero, state.saturated, no_modes, no_modes)
         status = _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
         if status != _OK:
@@ -165,7 +198,7 @@ def _tip_tracking_trial(plant, x, nsteps, control, state, ref, rec):
 
 
 @njit(cache=True, nogil=True)
-def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
+def _open_loop_trial(plant, x, nsteps, utab, limits, sg, rec):
     """The loop for a torque table (one row per sample) clamped at the measured q̇_r."""
     n = x.shape[0] // 2
     nj = utab.shape[1]
@@ -175,7 +208,8 @@ def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
     zero = np.zeros(nj)
     no_modes = np.zeros(rec.q_f_hat.shape[1])
     for k in range(nsteps + 1):
-        kernels.clamp_torques(utab[k], x[n:n + nj], limits[0], limits[1], u, sat)
+        _measure(sg, x)
+        kernels.clamp_torques(utab[k], sg.qd_r, limits[0], limits[1], u, sat)
         _record_sample(k, x, plant, rec, u, utab[k], zero, sat, no_modes, no_modes)
         status = _plant_step(plant, x, u, ws, rec, k) if k < nsteps else _OK
         if status != _OK:
@@ -184,20 +218,18 @@ def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
 
 
 @njit(cache=True, nogil=True)
-def _identified_trial(plant, x, nsteps, control, state, ident, tables, sel, rec, est):
-    """The closed loop with :func:`tip_tracking.identified_step` (the measured q_f selected by
-    ``sel``); est[k] ← (m̂, σ_m, payload in use) after sample k; returns (status, k)."""
+def _identified_trial(plant, x, nsteps, control, state, ident, tables, sg, rec, est):
+    """The closed loop with :func:`tip_tracking.identified_step` (what the controller is given:
+    ``sg``); est[k] ← (m̂, σ_m, payload in use) after sample k; returns (status, k)."""
     n = x.shape[0] // 2
     nj = state.u.shape[0]
     ws = _plant_workspace(n, nj)
     zero = np.zeros(nj)
     no_modes = np.zeros(rec.q_f_hat.shape[1])
-    q_f = np.empty(sel.shape[0])
     law_, istate = ident
     for k in range(nsteps + 1):
-        for j in range(sel.shape[0]):
-            q_f[j] = x[nj + sel[j]]
-        tip_tracking.identified_step(control, law_, istate, state, x[:nj], x[n:n + nj], q_f, tables, k)
+        _measure(sg, x)
+        tip_tracking.identified_step(control, law_, istate, state, sg.q_r, sg.qd_r, sg.q_f, tables, k)
         for j in range(3):
             est[k, j] = istate.out[j]
         _record_sample(k, x, plant, rec, state.u, state.u_raw, zero, state.saturated, no_modes, no_modes)
@@ -207,7 +239,8 @@ def _identified_trial(plant, x, nsteps, control, state, ident, tables, sel, rec,
     return _OK, nsteps
 
 
-jit_cache.refresh_on_change(__name__, depends_on=(kernels, nominal, observer, law, tip_tracking))
+jit_cache.refresh_on_change(__name__, depends_on=(kernels, nominal, observer, law, tip_tracking, sensors,
+                                                  measurements))
 
 
 def is_compiled(controller) -> bool:
@@ -231,6 +264,29 @@ def _selection(plant_arm: FlexibleArm, controller) -> np.ndarray:
     return np.ascontiguousarray(idx)
 
 
+def _sensing(plant_arm: FlexibleArm, controller, dt: float) -> Sensing:
+    """What the controller is given (:class:`Sensing`): the plant's sensor readings converted by
+    the controller (an arm file with ``sensors:``), or the plant's coordinates (ideal sensors).
+    ValueError when the plant's sensors are not the ones the controller's arm file names."""
+    smap = sensors.SensorMap(plant_arm)
+    nominal_arm = controller.arm
+    if (plant_arm.params.sensors is None) != (nominal_arm.params.sensors is None) or (
+            not smap.ideal and smap.strain_names != sensors.gauge_names(nominal_arm.params.sensors)):
+        raise ValueError("the plant's sensors (its arm file's sensors: section) are not the controller's")
+    nj = plant_arm.n_joints
+    if smap.ideal:
+        uses_modes = isinstance(controller, ClosedLoopController) or getattr(
+            controller, "identification", None) is not None
+        sel = _selection(plant_arm, controller) if uses_modes else np.arange(plant_arm.n_modes, dtype=np.int64)
+        conv = measurements.conversion(nominal_arm, dt)
+    else:
+        sel = np.zeros(0, np.int64)
+        conv = measurements.conversion(nominal_arm, dt)
+    nf = sel.shape[0] if smap.ideal else nominal_arm.n_modes
+    return Sensing(not smap.ideal, smap.data, conv, sel, np.empty(nj), np.empty(nj), np.empty(smap.n_strain),
+                   np.empty(nj), np.empty(nj), np.empty(nf))
+
+
 def _raise(status, k, u):
     if status == _BAD_COMMAND:
         raise ValueError(f"torque command contains NaN or inf: {np.asarray(u).tolist()}")
@@ -238,13 +294,14 @@ def _raise(status, k, u):
                           "reduce the control period or raise substeps")
 
 
-def _run_python_controller(plant, x, nsteps, controller, sel, rec):
+def _run_python_controller(plant, x, nsteps, controller, sg, rec):
     """The loop skeleton of the compiled trials with ``controller.step`` in Python."""
     n = x.shape[0] // 2
     nj = plant.stall.shape[0]
     ws = _plant_workspace(n, nj)
     for k in range(nsteps + 1):
-        r = controller.step(k * plant.dt, x[:nj], x[n:n + nj], x[nj:n][sel])
+        _measure(sg, x)
+        r = controller.step(k * plant.dt, sg.q_r.copy(), sg.qd_r.copy(), sg.q_f.copy())
         u = np.ascontiguousarray(r.tau, dtype=float)
         _record_sample(k, x, plant, rec, u, *(np.ascontiguousarray(a) for a in r[1:4]),
                        np.ascontiguousarray(r.q_f_hat, dtype=float),
@@ -288,26 +345,23 @@ def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period
     x = np.ascontiguousarray(sim.state, dtype=float).copy()
     kind = type(controller)
     est = None
-    if isinstance(controller, ClosedLoopController) or getattr(controller, "identification", None) is not None:
-        sel = _selection(plant_arm, controller)
-    else:
-        sel = np.arange(plant_arm.n_modes, dtype=np.int64)
+    sg = _sensing(plant_arm, controller, dt)
     if kind is ClosedLoopController:
         ref = controller.reference.at_times(t)
-        status, k = _smc_trial(plant, x, nsteps, controller.law, controller.state, ref, sel, rec)
+        status, k = _smc_trial(plant, x, nsteps, controller.law, controller.state, ref, sg, rec)
     elif kind is TipTrackingController and controller.identification is not None:
         idn = controller.identification
         est = np.full((rows, 3), np.nan)
         status, k = _identified_trial(plant, x, nsteps, controller.law, controller.state,
-                                      (idn.law, idn.state), idn.tables, sel, rec, est)
+                                      (idn.law, idn.state), idn.tables, sg, rec, est)
     elif kind is TipTrackingController:
         status, k = _tip_tracking_trial(plant, x, nsteps, controller.law, controller.state,
-                                        controller.grid, rec)
+                                        controller.grid, sg, rec)
     elif kind is OpenLoopController:
         status, k = _open_loop_trial(plant, x, nsteps, controller.torque_table(t),
-                                     (controller.stall, controller.no_load), rec)
+                                     (controller.stall, controller.no_load), sg, rec)
     else:
-        status, k = _run_python_controller(plant, x, nsteps, controller, sel, rec)
+        status, k = _run_python_controller(plant, x, nsteps, controller, sg, rec)
     if status != _OK:
         _raise(status, k, rec.tau[k])
     out = {"t": t, "q": rec.q, "qd": rec.qd, "tau": rec.tau, "tau_raw": rec.tau_raw, "s": rec.s,

@@ -1,6 +1,8 @@
 """Controller node: SMC + observer (or tip tracking, open loop, computed torque) over ros2_control topics.
 
-Subscribes ``joint_states`` and ``strain_gauges``; for every state sample
+Subscribes ``joint_states`` and ``strain_gauges`` (with the arm file's ``sensors:`` section
+encoder and gauge readings, converted to the nominal model's coordinates by
+flexarm_control.measurements.convert before the plausibility checks); for every state sample
 (both topics with the same stamp, answered once) publishes the clamped torque
 on ``effort_controller/commands``, the observer estimate on
 ``observer/estimate`` and ``controller/diagnostics``, and with tip tracking's payload
@@ -31,7 +33,9 @@ from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_C
                                cdr_stamp_ns, declare_settings, publisher, run_node, subscription)
 from flexarm_sim.refusals import RefusalLog, Refused
 
-from .measurements import Plausibility, further_modes, select
+from flexarm_sim.sensors import gauge_names
+
+from .measurements import Plausibility, conversion, convert, further_modes, restart, select
 from .settings import SETTINGS, build_controller, with_defaults
 
 #: rows of the diagnostics matrix (after data[0] = sample time)
@@ -53,7 +57,13 @@ class ControllerNode(Node):
         arm = self.controller.arm
         self.joint_names = arm.joint_names()
         self.mode_names = arm.mode_names()
-        self.further_modes = further_modes(arm.n_joints)
+        #: the arm file's sensors (read-only: the arm), converted to the model's coordinates
+        self.conversion = conversion(arm, self.values["control_period"])
+        if self.conversion.active:
+            self.strain_names, self.further_modes = gauge_names(arm.params.sensors), _none
+            self.measured = tuple(np.empty(k) for k in (arm.n_joints, arm.n_joints, arm.n_modes))
+        else:
+            self.strain_names, self.further_modes = self.mode_names, further_modes(arm.n_joints)
         self.plausibility = Plausibility(arm)
         self.refusals = RefusalLog(self.get_logger().warning)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -103,7 +113,9 @@ class ControllerNode(Node):
         clock_s = self.get_clock().now().nanoseconds * 1e-9
         if self.pending is not None:
             self.controller, self.pending = self.pending, None
+            self.conversion = conversion(self.controller.arm, self.values["control_period"])
         self.controller.reset()
+        restart(self.conversion)
         self.gate = self._new_gate()
         self.latest_joints = self.latest_strain = None
         response.success = True
@@ -152,7 +164,10 @@ class ControllerNode(Node):
             return  # the trial is over
         try:
             q_r, qd_r = select(joints[1], joints[2], joints[3], self.joint_names, True)
-            q_f, _ = select(strain[1], strain[2], strain[3], self.mode_names, False, self.further_modes)
+            q_f, _ = select(strain[1], strain[2], strain[3], self.strain_names, False, self.further_modes)
+            if self.conversion.active:
+                convert(self.conversion, q_r, qd_r, q_f, *self.measured)
+                q_r, qd_r, q_f = (a.copy() for a in self.measured)
             self.plausibility.check(q_r, qd_r, q_f)
         except Refused as exc:
             self.refusals.report(exc.kind, f"sample at t={t_ns * 1e-9:.6f} s (trial time) not used: {exc}")
@@ -167,6 +182,11 @@ class ControllerNode(Node):
         estimate = getattr(self.controller, "payload_estimate", None)
         if estimate is not None:
             self.pub_payload.publish(self.payload_codec.encode([t_ns * 1e-9, *estimate]))
+
+
+def _none(_name) -> bool:
+    """No further strain names (a sensor map names its gauges exactly)."""
+    return False
 
 
 def main(args=None):

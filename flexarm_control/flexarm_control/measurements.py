@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import functools
 import re
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from flexarm_sim.refusals import Refused
 
@@ -76,3 +78,104 @@ class Plausibility:
         if np.any(np.abs(q_f) > self.amplitude_max):
             raise Refused("implausible samples", f"modal amplitudes {q_f.tolist()} beyond the "
                                    "link lengths")
+
+
+# ------------------------------------------------------------ sensor readings -> model coordinates
+class ConversionData(NamedTuple):
+    """How the controller turns sensor readings into its model's coordinates (:func:`convert`)."""
+    active: bool             # False: ideal sensors, readings are the coordinates
+    inverse: np.ndarray      # (n_modes, n_gauges): least-squares inverse of the gauges' strain matrix
+    bias: np.ndarray         # (n_gauges,)
+    gain: np.ndarray         # (n_gauges,)
+    slope: np.ndarray        # (n_joints, n_modes): root slopes φ'(0) of the model's modes
+    dt: float                # control period (the modal-rate difference)
+    previous: np.ndarray     # (n_modes,) state: the last converted modal amplitudes
+    started: np.ndarray      # (1,) bool state: ``previous`` holds a sample of this trial
+
+
+#: a curvature matrix with a larger condition number is refused as singular
+CONDITION_LIMIT = 1e8
+
+
+def conversion(arm, dt: float) -> ConversionData:
+    """The conversion for the controller's nominal model ``arm`` (a FlexibleArm whose params carry
+    the arm file's ``sensors``); Refused (kind ``sensor map``) when a link has fewer gauges than
+    the model's modes there, or its curvature matrix at the gauges is singular (a gauge at a
+    node of a mode's curvature, two gauges at one place)."""
+    from flexarm_sim.sensors import gauge_curvatures, root_slopes
+    spec, nf, nj = arm.params.sensors, arm.n_modes, arm.n_joints
+    state = (np.zeros(nf), np.zeros(1, np.bool_))
+    if spec is None:
+        return ConversionData(False, np.zeros((nf, 0)), np.zeros(0), np.zeros(0), np.zeros((nj, nf)),
+                              float(dt), *state)
+    curv = gauge_curvatures(arm, spec)
+    inverse = np.zeros((nf, curv.shape[0]))
+    links = np.array([g.link for g in spec.strain_gauges], dtype=int)
+    start = 0
+    for i, m in enumerate(arm.modes_per_link):
+        rows = np.flatnonzero(links == i + 1)
+        if m == 0:
+            continue
+        if rows.size < m:
+            raise Refused("sensor map", f"link {i + 1} has {rows.size} strain gauge(s), fewer than the "
+                          f"controller model's {m} mode(s) there: its modal amplitudes cannot be recovered")
+        block = curv[np.ix_(rows, range(start, start + m))]
+        sv = np.linalg.svd(block, compute_uv=False)
+        if sv[-1] <= sv[0] / CONDITION_LIMIT:
+            where = [spec.strain_gauges[r].position for r in rows]
+            raise Refused("sensor map", f"link {i + 1}: the modes' curvatures at the gauges {where} m are "
+                          f"linearly dependent (condition number {sv[0] / max(sv[-1], 1e-300):.3g}): a gauge "
+                          "at a node of a mode's curvature, or gauges at one place")
+        inverse[np.ix_(range(start, start + m), rows)] = np.linalg.pinv(block)
+        start += m
+    gain = np.array([g.gain for g in spec.strain_gauges], float)
+    bias = np.array([g.bias for g in spec.strain_gauges], float)
+    return ConversionData(True, np.ascontiguousarray(inverse), bias, gain,
+                          np.ascontiguousarray(root_slopes(arm)), float(dt), *state)
+
+
+def restart(conv: ConversionData) -> None:
+    """Forget the previous sample (a new trial)."""
+    conv.started[0] = False
+
+
+@njit(cache=True, nogil=True)
+def convert(conv, pos, vel, strain, q_r, qd_r, q_f):
+    """q_r, q̇_r, q_f ← the model's coordinates from encoder angles, hub rates and gauge readings.
+
+    Modal amplitudes: least squares over the model's mode curvatures at the gauges,
+    q_f = A⁺ (reading − bias)/gain (link by link). Joint angle: the hub angle less the root slope,
+    q_r = θ_hub − Φ'(0) q_f. Joint rate: q̇_r = θ̇_hub − Φ'(0) q̇_f with q̇_f the backward
+    difference of the converted q_f over one control period (0 at a trial's first sample): the
+    modal rates are not measured. With clamped–free modes Φ'(0) = 0 and both are the readings.
+    Ideal sensors (``conv.active`` False): the readings are the coordinates, copied.
+    """
+    nj, nf = conv.slope.shape
+    if not conv.active:
+        for i in range(nj):
+            q_r[i] = pos[i]
+            qd_r[i] = vel[i]
+        for j in range(nf):
+            q_f[j] = strain[j]
+        return
+    for j in range(nf):
+        a = 0.0
+        for g in range(strain.shape[0]):
+            c = conv.inverse[j, g]
+            if c != 0.0:
+                a += c * ((strain[g] - conv.bias[g]) / conv.gain[g])
+        q_f[j] = a
+    started = conv.started[0]
+    for i in range(nj):
+        angle, rate = pos[i], vel[i]
+        for j in range(nf):
+            c = conv.slope[i, j]
+            if c != 0.0:
+                angle -= c * q_f[j]
+                if started:
+                    rate -= c * ((q_f[j] - conv.previous[j]) / conv.dt)
+        q_r[i] = angle
+        qd_r[i] = rate
+    for j in range(nf):
+        conv.previous[j] = q_f[j]
+    conv.started[0] = True

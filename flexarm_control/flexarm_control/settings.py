@@ -16,6 +16,7 @@ from flexarm_sim.parameter_table import Setting, validate
 from flexarm_sim.plant_settings import CONTROL_PERIOD, DEFAULT_ARM
 
 from .controllers import ClosedLoopController, ComputedTorqueController, OpenLoopController
+from .measurements import conversion
 from .defaults import DEFAULT_DURATION, DEFAULT_OBSERVER_GAINS, DEFAULT_TRAJECTORY
 from .tip_tracking import TipTrackingController
 from .trajectories import TRAJECTORY_SCHEMA, make_trajectory
@@ -138,6 +139,7 @@ def build_controller(values: dict, plant_modes_per_link=None):
     arm = nominal_arm(values)
     traj = build_trajectory(values, arm.params)
     dt, duration = values["control_period"], max(values["run_duration"], traj.duration)
+    conversion(arm, dt)  # refuses a sensor map that cannot give the model's coordinates
     payload = values["payload_estimate"]
     if values["payload_max"] > payload:
         payload = (payload, values["payload_max"])

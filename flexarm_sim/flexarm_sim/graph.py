@@ -84,15 +84,20 @@ TIP_POSITION = Topic("tip_position", PointStamped)
 EFFORT_COMMANDS = Topic("effort_controller/commands", Float64MultiArray, stamped=False)
 OBSERVER_ESTIMATE = Topic("observer/estimate", JointState)
 CONTROLLER_DIAGNOSTICS = Topic("controller/diagnostics", Float64MultiArray, stamped=False)
+#: the plant's true state with every sample (plant ``ground_truth``): names = joint names then mode
+#: names (``link<i>_mode<j>``), position = q, velocity = q̇ — what the sensors measure from
+GROUND_TRUTH = Topic("plant/ground_truth", JointState)
 #: the payload identification's output, one per answered sample while identification is on:
 #: data = [sample time (s), m̂ (kg), σ_m (kg), payload in use (kg), samples in the fit]
 PAYLOAD_ESTIMATE = Topic("controller/payload_estimate", Float64MultiArray, stamped=False)
 
 #: every topic of a trial
 TRIAL_TOPICS = (CLOCK, JOINT_STATES, STRAIN_GAUGES, TIP_POSITION, EFFORT_COMMANDS, OBSERVER_ESTIMATE,
-                CONTROLLER_DIAGNOSTICS, PAYLOAD_ESTIMATE)
-#: trial topics a trial may leave empty (published only when the controller's setting is on)
-OPTIONAL_TRIAL_TOPICS = (PAYLOAD_ESTIMATE,)
+                CONTROLLER_DIAGNOSTICS, PAYLOAD_ESTIMATE, GROUND_TRUTH)
+#: trial topics a trial may leave empty (published only when the controller's or plant's setting is on)
+OPTIONAL_TRIAL_TOPICS = (PAYLOAD_ESTIMATE, GROUND_TRUTH)
+#: the plant's optional per-sample topics (one message per sample when on), published right after ``clock``
+PLANT_OPTIONAL_TOPICS = (GROUND_TRUTH,)
 #: the plant's per-sample topics (one stamp each), /clock first, the controller's inputs last
 PLANT_SAMPLE_TOPICS = (CLOCK, STRAIN_GAUGES, TIP_POSITION, JOINT_STATES)
 #: what the controller subscribes

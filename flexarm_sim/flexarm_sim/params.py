@@ -16,6 +16,8 @@ from pathlib import Path
 
 import yaml
 
+from .sensors import SensorError, SensorSpec, parse_sensors
+
 MODE_SHAPES = ("pinned_pinned", "clamped_free")
 
 
@@ -122,6 +124,8 @@ class ArmParams:
     payload: PayloadParams = field(default_factory=PayloadParams)
     gravity: tuple[float, float] = (0.0, 0.0)
     name: str = "arm"
+    #: the ``sensors:`` section (flexarm_sim.sensors); None: the ideal sensors of the seeds
+    sensors: SensorSpec | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "links", tuple(self.links))
@@ -137,6 +141,11 @@ class ArmParams:
         object.__setattr__(self, "gravity", tuple(float(g) for g in self.gravity))
         if not isinstance(self.name, str):
             raise ParameterError(f"name must be a string, got {self.name!r}")
+        if self.sensors is not None and not isinstance(self.sensors, SensorSpec):
+            try:
+                object.__setattr__(self, "sensors", parse_sensors(self.sensors, self.links))
+            except SensorError as exc:
+                raise ParameterError(str(exc)) from None
 
     @property
     def n_joints(self) -> int:
@@ -165,7 +174,7 @@ class ArmParams:
         """An arm from its description (the arm-file layout); ParameterError names the field."""
         if not isinstance(data, dict):
             raise ParameterError(f"an arm description is a mapping, got {type(data).__name__}")
-        known = {"name", "source", "notes", "links", "joints", "payload", "gravity"}
+        known = {"name", "source", "notes", "links", "joints", "payload", "gravity", "sensors"}
         unknown = set(data) - known
         if unknown:
             raise ParameterError(f"unknown arm keys {sorted(unknown)}; known: {sorted(known)}")
@@ -173,7 +182,7 @@ class ArmParams:
         joints = [_build(JointParams, d, f"joints[{i}]") for i, d in enumerate(_records(data, "joints"))]
         payload = _build(PayloadParams, data.get("payload") or {}, "payload")
         return cls(links=links, joints=joints, payload=payload, gravity=_value(data.get("gravity", (0.0, 0.0))),
-                   name=_value(data.get("name", "arm")))
+                   name=_value(data.get("name", "arm")), sensors=data.get("sensors"))
 
     @classmethod
     def from_yaml(cls, path) -> "ArmParams":

@@ -1,8 +1,11 @@
 """Plant node: the simulated flexible arm behind ros2_control-style topics.
 
 Publishes ``joint_states`` (effort = applied torque), ``strain_gauges``
-(modal amplitudes), ``tip_position`` and, in lockstep, ``clock`` (first: a
-sample's topics in the order of graph.PLANT_SAMPLE_TOPICS); takes torques on
+(modal amplitudes; with the arm file's ``sensors:`` section the encoders' hub angles and
+rates and the gauges' readings instead, flexarm_sim.sensors), ``tip_position``, with the
+``ground_truth`` setting the true state on ``plant/ground_truth`` and, in lockstep,
+``clock`` (first: a sample's topics in the order of graph.PLANT_SAMPLE_TOPICS, the
+ground truth right after the clock); takes torques on
 ``effort_controller/commands``. Lockstep: every accepted command advances the
 simulation by one control period and publishes the next sample; realtime: a
 timer steps at the control rate, holding the last command, and a watchdog
@@ -29,12 +32,14 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from .cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock
-from .graph import (CLOCK, COMMAND_QUEUE, EFFORT_COMMANDS, JOINT_STATES, PLANT_NODE, PLANT_SAMPLE_TOPICS, RESET,
-                    STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher, run_node, subscription)
+from .graph import (CLOCK, COMMAND_QUEUE, EFFORT_COMMANDS, GROUND_TRUTH, JOINT_STATES, PLANT_NODE,
+                    PLANT_SAMPLE_TOPICS, RESET, STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher,
+                    run_node, subscription)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
 from .plant_settings import APPLIED_AT_RESET, ARM, PLANT_SETTINGS, validate_plant_settings
 from .refusals import RefusalLog, Refused
+from .sensors import SensorMap
 from .simulator import SimulationError, Simulator, validate_command
 
 
@@ -52,16 +57,26 @@ class PlantNode(Node):
         self._sim_settings = dict(substeps=values["substeps"], integrator=values["integrator"])
         self.joint_names = self.base_arm.joint_names()
         self.mode_names = self.base_arm.mode_names()
-        n = self.base_arm.n_joints
+        self.sensor_map = SensorMap(self.base_arm)
+        n, n_dof = self.base_arm.n_joints, self.base_arm.n_dof
         # messages published and taken as CDR bytes (flexarm_sim.cdr), each of a fixed shape
         self.codecs = {JOINT_STATES.name: JointStateCodec(self.joint_names, n, n, n),
-                       STRAIN_GAUGES.name: JointStateCodec(self.mode_names, self.base_arm.n_modes),
+                       STRAIN_GAUGES.name: JointStateCodec(self.sensor_map.strain_names, self.sensor_map.n_strain),
                        TIP_POSITION.name: PointStampedCodec("base"),
-                       EFFORT_COMMANDS.name: Float64MultiArrayCodec(n)}
+                       EFFORT_COMMANDS.name: Float64MultiArrayCodec(n),
+                       GROUND_TRUTH.name: JointStateCodec(self.joint_names + self.mode_names, n_dof, n_dof)}
 
         #: the sample's publishers in the order of PLANT_SAMPLE_TOPICS (clock only in lockstep)
         self.publishers_by_topic = {t.name: publisher(self, t) for t in PLANT_SAMPLE_TOPICS
                                     if t is not CLOCK or self.mode == "lockstep"}
+        # always offered, so that recorders match it; published only with the ground_truth setting,
+        # right after the clock
+        ground_truth = publisher(self, GROUND_TRUTH)
+        self.ground_truth = values["ground_truth"]
+        if self.ground_truth:
+            order = list(self.publishers_by_topic.items())
+            at = 1 if CLOCK.name in self.publishers_by_topic else 0
+            self.publishers_by_topic = dict(order[:at] + [(GROUND_TRUTH.name, ground_truth)] + order[at:])
         subscription(self, EFFORT_COMMANDS, self._on_command, COMMAND_QUEUE, raw=True)
         self.steady = RclClock(clock_type=ClockType.STEADY_TIME)
         self.refusals = RefusalLog(self.get_logger().warning)
@@ -168,12 +183,15 @@ class PlantNode(Node):
             t_ns = self.get_clock().now().nanoseconds
         n = arm.n_joints
         q, qd = sim.q, sim.qd
-        measured_q, measured_qd, measured_f = q[:n], qd[:n], q[n:]
+        if self.sensor_map.ideal:
+            measured_q, measured_qd, measured_f = q[:n], qd[:n], q[n:]
+        else:
+            measured_q, measured_qd, measured_f = self.sensor_map.read(q, qd)
         pos_std, vel_std, strain_std = self.noise
         if pos_std or vel_std or strain_std:
             measured_q = measured_q + pos_std * self.rng.standard_normal(n)
             measured_qd = measured_qd + vel_std * self.rng.standard_normal(n)
-            measured_f = measured_f + strain_std * self.rng.standard_normal(arm.n_modes)
+            measured_f = measured_f + strain_std * self.rng.standard_normal(measured_f.shape[0])
         tip = arm.tip_position(q)
         codecs = self.codecs
         messages = {CLOCK.name: encode_clock(t_ns),
@@ -181,6 +199,8 @@ class PlantNode(Node):
                     TIP_POSITION.name: codecs[TIP_POSITION.name].encode(t_ns, float(tip[0]), float(tip[1])),
                     JOINT_STATES.name: codecs[JOINT_STATES.name].encode(t_ns, measured_q, measured_qd,
                                                                        sim.applied_torque)}
+        if self.ground_truth:
+            messages[GROUND_TRUTH.name] = codecs[GROUND_TRUTH.name].encode(t_ns, q, qd)
         for name, pub in self.publishers_by_topic.items():
             pub.publish(messages[name])
 
