@@ -13,8 +13,8 @@ recorded type, on its recorded (absolute) name, as the recorded CDR bytes (rclpy
 ``Publisher.publish(bytes)`` publishes a serialized message as is), spaced by the recorded log
 times divided by ``rate``.
 
-Lockstep mode: the recorded plant samples (``clock``, ``strain_gauges``, ``tip_position``,
-``joint_states`` of one stamp, see :func:`lockstep_samples`) are published one at a time, and
+Lockstep mode: the recorded plant samples (``clock``, ``plant/ground_truth`` if recorded,
+``strain_gauges``, ``tip_position``, ``joint_states`` of one stamp, see :func:`lockstep_samples`) are published one at a time, and
 the next one only after the consumer's command on ``effort_controller/commands`` arrived, so
 a fresh controller computes its own commands for the recorded measurements.  These names are
 resolved in the replay's namespace: a bag recorded from an arm in ``/arm1`` (topics
@@ -48,7 +48,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, PLANT_SAMPLE_TOPICS,
+from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, PLANT_TOPIC_ORDER,
                                REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init, stamp,
                                subscription)
 from flexarm_sim.parameter_table import Setting
@@ -57,7 +57,7 @@ from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 from .bag import BagError, BagMessage, BagWriter, bag_info, message_class, read_bag
 
 #: the plant's per-sample topics in the root namespace, in the order a lockstep replay publishes them
-PLANT_TOPICS = tuple(topic.in_namespace() for topic in PLANT_SAMPLE_TOPICS)
+PLANT_TOPICS = tuple(topic.in_namespace() for topic in PLANT_TOPIC_ORDER)
 #: message types whose CDR payload starts with a builtin_interfaces/Time (a header or the clock)
 _STAMP_FIRST = frozenset({
     "rosgraph_msgs/msg/Clock", "std_msgs/msg/Header", "sensor_msgs/msg/JointState",
@@ -191,7 +191,7 @@ class ReplayNode(Node):
         super().__init__(REPLAY_NODE)
         # lockstep names, resolved in the replay's namespace (a timed replay uses the recorded ones)
         namespace = self.get_namespace()
-        self.plant_topics = tuple(topic.in_namespace(namespace) for topic in PLANT_SAMPLE_TOPICS)
+        self.plant_topics = tuple(topic.in_namespace(namespace) for topic in PLANT_TOPIC_ORDER)
         self.clock_topic = CLOCK.in_namespace(namespace)
         self.command_topic = EFFORT_COMMANDS.in_namespace(namespace)
         self.consumer_inputs = tuple(topic.in_namespace(namespace) for topic in CONTROLLER_INPUTS)

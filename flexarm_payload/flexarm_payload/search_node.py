@@ -32,8 +32,8 @@ from std_srvs.srv import Trigger
 
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
 from flexarm_sim.cdr import JointStateDecoder, decode_float64_multi_array, decode_point_stamped
-from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, JOINT_STATES, OPTIONAL_TRIAL_TOPICS,
-                               PAYLOAD_ESTIMATE, PLANT_SAMPLE_TOPICS,
+from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, GROUND_TRUTH, JOINT_STATES,
+                               OPTIONAL_TRIAL_TOPICS, PAYLOAD_ESTIMATE, PLANT_OPTIONAL_TOPICS, PLANT_SAMPLE_TOPICS,
                                RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
                                cdr_stamp_ns, create_node, declare_settings, init, make_executor, service_name,
                                spin, subscription)
@@ -49,7 +49,7 @@ def _expected_count(topic, n: int, optional=()) -> int:
     ``optional`` topics the controller does not publish in this trial)."""
     if topic in OPTIONAL_TRIAL_TOPICS and topic not in optional:
         return 0
-    return n + 1 if topic in PLANT_SAMPLE_TOPICS else n
+    return n + 1 if topic in PLANT_SAMPLE_TOPICS or topic in PLANT_OPTIONAL_TOPICS else n
 
 
 def _never_called(_msg):
@@ -152,6 +152,8 @@ class TrialRecorder:
         with self._lock:
             if self._writer is None or sent_ns < self._since_ns:
                 return  # not recording, or sent before this trial
+            if topic in PLANT_OPTIONAL_TOPICS and topic not in self.optional:
+                return  # not a topic of this trial's bag
             if topic.stamped:
                 if not self._trial[topic.name].accept(t_ns):
                     return  # before the trial's t = 0, or a heartbeat republish
@@ -166,6 +168,8 @@ class TrialRecorder:
         """Record a new trial to ``bag_path``; ``optional``: the OPTIONAL_TRIAL_TOPICS it has."""
         writer = BagWriter(bag_path, overwrite=True, custom_data=custom_data)
         for topic in TRIAL_TOPICS:
+            if topic in PLANT_OPTIONAL_TOPICS and topic not in optional:
+                continue  # a bag of a plant without it has no such channel
             writer.add_topic(self.bag_names[topic.name], topic.type_name, "reliable")
         with self._lock:
             self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
@@ -225,6 +229,7 @@ class SearchNode(Node):
         self.plant, self.controller = values["plant_node"], values["controller_node"]
         self.recorder = TrialRecorder(self)
         self.period_ns = self.heartbeat_period = None  # from the plant, in configure()
+        self.plant_ground_truth = False  # whether the plant publishes plant/ground_truth (configure())
         # clients made once, here: the search runs in the main thread while the executor spins
         self.parameter_clients = {node: AsyncParameterClient(self, node) for node in (self.plant, self.controller)}
         self.reset_clients = {node: self.create_client(Trigger, service_name(node, RESET))
@@ -273,13 +278,15 @@ class SearchNode(Node):
     # ------------------------------------------------------------ search
     def configure(self) -> SearchConfig:
         """SearchConfig from this node's parameters and the running plant's and controller's."""
-        plant = self.remote_parameters(self.plant, [*PLANT_CONFIG_SETTINGS, "mode", HEARTBEAT_PERIOD.name])
+        plant = self.remote_parameters(self.plant, [*PLANT_CONFIG_SETTINGS, "mode", HEARTBEAT_PERIOD.name,
+                                                    "ground_truth"])
         if plant.get("mode") != "lockstep":
             raise ValueError("the search needs the plant in lockstep mode")
         controller = self.remote_parameters(self.controller, [s.name for s in CONTROLLER_SETTINGS])
         controller.pop("control_period", None)
         self.period_ns = int(round(plant["control_period"] * 1e9))
         self.heartbeat_period = plant[HEARTBEAT_PERIOD.name]
+        self.plant_ground_truth = bool(plant.get("ground_truth", False))
         values = {name: plant[name] for name in PLANT_CONFIG_SETTINGS}
         values.update({name: self.value(name) for name in CONFIG_SETTINGS})
         return SearchConfig(controller=controller, **values)
@@ -294,7 +301,8 @@ class SearchNode(Node):
         self.reset(self.controller)  # from now on it answers only a new trial's sample at t = 0 ...
         time.sleep(RESET_SETTLE)  # ... and the commands it sent before have reached the plant
         n = int(round(config.duration * 1e9 / self.period_ns))
-        optional = (PAYLOAD_ESTIMATE,) if config.controller["identification.enabled"] else ()
+        optional = (((PAYLOAD_ESTIMATE,) if config.controller["identification.enabled"] else ())
+                    + ((GROUND_TRUTH,) if self.plant_ground_truth else ()))
         self.recorder.start(bag_path, {"payload_kg": repr(payload), "trial_index": str(index),
                                        "config_digest": config.digest()}, self.period_ns, optional)
         try:
@@ -336,6 +344,10 @@ class SearchNode(Node):
         q_ref = np.array([by_time[k] for k in range(n)])
         tau = np.array([joints[s][4] for s in stamps[1:]])  # applied over [t_k, t_k+1)
         qd = np.array([joints[s][3] for s in stamps[:n]])
+        if messages[GROUND_TRUTH.name]:  # the joint rates themselves (joint_states: the encoders' hub rates)
+            truth_decoder = JointStateDecoder()
+            truth = {t: truth_decoder.decode(d) for t, d in messages[GROUND_TRUTH.name]}
+            qd = np.array([np.asarray(truth[s][3])[:nj] for s in stamps[:n]])
         return trial_verdict(config, payload, t, tip, q_ref, tau, qd)
 
     def settle(self, timeout: float = 60.0):

@@ -152,13 +152,18 @@ def gauge_names(spec: SensorSpec) -> list[str]:
     return names
 
 
+#: shape families clamped at the hub: φ'(0) = 0 by the boundary condition (exactly, not to rounding)
+CLAMPED_SHAPES = ("clamped_free", "clamped_loaded")
+
+
 def root_slopes(arm) -> np.ndarray:
     """(n_joints, n_modes): w_i'(0) per unit modal amplitude, i.e. φ_ij'(0) in link i's block."""
     out = np.zeros((arm.n_joints, arm.n_modes))
     start = 0
     for i, (lp, m) in enumerate(zip(arm.params.links, arm.modes_per_link)):
-        _, dphi, _ = mode_shapes(lp.mode_shape, m, lp.length, [0.0])
-        out[i, start:start + m] = dphi[:, 0]
+        if lp.mode_shape not in CLAMPED_SHAPES:
+            _, dphi, _ = mode_shapes(lp.mode_shape, m, lp.length, [0.0])
+            out[i, start:start + m] = dphi[:, 0]
         start += m
     return out
 
