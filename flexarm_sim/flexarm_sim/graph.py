@@ -98,10 +98,10 @@ TRIAL_TOPICS = (CLOCK, JOINT_STATES, STRAIN_GAUGES, TIP_POSITION, EFFORT_COMMAND
 OPTIONAL_TRIAL_TOPICS = (PAYLOAD_ESTIMATE, GROUND_TRUTH)
 #: the plant's optional per-sample topics (one message per sample when on), published right after ``clock``
 PLANT_OPTIONAL_TOPICS = (GROUND_TRUTH,)
-#: every topic the plant may publish with a sample, in its publishing order
-PLANT_TOPIC_ORDER = (CLOCK, *PLANT_OPTIONAL_TOPICS, *PLANT_SAMPLE_TOPICS[1:])
 #: the plant's per-sample topics (one stamp each), /clock first, the controller's inputs last
 PLANT_SAMPLE_TOPICS = (CLOCK, STRAIN_GAUGES, TIP_POSITION, JOINT_STATES)
+#: every topic the plant may publish with a sample, in its publishing order
+PLANT_TOPIC_ORDER = (CLOCK, *PLANT_OPTIONAL_TOPICS, *PLANT_SAMPLE_TOPICS[1:])
 #: what the controller subscribes
 CONTROLLER_INPUTS = (JOINT_STATES, STRAIN_GAUGES)
 
