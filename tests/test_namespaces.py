@@ -9,7 +9,7 @@ from rosbags.rosbag2 import Reader
 from flexarm_payload.cli import config_from_sections, load_params_file
 from flexarm_payload.search import run_search
 from flexarm_payload.search_settings import SEARCH_SETTINGS
-from flexarm_sim.graph import CONTROLLER_NODE, PLANT_NODE, TRIAL_TOPICS
+from flexarm_sim.graph import CONTROLLER_NODE, PLANT_NODE, PLANT_OPTIONAL_TOPICS, TRIAL_TOPICS
 from rosgraph import NodeProcess
 from test_search import SHORT
 
@@ -73,5 +73,7 @@ def test_two_namespaced_arms_run_side_by_side_with_one_search_each(ros_env, tmp_
         for trial in graph["trials"]:
             with Reader(tmp_path / arm / trial["bag"]) as reader:
                 counts = {c.topic: c.msgcount for c in reader.connections}
-            assert set(counts) == {topic.in_namespace(f"/{arm}") for topic in TRIAL_TOPICS}, (arm, counts)
+            # every trial topic but the plant's optional ones it does not publish (ground truth: off here)
+            assert set(counts) == {topic.in_namespace(f"/{arm}") for topic in TRIAL_TOPICS
+                                   if topic not in PLANT_OPTIONAL_TOPICS}, (arm, counts)
             assert counts[f"/{arm}/joint_states"] == n + 1 and counts[f"/{arm}/effort_controller/commands"] == n

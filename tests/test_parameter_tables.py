@@ -1,6 +1,7 @@
 """The declared-once parameter tables of the plant, controller and search nodes."""
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 
@@ -28,8 +29,11 @@ def test_one_entry_per_parameter_with_a_description(table):
 def test_the_plant_table_holds_its_parameters_with_arm_dependent_defaults():
     params = ArmParams.from_yaml("mlcc_table1")
     values = validate_plant_settings({}, params)
-    assert len(PLANT_SETTINGS) == len(values) == 15
+    assert len(PLANT_SETTINGS) == len(values) == 16
     assert values["payload_mass"] == params.payload.mass
+    assert values["ground_truth"] is False  # no sensors: section: joint_states and strain_gauges are the truth
+    gauged = ArmParams.from_yaml(Path(__file__).parent / "arms" / "gauged_table1.yaml")
+    assert validate_plant_settings({}, gauged)["ground_truth"] is True
     assert values["initial_joint_positions"] == [0.0, 0.0]
 
 

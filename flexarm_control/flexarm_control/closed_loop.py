@@ -274,14 +274,14 @@ def _sensing(plant_arm: FlexibleArm, controller, dt: float) -> Sensing:
             not smap.ideal and smap.strain_names != sensors.gauge_names(nominal_arm.params.sensors)):
         raise ValueError("the plant's sensors (its arm file's sensors: section) are not the controller's")
     nj = plant_arm.n_joints
-    if smap.ideal:
-        uses_modes = isinstance(controller, ClosedLoopController) or getattr(
-            controller, "identification", None) is not None
-        sel = _selection(plant_arm, controller) if uses_modes else np.arange(plant_arm.n_modes, dtype=np.int64)
-        conv = measurements.conversion(nominal_arm, dt)
+    uses_modes = isinstance(controller, ClosedLoopController) or getattr(controller, "identification", None) is not None
+    if not smap.ideal:
+        sel = np.zeros(0, np.int64)  # the conversion gives the controller's modes
+    elif uses_modes:
+        sel = _selection(plant_arm, controller)
     else:
-        sel = np.zeros(0, np.int64)
-        conv = measurements.conversion(nominal_arm, dt)
+        sel = np.arange(plant_arm.n_modes, dtype=np.int64)
+    conv = measurements.conversion(nominal_arm, dt)
     nf = sel.shape[0] if smap.ideal else nominal_arm.n_modes
     return Sensing(not smap.ideal, smap.data, conv, sel, np.empty(nj), np.empty(nj), np.empty(smap.n_strain),
                    np.empty(nj), np.empty(nj), np.empty(nf))

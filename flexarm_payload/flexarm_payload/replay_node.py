@@ -48,8 +48,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, PLANT_TOPIC_ORDER,
-                               REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init, stamp,
+from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, PLANT_SAMPLE_TOPICS,
+                               PLANT_TOPIC_ORDER, REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init, stamp,
                                subscription)
 from flexarm_sim.parameter_table import Setting
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
@@ -57,7 +57,8 @@ from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 from .bag import BagError, BagMessage, BagWriter, bag_info, message_class, read_bag
 
 #: the plant's per-sample topics in the root namespace, in the order a lockstep replay publishes them
-PLANT_TOPICS = tuple(topic.in_namespace() for topic in PLANT_TOPIC_ORDER)
+#: (a recorded plant/ground_truth too, right after the clock: graph.PLANT_TOPIC_ORDER)
+PLANT_TOPICS = tuple(topic.in_namespace() for topic in PLANT_SAMPLE_TOPICS)
 #: message types whose CDR payload starts with a builtin_interfaces/Time (a header or the clock)
 _STAMP_FIRST = frozenset({
     "rosgraph_msgs/msg/Clock", "std_msgs/msg/Header", "sensor_msgs/msg/JointState",
@@ -236,11 +237,13 @@ class ReplayNode(Node):
             plant = [t for t in self.plant_topics if t in selected]
             self.samples = lockstep_samples(cfg.bag, plant)
             if not self.samples:
+                optional = {topic.in_namespace(self.get_namespace()) for topic in PLANT_TOPIC_ORDER
+                            if topic not in PLANT_SAMPLE_TOPICS}
                 recorded = sorted(t for t in types if t.endswith(f"/{CLOCK.name}") and t != self.clock_topic)
                 hint = (f"; the bag has {', '.join(recorded)}: run the replay in that namespace "
                         "(--ros-args -r __ns:=/...)" if recorded else "")
                 raise BagError(cfg.bag, f"no plant samples to replay in lockstep (none of "
-                                        f"{', '.join(self.plant_topics)}){hint}")
+                                        f"{', '.join(t for t in self.plant_topics if t not in optional)}){hint}")
             commands = recorded_commands(cfg.bag, self.command_topic)
             self.expected = expected_answers(self.samples, commands)
             self.recorded = commands
