@@ -13,8 +13,10 @@ from rosbags.typesys import Stores, get_typestore
 
 from flexarm_payload.bag import check_message_order
 from flexarm_payload.cli import config_from_sections, load_params_file
+from flexarm_payload.replay_node import lockstep_samples
 from flexarm_payload.search import in_process_trial, run_search
 from flexarm_sim import ArmParams, FlexibleArm, kernels
+from flexarm_sim.graph import PLANT_TOPIC_ORDER
 from flexarm_sim.sensors import SensorMap
 from rosgraph import NodeProcess, run_to_exit
 
@@ -81,6 +83,9 @@ def test_graph_search_on_sensor_readings_equals_in_process_bit_for_bit(ros_env, 
     assert np.array_equal(np.array([p for p, _ in got["/joint_states"]]), np.array([r[0] for r in readings]))
     assert np.array_equal(np.array([p for p, _ in got["/strain_gauges"]]), np.array([r[2] for r in readings]))
     assert not np.array_equal(np.array([r[0] for r in readings]), rec["q"][:n + 1, :2])  # quantised
+    # a lockstep replay takes the recorded ground truth with each sample (graph.PLANT_TOPIC_ORDER)
+    samples = lockstep_samples(out / trial["bag"], [t.in_namespace() for t in PLANT_TOPIC_ORDER])
+    assert len(samples) == n + 1 and all("/plant/ground_truth" in sample for _, sample in samples)
 
 
 def _efforts(bag) -> np.ndarray:

@@ -99,7 +99,8 @@ def test_without_sensors_section_the_readings_are_the_coordinates():
 
 # ------------------------------------------------------------------ the arm file
 @pytest.mark.parametrize("change, reason", [
-    (lambda s: s["strain_gauges"].append({"link": 1, "position": 1.5}), r"strain_gauges\[0\].position 1.5 m is outside link 1"),
+    (lambda s: s["strain_gauges"].append({"link": 1, "position": 1.5}),
+     r"strain_gauges\[0\].position 1.5 m is outside link 1"),
     (lambda s: s["strain_gauges"].append({"link": 3, "position": 0.1}), r"strain_gauges\[0\].link: unknown link 3"),
     (lambda s: s["encoders"].__setitem__(1, {"joint": 7}), r"encoders\[1\].joint: unknown joint 7"),
     (lambda s: s["encoders"].pop(), r"joint 2 has 0 encoders"),

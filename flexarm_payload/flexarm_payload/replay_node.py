@@ -14,11 +14,11 @@ recorded type, on its recorded (absolute) name, as the recorded CDR bytes (rclpy
 times divided by ``rate``.
 
 Lockstep mode: the recorded plant samples (``clock``, ``plant/ground_truth`` if recorded,
-``strain_gauges``, ``tip_position``, ``joint_states`` of one stamp, see :func:`lockstep_samples`) are published one at a time, and
-the next one only after the consumer's command on ``effort_controller/commands`` arrived, so
-a fresh controller computes its own commands for the recorded measurements.  These names are
-resolved in the replay's namespace: a bag recorded from an arm in ``/arm1`` (topics
-``/arm1/clock`` ...) is replayed in lockstep with ``--ros-args -r __ns:=/arm1``, against a
+``strain_gauges``, ``tip_position``, ``joint_states`` of one stamp, see :func:`lockstep_samples`)
+are published one at a time, and the next one only after the consumer's command on
+``effort_controller/commands`` arrived, so a fresh controller computes its own commands for the
+recorded measurements.  These names are resolved in the replay's namespace: a bag recorded from
+an arm in ``/arm1`` (topics ``/arm1/clock`` ...) is replayed in lockstep with ``--ros-args -r __ns:=/arm1``, against a
 controller in ``/arm1`` (its ``controller/reset`` is ``/arm1/controller/reset``); no names are
 mapped.  The recorded commands are not republished; the answers are compared with them at the
 end (and written, with the samples, to ``--output`` if given).  Samples the recording left
@@ -49,8 +49,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, PLANT_SAMPLE_TOPICS,
-                               PLANT_TOPIC_ORDER, REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init, stamp,
-                               subscription)
+                               PLANT_TOPIC_ORDER, REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init,
+                               stamp, subscription)
 from flexarm_sim.parameter_table import Setting
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 

@@ -13,8 +13,9 @@ Names are relative (ROS convention): in the root namespace the topics are
 run side by side. ``clock`` too: a namespaced node with ``use_sim_time`` remaps
 ``/clock:=/arm1/clock``.
 
-Lockstep: the plant publishes a sample (``clock``, ``strain_gauges``,
-``tip_position``, ``joint_states``, one stamp, in this order), the controller
+Lockstep: the plant publishes a sample (``clock``, ``plant/ground_truth`` when the plant's
+``ground_truth`` is on, ``strain_gauges``, ``tip_position``, ``joint_states``, one stamp, in
+this order), the controller
 answers it with one command on ``effort_controller/commands``, the plant steps
 one control period and publishes the next sample. After ``controller/reset``
 then ``plant/reset`` a trial starts at stamp 0; each stamp is answered once (a
