@@ -32,7 +32,6 @@ from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_C
                                OBSERVER_ESTIMATE, PAYLOAD_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate,
                                cdr_stamp_ns, declare_settings, publisher, run_node, subscription)
 from flexarm_sim.refusals import RefusalLog, Refused
-
 from flexarm_sim.sensors import gauge_names
 
 from .measurements import Plausibility, conversion, convert, further_modes, restart, select
