@@ -54,7 +54,7 @@ def test_names_in_any_order_and_a_plants_further_modes_are_accepted():
 def test_implausible_samples_are_refused_by_the_documented_bounds():
     controller = build_controller({})
     check = Plausibility(controller.arm).check
-    speeds = np.array(controller.arm.params.no_load_speeds())
+    speeds = controller.arm.params.motor_limits().no_load_speed
     check(np.zeros(2), RATE_LIMIT * speeds, np.zeros(2))  # at the bound: plausible
     for qd_r, q_f in ((np.array([1e160, 0.0]), np.zeros(2)), (np.zeros(2), np.array([0.0, 1e3])),
                       (np.array([np.nan, 0.0]), np.zeros(2))):

@@ -44,6 +44,7 @@ def test_integrator_path_equals_full_path_bit_for_bit_and_reference(name):
 def test_rk4_step_matches_numpy_rk4_of_the_reference_dynamics(name):
     arm = ARMS[name]()
     km, m_p, i_p, n = arm.kernel_model, arm.payload_mass, arm.payload_inertia, arm.n_dof
+    km = km._replace(clamp=np.zeros(1, dtype=np.int64))  # τ as given (the motor limit: test_motor_models)
     rng = np.random.default_rng(5)
     dt, substeps = 1e-3, 4
     for q, qd in random_states(arm, 3, rng):

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.motor import torque_speed_limits
 from flexarm_control.trajectories import yao1993_trajectory
 from flexarm_payload.openloop import (
     IterationRule, open_loop_mlcc, open_loop_mlcc_bisection, open_loop_response, open_loop_trial)
@@ -38,7 +39,7 @@ def synthetic(k=101, dev=0.0, tau=0.1, qd=0.0, n=2):
 
 def test_trial_pass():
     t, tip, ref, tau, qd = synthetic(dev=0.004, tau=0.3)
-    v = evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, 0.01)
+    v = evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01)
     assert v.passed and v.violated == () and v.first_violation_time is None
     assert v.max_deviation == pytest.approx(0.004)
     assert v.max_torque_ratio == pytest.approx(0.3)
@@ -50,7 +51,7 @@ def test_trial_pass():
 def test_trial_accuracy_fail():
     t, tip, ref, tau, qd = synthetic(tau=0.2)
     tip[60:, 1] += 0.02                            # 20 mm off from t = 0.6 s
-    v = evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, 0.01)
+    v = evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01)
     assert not v.passed and v.binding_constraint == 'accuracy' and v.violated == ('accuracy',)
     assert v.first_violation_time == pytest.approx(0.6)
     assert v.max_deviation == pytest.approx(0.02)
@@ -61,9 +62,9 @@ def test_trial_torque_fail_velocity_dependent_envelope():
     # τ_U = K1 − K2 q̇ = 1 − (1/2)·1 = 0.5 at q̇ = 1 rad/s: τ = 0.6 violates, 0.4 does not
     t, tip, ref, tau, qd = synthetic(tau=0.4, qd=1.0)
     stall, nl = [1.0, 1.0], [2.0, 2.0]
-    assert evaluate_trial(t, tip, ref, tau, qd, stall, nl, 0.01).passed
+    assert evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(stall, nl), 0.01).passed
     tau[30:40, 1] = 0.6
-    v = evaluate_trial(t, tip, ref, tau, qd, stall, nl, 0.01)
+    v = evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(stall, nl), 0.01)
     assert not v.passed and v.binding_constraint == 'actuator'
     assert v.first_violation_time == pytest.approx(0.3)
     assert v.max_torque_ratio == pytest.approx(1.2)
@@ -71,10 +72,10 @@ def test_trial_torque_fail_velocity_dependent_envelope():
     assert v.joint_time_of_max_ratio[1] == pytest.approx(0.3)
     # negative torque against τ_L = −K1 − K2 q̇ = −1.5
     tau2 = np.full_like(tau, -1.6)
-    assert evaluate_trial(t, tip, ref, tau2, qd, stall, nl, 0.01).binding_constraint == 'actuator'
+    assert evaluate_trial(t, tip, ref, tau2, qd, torque_speed_limits(stall, nl), 0.01).binding_constraint == 'actuator'
     # the actuator alone: accuracy ignored
     tip[:, 0] += 1.0
-    assert evaluate_trial(t, tip, ref, tau * 0.5, qd, stall, nl, 0.01,
+    assert evaluate_trial(t, tip, ref, tau * 0.5, qd, torque_speed_limits(stall, nl), 0.01,
                           constraints=('actuator',)).passed
 
 
@@ -82,7 +83,7 @@ def test_trial_both_violated_names_the_first():
     t, tip, ref, tau, qd = synthetic(tau=0.2)
     tip[70:, 0] += 0.05
     tau[20:, 0] = 2.0
-    v = evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, 0.01)
+    v = evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01)
     assert set(v.violated) == {'actuator', 'accuracy'}
     assert v.binding_constraint == 'actuator' and v.first_violation_time == pytest.approx(0.2)
     assert v.first_accuracy_violation == pytest.approx(0.7)
@@ -91,19 +92,19 @@ def test_trial_both_violated_names_the_first():
 def test_saturation_time_exact_on_step_and_closed_loop_mode():
     t, tip, ref, tau, qd = synthetic(tau=0.5)
     tau[50:, 0] = 1.0                              # at the envelope (q̇ = 0: τ_U = T_s) from 0.5 s
-    v = evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, 0.01)
+    v = evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01)
     assert v.passed                                # at, not over, the bound
     assert v.saturation_time == pytest.approx(0.5, abs=1e-12)
     assert v.joint_saturation_time == pytest.approx((0.5, 0.0), abs=1e-12)
     # a closed-loop trial whose command exceeded the envelope: saturation is information only
     tau[50:, 0] = 3.0
-    open_v = evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, 0.01, mode='open_loop')
-    closed_v = evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, 0.01, mode='closed_loop')
+    open_v = evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01, mode='open_loop')
+    closed_v = evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01, mode='closed_loop')
     assert not open_v.passed and open_v.binding_constraint == 'actuator'
     assert closed_v.passed and closed_v.saturated and closed_v.binding_constraint == 'accuracy'
     assert closed_v.saturation_time == pytest.approx(0.5, abs=1e-12)
     tip[80:, 1] += 0.011
-    closed_v = evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, 0.01, mode='closed_loop')
+    closed_v = evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01, mode='closed_loop')
     assert not closed_v.passed and closed_v.violated == ('accuracy',)
     assert closed_v.first_violation_time == pytest.approx(0.8)
 
@@ -112,17 +113,17 @@ def test_trial_validation():
     t, tip, ref, tau, qd = synthetic()
     for bad in (0.0, -0.01, float('nan')):
         with pytest.raises(ValueError, match='R_p'):
-            evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, bad)
+            evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), bad)
     with pytest.raises(ValueError, match='mode'):
-        evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, 0.01, mode='sideways')
+        evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01, mode='sideways')
     with pytest.raises(ValueError, match='constraint'):
-        evaluate_trial(t, tip, ref, tau, qd, 1.0, 3.5, 0.01, constraints=('speed',))
+        evaluate_trial(t, tip, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01, constraints=('speed',))
     with pytest.raises(ValueError, match='shape'):
-        evaluate_trial(t, tip[:-1], ref, tau, qd, 1.0, 3.5, 0.01)
+        evaluate_trial(t, tip[:-1], ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01)
     tip2 = tip.copy()
     tip2[3, 0] = np.nan
     with pytest.raises(ValueError, match='NaN'):
-        evaluate_trial(t, tip2, ref, tau, qd, 1.0, 3.5, 0.01)
+        evaluate_trial(t, tip2, ref, tau, qd, torque_speed_limits(1.0, 3.5), 0.01)
 
 
 # --------------------------------------------------------------------------

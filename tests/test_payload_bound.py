@@ -64,7 +64,7 @@ def test_bound_history_is_envelope_feasible_and_passes_the_verdict(bound):
     ratios, devs = [], []
     for k, tau in enumerate(bound.tau):
         t = k * cfg.control_period
-        ratios.append(envelope_ratio(tau, sim.qd[:nj], arm.params.stall_torques(), arm.params.no_load_speeds()))
+        ratios.append(envelope_ratio(tau, sim.qd[:nj], arm.params.motor_limits()))
         devs.append(np.linalg.norm(arm.tip_position(sim.q) - arm.rigid_tip_position(cfg.trajectory().sample(t)[0])))
         sim.step(tau)
     assert np.max(ratios) <= 1.0

@@ -125,17 +125,18 @@ def test_planned_trajectory_drives_plant_and_controller(graph, plan, probe):
 def test_plant_and_controller_use_the_robotica_motors(graph, plan, probe):
     path, traj = plan
     plant_params = ArmParams.from_yaml(PLANT)
-    stall, no_load = plant_params.stall_torques(), plant_params.no_load_speeds()
-    assert stall == ArmParams.from_yaml(PLANNER).stall_torques() == [8.0, 8.0]   # Robotica 2009 Table I
-    assert no_load == [3.5, 3.5]
+    lim = plant_params.motor_limits()
+    stall = list(lim.k1)
+    assert stall == list(ArmParams.from_yaml(PLANNER).motor_limits().k1) == [8.0, 8.0]   # Robotica 2009 Table I
+    assert list(lim.no_load_speed) == [3.5, 3.5]
     controller = build_controller(controller_settings(path))
-    assert controller.arm.params.stall_torques() == stall                      # clamp = the plant's motor
+    assert list(controller.arm.params.motor_limits().k1) == stall                      # clamp = the plant's motor
     # the plan lies inside that envelope along its own rates, and uses a good part of it
     t = np.linspace(0.0, traj.duration, 401)
     tau, qd = traj.feedforward(t), traj.sample(t)[1]
-    np.testing.assert_array_equal(clamp_torque(tau, qd, stall, no_load), tau)
+    np.testing.assert_array_equal(clamp_torque(tau, qd, lim), tau)
     assert np.abs(tau).max() > 0.5 * max(stall)
     # and the running nodes agree: every command inside the plant's envelope at the joint rate
     samples, commands = run_trial(probe)
     qd_k = np.array([samples[k * 1_000_000].velocity for k in range(commands.shape[0])])
-    np.testing.assert_array_equal(clamp_torque(commands, qd_k, stall, no_load), commands)
+    np.testing.assert_array_equal(clamp_torque(commands, qd_k, lim), commands)

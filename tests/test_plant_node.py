@@ -10,7 +10,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from flexarm_sim import ArmParams, FlexibleArm
-from flexarm_sim.motor import torque_envelope
+from flexarm_sim.motor import torque_envelope, torque_speed_limits
 from flexarm_sim.params import resolve_arm_file
 from flexarm_sim.graph import CLOCK, EFFORT_COMMANDS, JOINT_STATES, PLANT_RESET, RELIABLE, STRAIN_GAUGES, stamp_ns
 from flexarm_sim.simulator import Simulator
@@ -92,7 +92,7 @@ def test_applied_torque_never_leaves_the_envelope(plant, probe):
     samples = run_sequence(probe, [[500.0, -500.0]] * 300)
     previous_rate = np.zeros(2)
     for msg in samples:
-        lo, hi = torque_envelope(previous_rate, [66.0, 29.0], [3.5, 3.5])
+        lo, hi = torque_envelope(previous_rate, torque_speed_limits([66.0, 29.0], [3.5, 3.5]))
         effort = np.array(msg.effort)
         assert np.all(effort >= lo - 1e-12) and np.all(effort <= hi + 1e-12)
         assert np.allclose(effort, [hi[0], lo[1]])  # saturated on the side commanded

@@ -98,12 +98,12 @@ def test_geometric_mean():
 
 def test_jitted_clamp_equals_motor_clamp(P):
     rng = np.random.default_rng(1)
-    stall, nl = np.array(P.stall_torques()), np.array(P.no_load_speeds())
+    lim = P.motor_limits()
     for _ in range(50):
         tau, qd = rng.normal(size=2) * 80, rng.normal(size=2) * 4
         out, sat = np.empty(2), np.empty(2, bool)
-        kernels.clamp_torques(tau, qd, stall, nl, out, sat)
-        ref = clamp_torque(tau, qd, stall, nl)
+        kernels.clamp_torques(tau, qd, lim, out, sat)
+        ref = clamp_torque(tau, qd, lim)
         np.testing.assert_array_equal(out, ref)
         np.testing.assert_array_equal(sat, ref != tau)
 
@@ -131,12 +131,13 @@ def test_reaching_from_offset(plant, ctrl_arm, traj):
 
 
 def test_torque_inside_envelope(nominal, P):
-    stall, nl = P.stall_torques(), P.no_load_speeds()
-    lo, hi = torque_envelope(nominal["qd"][:, :2], stall, nl)
+    lim = P.motor_limits()
+    stall = lim.k1
+    lo, hi = torque_envelope(nominal["qd"][:, :2], lim)
     tau = nominal["tau"]
     assert np.all(tau >= lo - 1e-12) and np.all(tau <= hi + 1e-12)
     np.testing.assert_array_equal(tau[:-1], clamp_torque(nominal["tau_raw"][:-1],
-                                                         nominal["qd"][:-1, :2], stall, nl))
+                                                         nominal["qd"][:-1, :2], lim))
     peak = np.abs(tau).max(0) / np.array(stall)
     print(f"\npeak |tau|/stall {peak}")
     assert not nominal["saturated"].any() and np.all(peak > 0.2)

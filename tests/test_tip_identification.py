@@ -60,7 +60,7 @@ def test_interpolated_feed_forward_is_the_slow_reference_at_grid_payloads_and_cl
             interpolate_row(masses, tables, m, k, row)
             worst["q"] = max(worst["q"], np.abs(row.q[0] - direct.q[k]).max())
             worst["tau_ff"] = max(worst["tau_ff"], np.abs(row.tau_ff[0] - direct.tau_ff[k]).max())
-    stall = np.array(arm.params.stall_torques())
+    stall = arm.params.motor_limits().k1
     assert worst["q"] < 1e-5 and worst["tau_ff"] < 1e-3 * stall.min(), worst
 
 

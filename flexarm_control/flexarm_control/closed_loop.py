@@ -51,8 +51,7 @@ class PlantData(NamedTuple):
     i_p: float               # payload rotary inertia
     dt: float                # control period
     substeps: int            # RK4 steps per period
-    stall: np.ndarray        # (nj,) motor stall torques
-    no_load: np.ndarray      # (nj,) motor no-load speeds
+    nj: int                  # joints (the motors are km.motor, limited inside the integrator)
 
 
 class TrialRecord(NamedTuple):
@@ -73,29 +72,32 @@ class PlantWorkspace(NamedTuple):
     """Scratch of :func:`_plant_step`."""
     y: np.ndarray            # (2 n_dof,) the state being integrated
     applied: np.ndarray      # (nj,) the clamped torque
+    command: np.ndarray      # (nj,) the command as the graph's controller publishes it (torque or current)
 
 
 @njit(cache=True, nogil=True)
 def _plant_workspace(n, nj):
-    return PlantWorkspace(np.empty(2 * n), np.empty(nj))
+    return PlantWorkspace(np.empty(2 * n), np.empty(nj), np.empty(nj))
 
 
 @njit(cache=True, nogil=True)
 def _plant_step(plant, x, u, ws, rec, k):
-    """``Simulator.step`` after sample k: finite command → envelope clamp → RK4 → finite
-    state; x ← the new state, rec.tau[k] ← the applied torque. Returns a status."""
+    """``Simulator.step`` after sample k: finite command → RK4 with the motor limit at every
+    stage → finite state; x ← the new state, rec.tau[k] ← the applied torque (at the sample,
+    :func:`kernels.sample_torques`). Returns a status."""
     n = x.shape[0] // 2
     nj = u.shape[0]
     for i in range(nj):
         if not np.isfinite(u[i]):
             return _BAD_COMMAND
     applied, y = ws.applied, ws.y
-    stall, no_load = plant.stall, plant.no_load
+    command = ws.command  # the controller node's conversion: I = τ/Ktg for a current-commanded arm
     for i in range(nj):
-        applied[i] = kernels.clamped_torque(u[i], x[n + i], stall[i], no_load[i])
+        command[i] = u[i] / plant.km.motor.command_gain[i]
+    kernels.sample_torques(x, command, plant.km, applied)
     for i in range(2 * n):
         y[i] = x[i]
-    kernels.rk4_step(y, applied, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p)
+    kernels.rk4_step(y, command, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p)
     for i in range(2 * n):
         if not np.isfinite(y[i]):
             return _BAD_STATE
@@ -175,7 +177,7 @@ def _open_loop_trial(plant, x, nsteps, utab, limits, rec):
     zero = np.zeros(nj)
     no_modes = np.zeros(rec.q_f_hat.shape[1])
     for k in range(nsteps + 1):
-        kernels.clamp_torques(utab[k], x[n:n + nj], limits[0], limits[1], u, sat)
+        kernels.clamp_torques(utab[k], x[n:n + nj], limits, u, sat)
         _record_sample(k, x, plant, rec, u, utab[k], zero, sat, no_modes, no_modes)
         status = _plant_step(plant, x, u, ws, rec, k) if k < nsteps else _OK
         if status != _OK:
@@ -241,7 +243,7 @@ def _raise(status, k, u):
 def _run_python_controller(plant, x, nsteps, controller, sel, rec):
     """The loop skeleton of the compiled trials with ``controller.step`` in Python."""
     n = x.shape[0] // 2
-    nj = plant.stall.shape[0]
+    nj = plant.nj
     ws = _plant_workspace(n, nj)
     for k in range(nsteps + 1):
         r = controller.step(k * plant.dt, x[:nj], x[n:n + nj], x[nj:n][sel])
@@ -283,8 +285,7 @@ def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period
                       np.empty((rows, nfc)), np.empty((rows, nfc)), np.empty((rows, 2)))
     plant = PlantData(plant_arm.kernel_model, float(plant_arm.payload_mass),
                       float(plant_arm.payload_inertia), dt, int(sim.substeps),
-                      np.array(plant_arm.params.stall_torques(), float),
-                      np.array(plant_arm.params.no_load_speeds(), float))
+                      nj)
     x = np.ascontiguousarray(sim.state, dtype=float).copy()
     kind = type(controller)
     est = None
@@ -305,7 +306,7 @@ def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period
                                         controller.grid, rec)
     elif kind is OpenLoopController:
         status, k = _open_loop_trial(plant, x, nsteps, controller.torque_table(t),
-                                     (controller.stall, controller.no_load), rec)
+                                     controller.limits, rec)
     else:
         status, k = _run_python_controller(plant, x, nsteps, controller, sel, rec)
     if status != _OK:

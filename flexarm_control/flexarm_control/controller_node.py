@@ -2,7 +2,7 @@
 
 Subscribes ``joint_states`` and ``strain_gauges``; for every state sample
 (both topics with the same stamp, answered once) publishes the clamped torque
-on ``effort_controller/commands``, the observer estimate on
+(a current I = τ/Ktg for an arm file with ``motor.command: current``) on ``effort_controller/commands``, the observer estimate on
 ``observer/estimate`` and ``controller/diagnostics``, and with tip tracking's payload
 identification on, the estimate on ``controller/payload_estimate``. Samples stamped at or
 after ``run_duration`` are not answered: in lockstep that ends a trial.
@@ -50,6 +50,9 @@ class ControllerNode(Node):
         self.values = with_defaults(declare_settings(self, SETTINGS))
         self.controller = build_controller(self.values)
         self.pending = None  # the controller of settings changed since the last reset
+        # torque per command unit: commands are torques, or currents I = τ/Ktg where the arm
+        # file says motor.command: current (the plant converts back, flexarm_sim.simulator)
+        self.command_gain = self.controller.arm.params.motor_limits().command_gain
         arm = self.controller.arm
         self.joint_names = arm.joint_names()
         self.mode_names = arm.mode_names()
@@ -103,6 +106,7 @@ class ControllerNode(Node):
         clock_s = self.get_clock().now().nanoseconds * 1e-9
         if self.pending is not None:
             self.controller, self.pending = self.pending, None
+            self.command_gain = self.controller.arm.params.motor_limits().command_gain
         self.controller.reset()
         self.gate = self._new_gate()
         self.latest_joints = self.latest_strain = None
@@ -159,7 +163,7 @@ class ControllerNode(Node):
             return
         self.gate.take(sample_ns)
         result = self.controller.step(t_ns * 1e-9, q_r, qd_r, q_f)
-        self.pub_cmd.publish(self.command_codec.encode(result.tau))
+        self.pub_cmd.publish(self.command_codec.encode(result.tau / self.command_gain))
         self.pub_est.publish(self.estimate_codec.encode(sample_ns, result.q_f_hat, result.qd_f_hat))
         rows = (result.s, result.q_ref, result.qd_ref, result.tau_raw, result.tau,
                 np.asarray(result.saturated, dtype=float))

@@ -47,8 +47,8 @@ def _per_joint(value, nj, name):
 
 
 def motor_limits(arm: FlexibleArm):
-    """(stall torques, no-load speeds) of the arm's motors, one per joint."""
-    return (np.array(arm.params.stall_torques(), float), np.array(arm.params.no_load_speeds(), float))
+    """The envelopes of the arm's motors, one per joint (:class:`flexarm_sim.motor.MotorLimits`)."""
+    return arm.params.motor_limits()
 
 
 class SampledReference:
@@ -217,7 +217,7 @@ class ClosedLoopController:
         self.measured_selection = (None if measured_modes_per_link is None else
                                    mode_selection(measured_modes_per_link, arm_ctrl.modes_per_link))
         self.law = ControlLaw(self.smc.model.data, self.smc.gains, self.observer.gains, self.observer_on,
-                              *motor_limits(arm_ctrl), self.dt)
+                              motor_limits(arm_ctrl), self.dt)
         o = self.observer
         self.state = controller_state(self.smc.phi, o.x1, o.x2, o.fhat)
         self.reset()
@@ -263,7 +263,7 @@ class ComputedTorqueController:
         self.kd = _per_joint(kd, arm_ctrl.n_joints, "kd")
         self.reference = SampledReference(trajectory, self.dt, duration)
         self.trajectory = trajectory
-        self._stall, self._no_load = motor_limits(arm_ctrl)
+        self._limits = motor_limits(arm_ctrl)
 
     def reset(self):
         """Stateless: nothing to reset."""
@@ -280,7 +280,7 @@ class ComputedTorqueController:
         v = qddref - self.kd * (qd[:nj] - qdref) - self.kp * (q[:nj] - qref)
         u_raw = M[:nj, :nj] @ v + h[:nj]
         u, sat = np.empty(nj), np.empty(nj, np.bool_)
-        kernels.clamp_torques(u_raw, qd[:nj], self._stall, self._no_load, u, sat)
+        kernels.clamp_torques(u_raw, qd[:nj], self._limits, u, sat)
         z = np.zeros(m.nf)
         return StepResult(u, u_raw, np.zeros(nj), sat, z, z, qref, qdref)
 
@@ -308,7 +308,7 @@ class OpenLoopController:
                                         duration=round(T / self.dt) * self.dt)
         self.tau = self.motion["tau"]
         self.reference = SampledReference(trajectory, self.dt, duration)
-        self.stall, self.no_load = motor_limits(arm_ctrl)
+        self.limits = motor_limits(arm_ctrl)
 
     def reset(self):
         """Stateless: nothing to reset."""
@@ -331,7 +331,7 @@ class OpenLoopController:
         nj = self.arm.n_joints
         u_raw = self.torque(t).copy()
         u, sat = np.empty(nj), np.empty(nj, np.bool_)
-        kernels.clamp_torques(u_raw, np.ascontiguousarray(qd_r, float), self.stall, self.no_load, u, sat)
+        kernels.clamp_torques(u_raw, np.ascontiguousarray(qd_r, float), self.limits, u, sat)
         qref, qdref, _ = self.reference(t)
         z = np.zeros(self.arm.n_modes)
         return StepResult(u, u_raw, np.zeros(nj), sat, z, z, qref, qdref)

@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from flexarm_sim import FlexibleArm, jit_cache, kernels
+from flexarm_sim.motor import MotorLimits
 
 from . import nominal, observer
 from .nominal import NominalModelData
@@ -64,8 +65,7 @@ class ControlLaw(NamedTuple):
     gains: SmcGains
     observer: ObserverGains
     observer_on: bool
-    stall: np.ndarray         # (nj,) motor stall torques
-    no_load: np.ndarray       # (nj,) motor no-load speeds
+    motor: MotorLimits        # the motors' envelopes (the clamp)
     dt: float                 # control period
 
 
@@ -217,7 +217,7 @@ def control_step(law, state, ws, q_r, qd_r, q_f, ref, k):
         qd[nj + i] = x2[i]
     nominal.model_eval(law.model, ws)
     smc_law(law.gains, state, ws.Mhat, ws.Nhat, q_r, qd_r, q_f, x2, ref, k)
-    kernels.clamp_torques(state.u_raw, qd_r, law.stall, law.no_load, u, state.saturated)
+    kernels.clamp_torques(state.u_raw, qd_r, law.motor, u, state.saturated)
     if nf > 0 and observer_on:
         observer.flex_accel(ws.M, ws.h, u, fhat, ws)
     g = law.gains

@@ -63,7 +63,7 @@ class Plausibility:
     """The plausibility bounds of an arm's samples (module doc)."""
 
     def __init__(self, arm):
-        self.rate_max = RATE_LIMIT * np.asarray(arm.params.no_load_speeds(), dtype=float)
+        self.rate_max = RATE_LIMIT * arm.params.motor_limits().no_load_speed
         self.amplitude_max = np.repeat([link.length for link in arm.params.links], arm.modes_per_link)
 
     def check(self, q_r, qd_r, q_f) -> None:

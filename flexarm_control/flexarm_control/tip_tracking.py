@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from flexarm_sim import FlexibleArm, jit_cache, kernels
+from flexarm_sim.motor import MotorLimits
 
 from . import payload_identification, quasi_static
 from .controllers import SampledReference, StepResult, motor_limits
@@ -45,8 +46,7 @@ class TipTrackingLaw(NamedTuple):
     omega: float             # joint-loop bandwidth ω (rad/s)
     zeta: float              # joint-loop damping ratio ζ
     alpha: float             # roll-off filter coefficient a = 1 − exp(−2π f_c Δt)
-    stall: np.ndarray        # (nj,) motor stall torques
-    no_load: np.ndarray      # (nj,) motor no-load speeds
+    motor: MotorLimits       # the motors' envelopes (the clamp)
 
 
 class TipReference(NamedTuple):
@@ -89,7 +89,7 @@ def tip_tracking_step(law, state, q_r, qd_r, ref, k):
             fb += Mrr[kk, i, j] * v[j]
         y[i] += a * (fb - y[i])
         u_raw[i] = tau_ff[kk, i] + y[i]
-    kernels.clamp_torques(u_raw, qd_r, law.stall, law.no_load, state.u, state.saturated)
+    kernels.clamp_torques(u_raw, qd_r, law.motor, state.u, state.saturated)
 
 
 @njit(cache=True, nogil=True)
@@ -259,7 +259,7 @@ class TipTrackingController:
         self.grid = TipReference(s.q, s.qd, s.tau_ff, s.Mrr)
         self.reference = SampledReference(trajectory, self.dt, duration)  # the rigid reference
         alpha = 1.0 - math.exp(-2.0 * math.pi * float(rolloff_hz) * self.dt)
-        self.law = TipTrackingLaw(self.omega, float(zeta), alpha, *motor_limits(arm_ctrl))
+        self.law = TipTrackingLaw(self.omega, float(zeta), alpha, motor_limits(arm_ctrl))
         self.state = tip_tracking_state(arm_ctrl.n_joints)
         self.identification = None
         if identification is not None:

@@ -189,15 +189,14 @@ class _OpenLoopProblem:
         self.dt = dt
         self.n_points = n_points
         self.inertia_per_kg = float(inertia_per_kg)
-        self.stall = np.array(self.arm.params.stall_torques())
-        self.no_load = np.array(self.arm.params.no_load_speeds())
+        self.limits = self.arm.params.motor_limits()
         self.n_sims = 0
         self._cache: Dict[float, OpenLoopResponse] = {}
         base = self.response(0.0)
         self.idx = _point_index(base.t, n_points)
         self.base = base.at(self.idx)
         qd_r = self.base.qd[:, :self.arm.n_joints]
-        self.tau_lo, self.tau_hi = torque_envelope(qd_r, self.stall, self.no_load)
+        self.tau_lo, self.tau_hi = torque_envelope(qd_r, self.limits)
 
     def response(self, m: float) -> OpenLoopResponse:
         key = float(m)
@@ -213,7 +212,7 @@ class _OpenLoopProblem:
     def verdict(self, resp: OpenLoopResponse) -> TrialVerdict:
         nj = self.arm.n_joints
         return evaluate_trial(resp.t, resp.tip, resp.tip_ref, resp.tau, resp.qd[:, :nj],
-                              self.stall, self.no_load, self.r_p, mode='open_loop',
+                              self.limits, self.r_p, mode='open_loop',
                               constraints=self.constraints, payload=resp.payload)
 
     def trial(self, m: float) -> TrialVerdict:

@@ -127,7 +127,7 @@ def _open_run(arm0: FlexibleArm, config: SearchConfig, payload: float) -> _Run:
     resp = open_loop_response(arm, config.trajectory(), config.control_period)
     nj = arm.n_joints
     params = config.plant_params(payload)
-    lo, hi = torque_envelope(resp.qd[:, :nj], params.stall_torques(), params.no_load_speeds())
+    lo, hi = torque_envelope(resp.qd[:, :nj], params.motor_limits())
     return _Run("open", float(payload), resp.t, resp.q, resp.qd, resp.tau, resp.tip, resp.tip_ref,
                 lo, hi)
 
@@ -136,7 +136,7 @@ def _closed_run(config: SearchConfig, payload: float, nj: int) -> _Run:
     """The search's in-process closed-loop trial (same verdict as the trial row)."""
     verdict, rec = in_process_trial(config, float(payload))
     params = config.plant_params(payload)
-    lo, hi = torque_envelope(rec["qd"][:, :nj], params.stall_torques(), params.no_load_speeds())
+    lo, hi = torque_envelope(rec["qd"][:, :nj], params.motor_limits())
     return _Run("closed", float(payload), np.asarray(rec["t"]), np.asarray(rec["q"]),
                 np.asarray(rec["qd"]), np.asarray(rec["tau"]), np.asarray(rec["tip"]),
                 np.asarray(rec["tip_ref"]), lo, hi, tau_raw=np.asarray(rec["tau_raw"]),

@@ -148,8 +148,8 @@ def trial_verdict(config: SearchConfig, payload: float, t, tip, q_ref, tau, qd_j
     """
     params = config.plant_params(payload)
     tip_ref = planar_fk(q_ref, [link.length for link in params.links])
-    return evaluate_trial(t, tip, tip_ref, tau, qd_joints, params.stall_torques(),
-                          params.no_load_speeds(), config.accuracy_bound, mode="closed_loop",
+    return evaluate_trial(t, tip, tip_ref, tau, qd_joints, params.motor_limits(),
+                          config.accuracy_bound, mode="closed_loop",
                           payload=float(payload))
 
 

@@ -15,7 +15,7 @@ from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
-from flexarm_sim.motor import envelope_ratio
+from flexarm_sim.motor import MotorLimits, envelope_ratio
 
 __all__ = ['CONSTRAINTS', 'TrialVerdict', 'check_accuracy_bound', 'check_constraints', 'evaluate_trial',
            'finite_float', 'positive_float']
@@ -129,7 +129,7 @@ def _hold_weights(t: np.ndarray) -> np.ndarray:
     return w
 
 
-def evaluate_trial(t, tip, tip_ref, tau, qd_joints, stall_torque, no_load_speed,
+def evaluate_trial(t, tip, tip_ref, tau, qd_joints, motor_limits,
                    accuracy_bound, mode: str = 'open_loop',
                    constraints: Sequence[str] = CONSTRAINTS,
                    payload: Optional[float] = None) -> TrialVerdict:
@@ -138,7 +138,7 @@ def evaluate_trial(t, tip, tip_ref, tau, qd_joints, stall_torque, no_load_speed,
     ``t`` (k,), ``tip``/``tip_ref`` (k, 2) actual and desired tip positions,
     ``tau`` (k, n) joint torques (applied, for a closed loop the clamped
     ones), ``qd_joints`` (k, n) joint rates (the envelope depends on them),
-    ``stall_torque``/``no_load_speed`` scalars or (n,).  Deviation is the
+    ``motor_limits`` the motors' :class:`flexarm_sim.motor.MotorLimits` (the envelope).  Deviation is the
     Euclidean tip distance (the circular bound of Yao 1993 Fig. 1, eq. 8).
     ``mode='open_loop'``: the requested ``constraints`` decide;
     ``mode='closed_loop'``: only the accuracy bound decides, saturation is
@@ -162,14 +162,18 @@ def evaluate_trial(t, tip, tip_ref, tau, qd_joints, stall_torque, no_load_speed,
     tau = _array2('tau', tau, k)
     n = tau.shape[1]
     qd = _array2('qd_joints', qd_joints, k, n)
-    ts = np.broadcast_to(np.asarray(stall_torque, dtype=float), (n,))
-    wn = np.broadcast_to(np.asarray(no_load_speed, dtype=float), (n,))
-    if not (np.all(np.isfinite(ts)) and np.all(ts > 0) and np.all(np.isfinite(wn))
-            and np.all(wn > 0)):
-        raise ValueError('stall_torque and no_load_speed must be finite and > 0')
+    if not isinstance(motor_limits, MotorLimits):
+        raise ValueError(f'motor_limits must be a flexarm_sim.motor.MotorLimits, got {motor_limits!r}')
+    try:
+        lim = MotorLimits(*(np.broadcast_to(np.asarray(a, dtype=float), (n,)) for a in motor_limits))
+    except ValueError:
+        raise ValueError(f'motor_limits must be per joint ({n}), got {motor_limits!r}') from None
+    if not (np.all(np.isfinite(lim.k1)) and np.all(lim.k1 > 0) and np.all(np.isfinite(lim.k2))
+            and np.all(lim.k2 >= 0) and np.all(lim.torque_limit > 0)):
+        raise ValueError('motor_limits: K1 must be finite and > 0, K2 finite and >= 0, the torque limit > 0')
 
     dev = np.linalg.norm(tip - tip_ref, axis=1)
-    ratio = envelope_ratio(tau, qd, ts, wn)             # (k, n)
+    ratio = envelope_ratio(tau, qd, lim)             # (k, n)
     w = _hold_weights(t)
     sat = ratio >= 1.0 - SATURATION_TOL
     over = ratio > 1.0 + TORQUE_TOL

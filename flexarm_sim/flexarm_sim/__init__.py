@@ -1,8 +1,8 @@
 """flexarm_sim: assumed-modes dynamics of planar flexible-link arms, and the plant node."""
 
 from .model import FlexibleArm
-from .motor import clamp_torque, torque_envelope
+from .motor import MotorLimits, clamp_torque, torque_envelope
 from .params import ArmParams, JointParams, LinkParams, ParameterError, PayloadParams
 
 __all__ = ["ArmParams", "FlexibleArm", "JointParams", "LinkParams", "ParameterError",
-           "PayloadParams", "clamp_torque", "torque_envelope"]
+           "PayloadParams", "MotorLimits", "clamp_torque", "torque_envelope"]

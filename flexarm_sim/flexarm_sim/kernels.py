@@ -28,25 +28,38 @@ from numba import njit
 
 from . import jit_cache, motor
 
-#: the envelope formula of :mod:`flexarm_sim.motor`, compiled for the kernels
+#: the envelope formula and the Coulomb law of :mod:`flexarm_sim.motor`, compiled for the kernels
 torque_bounds = njit(cache=True, nogil=True, inline='always')(motor.torque_bounds)
+coulomb_friction = njit(cache=True, nogil=True, inline='always')(motor.coulomb_friction)
 
 
 @njit(cache=True, nogil=True, inline='always')
-def clamped_torque(tau, qd, stall, no_load):
-    """The torque one DC motor delivers for command τ at joint speed q̇: τ clipped into
-    [τ_L, τ_U] of :func:`torque_bounds` (MLCC eq. 42–43, as :func:`flexarm_sim.motor.clamp_torque`)."""
-    lower, upper = torque_bounds(qd, stall, stall / no_load)
+def clamped_torque(tau, qd, lim, j):
+    """The torque motor j delivers for torque τ at joint speed q̇: τ clipped into
+    [τ_L, τ_U] of :func:`torque_bounds` (as :func:`flexarm_sim.motor.clamp_torque`);
+    ``lim`` a :class:`flexarm_sim.motor.MotorLimits`."""
+    lower, upper = torque_bounds(qd, lim.k1[j], lim.k2[j], lim.torque_limit[j])
     return min(max(tau, lower), upper)
 
 
 @njit(cache=True, nogil=True, inline='always')
-def clamp_torques(tau, qd, stall, no_load, out, saturated):
+def clamp_torques(tau, qd, lim, out, saturated):
     """out = :func:`clamped_torque` per joint; saturated[i] = out[i] != τ[i]."""
     for i in range(tau.shape[0]):
-        v = clamped_torque(tau[i], qd[i], stall[i], no_load[i])
+        v = clamped_torque(tau[i], qd[i], lim, i)
         out[i] = v
         saturated[i] = v != tau[i]
+
+
+@njit(cache=True, nogil=True, inline='always')
+def delivered_torque(command, qd, km, j):
+    """The torque joint j's motor delivers for ``command`` at joint speed q̇: the command
+    times km.motor.command_gain (1 for a torque command, Ktg for a current), clipped into
+    the envelope when km.clamp[0] (the plant's motor; 0: no limit)."""
+    tau = km.motor.command_gain[j] * command
+    if km.clamp[0] != 0:
+        tau = clamped_torque(tau, qd, km.motor, j)
+    return tau
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -118,6 +131,11 @@ class KernelModel(NamedTuple):
     seq_zeta: np.ndarray     # (S, Z): its inertia points, gravity points, then its tip
     seq_w: np.ndarray        # (S,)
     seq_kind: np.ndarray     # (S,) int: 0 inertia point, 1 gravity point, 2 link tip, 3 payload
+    motor: motor.MotorLimits  # (nj,) arrays: the joints' motor envelopes and command gains
+    clamp: np.ndarray        # (1,) int: 1 = the integrator limits the torque to the envelope at every stage
+    coulomb: np.ndarray      # (nj,) Coulomb friction torque τ_c of each joint
+    coulomb_v: np.ndarray    # (nj,) its regularisation speed v_c (τ_c tanh(q̇/v_c))
+    with_coulomb: np.ndarray  # (1,) int: any(coulomb != 0) (else no friction term)
     dims: tuple              # (0,) * n: len(dims) = n as a compile-time constant (sizes the loops)
 
 
@@ -193,8 +211,10 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
     full: M(q) (symmetric), h(q, q̇) of q = ws[9], q̇ = ws[10] into ws[0], ws[1];
     out[0:2] = tip position, out[2] = potential energy (the public mass_bias).
     accel_only: q̈ of q = ws[9], q̇ = ws[10] into kk[0] (forward dynamics).
-    Else: advance y = [q, q̇] in place by dt, ``substeps`` classical RK4 steps, τ held
-    (no allocation; the integrator's path described above).
+    Else: advance y = [q, q̇] in place by dt, ``substeps`` classical RK4 steps, the
+    command τ held; every stage applies :func:`delivered_torque` at its own q̇ (the motor
+    limit holds at every instant, not only at the sample; no allocation).
+    Coulomb friction τ_c tanh(q̇/v_c) of the joints enters h in every mode.
 
     Per link the points (km.seq_*) are visited in order: inertia points (kind 0:
     M += w JᵀJ, h += w Jᵀa), gravity points (kind 1: h −= w Jᵀg), the link tip (kind 2:
@@ -304,6 +324,9 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                     if full:
                         potential += 0.5 * q[i] * km.stiffness[i, k] * q[k]
                 h[i] += acc
+            if km.with_coulomb[0] != 0:  # h_i += τ_c tanh(q̇_i / v_c) on the joint coordinates
+                for i in range(km.coulomb.shape[0]):
+                    h[i] += coulomb_friction(qd[i], km.coulomb[i], km.coulomb_v[i])
             if full:
                 out[0] = r[0]
                 out[1] = r[1]
@@ -312,8 +335,12 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
             # ---- q̈ = M⁻¹ (τ − h): Cholesky of the lower triangle of M (in place), kk[st] = q̈
             for i in range(n):
                 h[i] = -h[i]
-            for i in range(tau.shape[0]):
-                h[i] += tau[i]
+            if accel_only:  # forward dynamics: τ acts as given
+                for i in range(tau.shape[0]):
+                    h[i] += tau[i]
+            else:  # the motors: command → torque, limited at this stage's joint speed
+                for i in range(tau.shape[0]):
+                    h[i] += delivered_torque(tau[i], qd[i], km, i)
             cholesky_factor_n(M, n)
             cholesky_solve_n(M, h, kk[st], n)
             if accel_only:
@@ -416,23 +443,25 @@ def tip_position(q, km, out):
     out[1] = oy
 
 
+@njit(cache=True, nogil=True, inline='always')
+def sample_torques(x, command, km, applied):
+    """applied ← :func:`delivered_torque` of each joint at the joint speeds of state x (the
+    torque at the start of a control period, what the plant reports)."""
+    n = x.shape[0] // 2
+    for j in range(command.shape[0]):
+        applied[j] = delivered_torque(command[j], x[n + j], km, j)
+
+
 @njit(cache=True, nogil=True)
-def rollout(x0, taus, dt, substeps, km, m_p, i_p, stall, no_load, clamp, states, applied):
-    """Many control periods in one call: τ_k clipped to the envelope at q̇(t_k)
-    (:func:`clamp_torques`), held over the period, RK4; states[0] = x0, states[k+1] after τ_k."""
-    n = x0.shape[0] // 2
-    nj = taus.shape[1]
+def rollout(x0, commands, dt, substeps, km, m_p, i_p, states, applied):
+    """Many control periods in one call: command k held over period k, RK4 with the motor
+    limit at every stage (:func:`delivered_torque`); states[0] = x0, states[k+1] after
+    command k; applied[k] = the torque at the start of period k (:func:`sample_torques`)."""
     x = x0.copy()
     states[0] = x
-    tau = np.empty(nj)
-    for k in range(taus.shape[0]):
-        for j in range(nj):
-            t = taus[k, j]
-            if clamp:
-                t = clamped_torque(t, x[n + j], stall[j], no_load[j])
-            tau[j] = t
-            applied[k, j] = t
-        rk4_step(x, tau, dt, substeps, km, m_p, i_p)
+    for k in range(commands.shape[0]):
+        sample_torques(x, commands[k], km, applied[k])
+        rk4_step(x, commands[k], dt, substeps, km, m_p, i_p)
         states[k + 1] = x
 
 

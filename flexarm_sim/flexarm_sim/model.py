@@ -136,6 +136,10 @@ class FlexibleArm:
             with_gravity=np.array([with_gravity], dtype=np.int64),
             **dict(zip(("seq_start", "seq_zeta", "seq_w", "seq_kind"), kernels.point_sequence(
                 pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, with_gravity))),
+            motor=p.motor_limits(), clamp=np.ones(1, dtype=np.int64),
+            coulomb=np.array([j.coulomb_friction for j in p.joints], dtype=float),
+            coulomb_v=np.array([j.coulomb_velocity for j in p.joints], dtype=float),
+            with_coulomb=np.array([any(j.coulomb_friction > 0.0 for j in p.joints)], dtype=np.int64),
             dims=(0,) * n)
 
     @property

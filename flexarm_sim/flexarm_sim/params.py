@@ -82,24 +82,118 @@ class LinkParams:
             raise ParameterError(f"mode_shape must be one of {MODE_SHAPES}, got {self.mode_shape!r}")
 
 
-@dataclass(frozen=True)
-class JointParams:
-    """One revolute joint driven by a DC motor (MLCC paper eq. 42–43).
+MOTOR_TYPES = ("torque_speed", "current")
+MOTOR_COMMANDS = ("torque", "current")
 
-    ``mass`` is lumped at the joint (for joint i > 1: at the tip of link
-    i − 1, Yao 1993 M_i); ``hub_inertia`` rotates with the link the joint
-    drives; ``viscous_friction`` acts on the joint rate.
+
+@dataclass(frozen=True)
+class MotorParams:
+    """A joint's motor (see :mod:`flexarm_sim.motor` for the envelope of each type).
+
+    ``torque_speed``: ``stall_torque`` (N m), ``no_load_speed`` (rad/s) (MLCC eq. 42–43).
+    ``current``: current amplifier and DC motor, τ = efficiency·torque_constant·gear_ratio·I,
+    |I| ≤ current_limit, voltage_limit ≥ resistance·I + back_emf_constant·gear_ratio·q̇
+    (Quanser ``config_2dslf.m``). ``command``: what the effort command carries (torque or current).
     """
 
-    stall_torque: float
-    no_load_speed: float
+    type: str = "torque_speed"
+    stall_torque: float = None
+    no_load_speed: float = None
+    gear_ratio: float = None
+    torque_constant: float = None
+    back_emf_constant: float = None
+    efficiency: float = 1.0
+    current_limit: float = None
+    voltage_limit: float = None
+    resistance: float = None
+    command: str = "torque"
+
+    def __post_init__(self):
+        if self.type not in MOTOR_TYPES:
+            raise ParameterError(f"type must be one of {MOTOR_TYPES}, got {self.type!r}")
+        if self.command not in MOTOR_COMMANDS:
+            raise ParameterError(f"command must be one of {MOTOR_COMMANDS}, got {self.command!r}")
+        needed = (("stall_torque", "no_load_speed") if self.type == "torque_speed" else
+                  ("gear_ratio", "torque_constant", "back_emf_constant", "current_limit", "voltage_limit",
+                   "resistance"))
+        missing = [name for name in needed if getattr(self, name) is None]
+        if missing:
+            raise ParameterError(f"a {self.type} motor needs {missing}")
+        extra = [f.name for f in dataclasses.fields(self) if f.name not in needed + ("type", "command", "efficiency")
+                 and getattr(self, f.name) is not None]
+        if extra:
+            raise ParameterError(f"a {self.type} motor takes no {extra}")
+        _check_fields(self, {name: _positive for name in needed})
+        object.__setattr__(self, "efficiency", _positive("efficiency", self.efficiency))
+        if self.efficiency > 1.0:
+            raise ParameterError(f"efficiency must be in (0, 1], got {self.efficiency!r}")
+        if self.command == "current" and self.type != "current":
+            raise ParameterError("command: current needs a motor of type current")
+
+    @property
+    def output_torque_constant(self) -> float:
+        """Ktg = efficiency·Kt·Kg (N m/A at the joint); 1 for a torque_speed motor."""
+        if self.type != "current":
+            return 1.0
+        return self.efficiency * self.torque_constant * self.gear_ratio
+
+    def envelope(self) -> tuple[float, float, float]:
+        """(K1, K2, τ_max) of :func:`flexarm_sim.motor.torque_bounds`."""
+        if self.type == "torque_speed":
+            return self.stall_torque, self.stall_torque / self.no_load_speed, math.inf
+        ktg = self.output_torque_constant
+        return (ktg * self.voltage_limit / self.resistance,
+                ktg * self.back_emf_constant * self.gear_ratio / self.resistance, ktg * self.current_limit)
+
+
+@dataclass(frozen=True)
+class JointParams:
+    """One revolute joint driven by a motor.
+
+    The motor is either ``stall_torque`` / ``no_load_speed`` (the papers' torque–speed
+    line, MLCC paper eq. 42–43) or ``motor`` (a :class:`MotorParams`, or its mapping).
+    ``mass`` is lumped at the joint (for joint i > 1: at the tip of link
+    i − 1, Yao 1993 M_i); ``hub_inertia`` rotates with the link the joint
+    drives; ``viscous_friction`` acts on the joint rate; ``coulomb_friction`` τ_c
+    acts as τ_c tanh(q̇/``coulomb_velocity``) (a smooth regularisation of τ_c sign(q̇)).
+    """
+
+    stall_torque: float = None
+    no_load_speed: float = None
     mass: float = 0.0
     hub_inertia: float = 0.0
     viscous_friction: float = 0.0
+    motor: MotorParams = None
+    coulomb_friction: float = 0.0
+    coulomb_velocity: float = 0.01
 
     def __post_init__(self):
-        _check_fields(self, {"stall_torque": _positive, "no_load_speed": _positive, "mass": _non_negative,
-                             "hub_inertia": _non_negative, "viscous_friction": _non_negative})
+        _check_fields(self, {"mass": _non_negative, "hub_inertia": _non_negative,
+                             "viscous_friction": _non_negative, "coulomb_friction": _non_negative,
+                             "coulomb_velocity": _positive})
+        line = (self.stall_torque, self.no_load_speed)
+        if self.motor is None:
+            if None in line:
+                raise ParameterError("a joint needs stall_torque and no_load_speed, or motor")
+            self._line_motor()  # checks the line's values
+            return
+        if line != (None, None):
+            raise ParameterError("give either stall_torque/no_load_speed or motor, not both")
+        if isinstance(self.motor, dict):
+            object.__setattr__(self, "motor", _build(MotorParams, self.motor, "motor"))
+        elif not isinstance(self.motor, MotorParams):
+            raise ParameterError(f"motor must be a mapping, got {self.motor!r}")
+
+    def _line_motor(self) -> MotorParams:
+        try:
+            return MotorParams("torque_speed", stall_torque=self.stall_torque, no_load_speed=self.no_load_speed)
+        except ParameterError as exc:
+            raise ParameterError(str(exc)) from None
+
+    @property
+    def drive(self) -> MotorParams:
+        """The joint's motor: ``motor``, or the torque–speed line of stall_torque/no_load_speed."""
+        return self.motor if self.motor is not None else self._line_motor()
 
 
 @dataclass(frozen=True)
@@ -153,11 +247,18 @@ class ArmParams:
         links = [dataclasses.replace(link, n_modes=int(m)) for link, m in zip(self.links, counts)]
         return dataclasses.replace(self, links=tuple(links))
 
-    def stall_torques(self) -> list[float]:
-        return [j.stall_torque for j in self.joints]
+    def motor_limits(self):
+        """The joints' motor envelopes as one :class:`flexarm_sim.motor.MotorLimits`."""
+        from .motor import limits
+        k1, k2, cap = zip(*(j.drive.envelope() for j in self.joints))
+        gain = [j.drive.output_torque_constant if j.drive.command == "current" else 1.0 for j in self.joints]
+        return limits(k1, k2, cap, gain)
 
-    def no_load_speeds(self) -> list[float]:
-        return [j.no_load_speed for j in self.joints]
+    @property
+    def command_unit(self) -> str:
+        """'N m' if every joint is commanded in torque, 'A' if every joint in current (else 'mixed')."""
+        kinds = {j.drive.command for j in self.joints}
+        return "mixed" if len(kinds) > 1 else ("A" if kinds == {"current"} else "N m")
 
     # ----------------------------------------------------------------- YAML
     @classmethod

@@ -1,8 +1,9 @@
 """Stepping the arm one control period at a time (the plant's integrator).
 
-A motor driver samples the torque command once per control period and holds
-it (zero-order hold); the motor delivers only what its torque–speed envelope
-allows at the joint speed of that instant (MLCC paper eq. 42–43).
+A motor driver samples the command (a torque, or a current where the arm file says
+``motor.command: current``) once per control period and holds it (zero-order hold);
+the motor delivers only what its envelope allows at the joint speed of every instant
+of the period (:mod:`flexarm_sim.motor`; the RK4 path limits at every stage).
 """
 
 from __future__ import annotations
@@ -63,8 +64,9 @@ class Simulator:
         self.integrator = integrator
         self.rtol, self.atol = rtol, atol
         self.apply_envelope = apply_envelope
-        self._stall = np.array(arm.params.stall_torques())
-        self._no_load = np.array(arm.params.no_load_speeds())
+        self.limits = arm.params.motor_limits()
+        km = arm.kernel_model
+        self._km = km if apply_envelope else km._replace(clamp=np.zeros(1, dtype=np.int64))
         self.reset()
 
     def reset(self, q0=None, qd0=None) -> None:
@@ -98,17 +100,20 @@ class Simulator:
     def qd(self) -> np.ndarray:
         return self.state[self.arm.n_dof:]
 
-    def envelope_clamp(self, tau) -> np.ndarray:
-        """The torque the motors deliver for command τ at the current joint speed."""
+    def envelope_clamp(self, command) -> np.ndarray:
+        """The torque the motors deliver for ``command`` (torque or current, as the arm's
+        motors take it) at the current joint speed."""
+        tau = self.limits.command_gain * np.asarray(command, dtype=float)
         if not self.apply_envelope:
-            return np.asarray(tau, dtype=float)
-        return clamp_torque(tau, self.qd[: self.arm.n_joints], self._stall, self._no_load)
+            return tau
+        return clamp_torque(tau, self.qd[: self.arm.n_joints], self.limits)
 
     def step(self, tau_command) -> np.ndarray:
-        """Advance one control period under command τ; returns the applied torque."""
-        tau = validate_command(tau_command, self.arm.n_joints)
-        applied = self.envelope_clamp(tau)
-        new_state = self._integrate(self.state, applied)
+        """Advance one control period under the held command; returns the applied torque
+        (the torque at the start of the period; within it the limit follows the joint speed)."""
+        command = validate_command(tau_command, self.arm.n_joints)
+        applied = self.envelope_clamp(command)
+        new_state = self._integrate(self.state, command)
         if not np.all(np.isfinite(new_state)):
             raise SimulationError(f"non-finite state after step {self.step_count}; "
                                   "reduce the control period or raise substeps")
@@ -131,9 +136,8 @@ class Simulator:
         states = np.empty((taus.shape[0] + 1, self.state.size))
         applied = np.empty_like(taus)
         arm = self.arm
-        kernels.rollout(self.state, taus, self.control_period, self.substeps, arm.kernel_model,
-                         arm.payload_mass, arm.payload_inertia, self._stall, self._no_load,
-                         self.apply_envelope, states, applied)
+        kernels.rollout(self.state, taus, self.control_period, self.substeps, self._km,
+                        arm.payload_mass, arm.payload_inertia, states, applied)
         if not np.all(np.isfinite(states[-1])):
             raise SimulationError("non-finite state during run(); reduce the control period or raise substeps")
         self.state = states[-1].copy()
@@ -142,15 +146,17 @@ class Simulator:
             self.applied_torque = applied[-1].copy()
         return states, applied
 
-    def _integrate(self, state, tau):
+    def _integrate(self, state, command):
         arm = self.arm
         if self.integrator == "rk4":
-            return kernels.rk4(state, tau, self.control_period, self.substeps, arm.kernel_model,
-                                arm.payload_mass, arm.payload_inertia)
-        n = arm.n_dof
+            return kernels.rk4(state, command, self.control_period, self.substeps, self._km,
+                               arm.payload_mass, arm.payload_inertia)
+        n, nj = arm.n_dof, arm.n_joints
+        tau_of = (lambda qd: clamp_torque(self.limits.command_gain * command, qd[:nj], self.limits)) \
+            if self.apply_envelope else (lambda qd: self.limits.command_gain * command)
 
         def rhs(_t, y):
-            return np.concatenate([y[n:], arm.forward_dynamics(y[:n], y[n:], tau)])
+            return np.concatenate([y[n:], arm.forward_dynamics(y[:n], y[n:], tau_of(y[n:]))])
 
         sol = solve_ivp(rhs, (0.0, self.control_period), state, method="DOP853",
                         rtol=self.rtol, atol=self.atol)

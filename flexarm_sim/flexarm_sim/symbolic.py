@@ -13,6 +13,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from .motor import coulomb_friction
+
 
 def mass_bias_np(km, m_p, i_p, q, qd):
     """M(q), h(q, q̇) for a batch: q, q̇ of shape (n, *batch), of any float, complex or
@@ -89,6 +91,11 @@ def mass_bias_np(km, m_p, i_p, q, qd):
         M = M + i_p * np.outer(km.payload_omega, km.payload_omega)
     h = h + np.moveaxis(np.tensordot(km.stiffness, q, axes=(1, 0))
                         + np.tensordot(km.damping, qd, axes=(1, 0)), 0, -1)
+    if km.with_coulomb[0] != 0:  # the joints' Coulomb friction, as the kernel
+        nj = km.coulomb.shape[0]
+        friction = np.zeros((n,) + batch, dt)
+        friction[:nj] = coulomb_friction(qd[:nj], km.coulomb[ex], km.coulomb_v[ex])
+        h = h + np.moveaxis(friction, 0, -1)
     return M, h
 
 

@@ -127,7 +127,7 @@ def start_state_trial(params: ArmParams, traj, payload: float, r_p: float, const
     tip = np.array([arm.tip_position(q) for q in out["q"][rows]])
     tip_ref = traj.tip_path(t, [lk.length for lk in params.links])
     return evaluate_trial(t, tip, tip_ref, out["tau"][rows], out["qd"][rows, :nj],
-                          params.stall_torques(), params.no_load_speeds(), r_p,
+                          params.motor_limits(), r_p,
                           mode="open_loop", constraints=constraints, payload=float(payload))
 
 
@@ -158,7 +158,7 @@ def link_deflection_trial(params: ArmParams, traj, payload: float, r_p: float, n
                      for k in rows])
     tip = r.tip_ref[rows] + np.c_[defl, np.zeros_like(defl)]
     return evaluate_trial(r.t[rows], tip, r.tip_ref[rows], r.tau[rows], r.qd[rows, :arm.n_joints],
-                          params.stall_torques(), params.no_load_speeds(), r_p, mode="open_loop",
+                          params.motor_limits(), r_p, mode="open_loop",
                           payload=float(payload))
 
 
@@ -258,7 +258,7 @@ def run(budget: Budget, plots: Path) -> dict:
     first = out["main"]["actuator"]["first_iterate"]            # (m_e, C_a, C_p, C)
     resp_e = open_loop_response(arm0.with_payload(m_e), traj)
     rows = _point_rows(resp0.t.size - 1, npts)
-    lo, hi = torque_envelope(resp0.qd[rows, :2], p0.stall_torques(), p0.no_load_speeds())
+    lo, hi = torque_envelope(resp0.qd[rows, :2], p0.motor_limits())
     tau_n, tau_e = resp0.tau[rows], resp_e.tau[rows]
     tau_a = np.maximum(hi - tau_e, lo - tau_e)                   # eq. 12c as printed
     den = tau_e.max(axis=0) - tau_n.max(axis=0)                  # eq. 16: max − max per joint
@@ -341,7 +341,7 @@ def _plots(p0, traj, res, plots: Path) -> dict:
     fig.savefig(files["yao_deviation"])
 
     r = open_loop_response(arm0.with_payload(m_act), traj)
-    lo, hi = torque_envelope(r.qd[:, :2], p0.stall_torques(), p0.no_load_speeds())
+    lo, hi = torque_envelope(r.qd[:, :2], p0.motor_limits())
     fig = figure((9, 4.4))
     axes = fig.subplots(1, 2, sharex=True)
     rows = _point_rows(r.t.size - 1, YAO["n_points"])

@@ -77,7 +77,7 @@ def direct_max_payload(arm, q0, qf, tf=1.0, N=30, m_guess=1.0, maxiter=300):
     m_p subject to the plant dynamics (numba kernel ``forward_dynamics``), the motor envelope at
     the nodes and the rest-to-rest boundary conditions (SLSQP). Returns (m_max, success)."""
     n, nj = arm.n_dof, arm.n_joints
-    K1, K2 = motor_constants(arm)
+    K1, K2, cap = motor_constants(arm)
     q0f = np.zeros(n)
     qff = np.zeros(n)
     q0f[:len(q0)] = q0
@@ -104,7 +104,7 @@ def direct_max_payload(arm, q0, qf, tf=1.0, N=30, m_guess=1.0, maxiter=300):
 
     def env(z):
         _, _, V, T = unpack(z)
-        lo, hi = torque_bounds(V[:nj], K1[:, None], K2[:, None])
+        lo, hi = torque_bounds(V[:nj], K1[:, None], K2[:, None], cap[:, None])
         return np.concatenate([(T - lo).ravel(), (hi - T).ravel()])
 
     obj = lambda z: -z[0]

@@ -41,7 +41,6 @@ from numba import njit
 
 from flexarm_sim import FlexibleArm, jit_cache, kernels
 from flexarm_sim.kinematics import planar_fk
-from flexarm_sim.motor import envelope_constants
 from flexarm_sim.prescribed import prescribed_motion
 from flexarm_sim.simulator import Simulator
 
@@ -185,9 +184,12 @@ class _Task:
         self.n, self.nj = self.arm.n_dof, self.arm.n_joints
         self.x0 = np.zeros(2 * self.n)
         self.x0[:self.nj] = q_ref[0]
-        self.stall = np.array(self.arm.params.stall_torques())
-        self.no_load = np.array(self.arm.params.no_load_speeds())
-        self.K1, self.K2 = envelope_constants(self.stall, self.no_load)
+        lim = self.arm.params.motor_limits()
+        if np.any(np.isfinite(lim.torque_limit)) or np.any(lim.command_gain != 1.0):
+            raise ValueError('payload_bound handles torque_speed motors commanded in torque only '
+                             f'(arm {self.arm.params.name!r} has a torque cap or a current command)')
+        self.stall, self.K1, self.K2 = lim.k1, lim.k1, lim.k2
+        self.km_free = self.arm.kernel_model._replace(clamp=np.zeros(1, dtype=np.int64))  # no clamp
         self.r_p = float(config.accuracy_bound)
         self.hold = int(settings.hold)
         if self.hold < 1:
@@ -211,7 +213,7 @@ class _Task:
         states = np.empty((self.N + 1, 2 * self.n))
         taus = np.empty_like(ff)
         _rollout(self.x0, ff, (self.q_ref, self.qd_ref), (self.kp, self.kd), self.dt, self.substeps,
-                 self.arm.kernel_model, float(m), self.i_p, states, taus)
+                 self.km_free, float(m), self.i_p, states, taus)
         return states, taus
 
     def violation(self, states, taus, margin):
@@ -431,8 +433,8 @@ def bound_verdict(config, payload, tau, integrator='rk4') -> TrialVerdict:
     t = np.arange(N) * config.control_period
     q_ref = config.trajectory().sample(t)[0]
     tip_ref = planar_fk(q_ref, [lk.length for lk in arm.params.links])
-    return evaluate_trial(t, tips, tip_ref, tau, states[:N, n:n + nj], arm.params.stall_torques(),
-                          arm.params.no_load_speeds(), config.accuracy_bound, mode='open_loop',
+    return evaluate_trial(t, tips, tip_ref, tau, states[:N, n:n + nj], arm.params.motor_limits(),
+                          config.accuracy_bound, mode='open_loop',
                           payload=float(payload))
 
 

@@ -25,19 +25,23 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from flexarm_sim.motor import envelope_constants, torque_bounds
+from flexarm_sim.motor import torque_bounds
 from flexarm_sim.symbolic import mass_bias_np
 
 from .canonical import CanonicalSystem, canonical_system
 
 
 def motor_constants(arm, torque_limits=True):
-    """K1 (stall torques), K2 = K1 / no-load speeds of eq. 14–15's envelope U± = ±K1 − K2 q̇;
-    without ``torque_limits`` (paper Section 5.5) K1 = ∞, K2 = 0: no bound."""
+    """K1, K2, τ_max of eq. 14–15's envelope U± = ±K1 − K2 q̇ capped at ±τ_max
+    (:func:`flexarm_sim.motor.torque_bounds`); without ``torque_limits`` (paper Section 5.5)
+    K1 = ∞, K2 = 0, τ_max = ∞: no bound. The mixed multiplier uses K2 (exact where the line binds)."""
     nj = arm.n_joints
     if not torque_limits:
-        return np.full(nj, np.inf), np.zeros(nj)
-    return envelope_constants(arm.params.stall_torques(), arm.params.no_load_speeds())
+        return np.full(nj, np.inf), np.zeros(nj), np.full(nj, np.inf)
+    lim = arm.params.motor_limits()
+    if np.any(lim.command_gain != 1.0):
+        raise ValueError(f"the planner plans torques: arm {arm.params.name!r} is commanded in current")
+    return lim.k1, lim.k2, lim.torque_limit
 
 
 @dataclasses.dataclass
@@ -82,7 +86,7 @@ class OptimalProblem:
         self.W1 = np.zeros(n) if w.w1 is None else np.asarray(w.w1, float).reshape(n)
         self.W2 = np.zeros(n) if w.w2 is None else np.asarray(w.w2, float).reshape(n)
         self.torque_limits = bool(torque_limits)
-        self.K1, self.K2 = motor_constants(arm, torque_limits)
+        self.K1, self.K2, self.cap = motor_constants(arm, torque_limits)
         self.mixed_multiplier = mixed_multiplier
         self.delta = 0.0   # barrier weight; 0 = exact clip
         self.canonical = canonical_system(self.km, self.i_p, n, self.nj)
@@ -92,7 +96,7 @@ class OptimalProblem:
     # -- dynamics pieces (batched over the last axis) -------------------------------
     def envelope(self, v):
         """Torque bounds (U⁻, U⁺) at the joint rates of the columns of v (eq. 14-15)."""
-        return torque_bounds(v[: self.nj], self.K1[:, None], self.K2[:, None])
+        return torque_bounds(v[: self.nj], self.K1[:, None], self.K2[:, None], self.cap[:, None])
 
     def mass_bias(self, q, v):
         """M(q), h(q, q̇) along the columns of q, v (:func:`flexarm_sim.symbolic.mass_bias_np`)."""

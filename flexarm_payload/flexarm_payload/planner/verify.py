@@ -24,7 +24,7 @@ def verify(arm, sol, tol_pos=2e-3, tol_vel=2e-2, rtol=1e-10, atol=1e-12,
     torque samples are interpolated).
     """
     n, nj = arm.n_dof, arm.n_joints
-    K1, K2 = motor_constants(arm, torque_limits)
+    K1, K2, cap = motor_constants(arm, torque_limits)
     if sol.sol is not None and sol.problem is not None:
         prob = sol.problem
 
@@ -35,7 +35,7 @@ def verify(arm, sol, tol_pos=2e-3, tol_vel=2e-2, rtol=1e-10, atol=1e-12,
 
     def f(t, y):
         v = y[n:]
-        tau = np.clip(tau_cmd(t), *torque_bounds(v[:nj], K1, K2))
+        tau = np.clip(tau_cmd(t), *torque_bounds(v[:nj], K1, K2, cap))
         return np.concatenate([v, arm.forward_dynamics(y[:n], v, tau)])
 
     y0 = np.concatenate([sol.q0, np.zeros(n)])
@@ -46,7 +46,7 @@ def verify(arm, sol, tol_pos=2e-3, tol_vel=2e-2, rtol=1e-10, atol=1e-12,
         for tk in np.linspace(0.0, sol.tf, 201):
             vk = out.sol(tk)[n:n + nj]
             tc = tau_cmd(tk)
-            clip = max(clip, float(np.max(np.abs(np.clip(tc, *torque_bounds(vk, K1, K2)) - tc))))
+            clip = max(clip, float(np.max(np.abs(np.clip(tc, *torque_bounds(vk, K1, K2, cap)) - tc))))
     e_pos = float(np.max(np.abs(yb[:n] - sol.qf)))
     e_vel = float(np.max(np.abs(yb[n:])))
     passed = bool(out.success and e_pos <= tol_pos and e_vel <= tol_vel)
