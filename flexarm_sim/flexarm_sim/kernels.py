@@ -226,6 +226,9 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
     n_links = km.link_off.shape[0]
     hs = dt / substeps
     once = full or accel_only
+    mo = km.motor  # the motors' constants as locals (read in the stage loop: ~2x faster than via km)
+    gain, k1, k2, cap = mo.command_gain, mo.k1, mo.k2, mo.torque_limit
+    clamp = km.clamp[0] != 0
     for _ in range(1 if once else substeps):
         if not once:
             for i in range(n):
@@ -339,8 +342,12 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                 for i in range(tau.shape[0]):
                     h[i] += tau[i]
             else:  # the motors: command → torque, limited at this stage's joint speed
-                for i in range(tau.shape[0]):
-                    h[i] += delivered_torque(tau[i], qd[i], km, i)
+                for i in range(tau.shape[0]):  # as delivered_torque
+                    t = gain[i] * tau[i]
+                    if clamp:
+                        lower, upper = torque_bounds(qd[i], k1[i], k2[i], cap[i])
+                        t = min(max(t, lower), upper)
+                    h[i] += t
             cholesky_factor_n(M, n)
             cholesky_solve_n(M, h, kk[st], n)
             if accel_only:
