@@ -262,3 +262,26 @@ def test_plant_node_takes_currents_where_the_arm_file_says_so(ros_env_factory, t
     finally:
         probe.close()
         rclpy.try_shutdown()
+
+
+def _mlcc_with_motor(command):
+    p = ArmParams.from_yaml("mlcc_table1")
+    motor = MotorParams(**dict(QUANSER, current_limit=8.0, resistance=0.4, command=command))
+    return FlexibleArm(dataclasses.replace(p, joints=tuple(JointParams(motor=motor) for _ in p.joints)))
+
+
+def test_in_process_closed_loop_sends_currents_as_the_controller_node_does():
+    from flexarm_control.closed_loop import run_closed_loop
+    from flexarm_control.controllers import OpenLoopController
+    from flexarm_control.trajectories import make_trajectory
+    traj = make_trajectory({"type": "quintic", "q0": [0.0, 0.0], "qf": [0.6, 0.3], "duration": 0.5})
+    records = []
+    for command in ("current", "torque"):
+        arm = _mlcc_with_motor(command)
+        records.append(run_closed_loop(arm, OpenLoopController(FlexibleArm(arm.params.with_modes(1)), traj, duration=0.6), 0.6))
+    current, torque = records
+    assert np.any(current["saturated"])                       # the cap Ktg·I_max binds on the way
+    # τ → I = τ/Ktg → Ktg·I: the same torques up to rounding (which the clamped loop then carries on)
+    np.testing.assert_allclose(current["tau"][:50], torque["tau"][:50], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(current["tau"], torque["tau"], rtol=0, atol=1e-3 * np.abs(torque["tau"]).max())
+    np.testing.assert_allclose(current["q"], torque["q"], rtol=0, atol=1e-5)
