@@ -28,6 +28,10 @@ from numba import njit
 
 from . import jit_cache, motor
 
+# The dynamics entry points use error_model='numpy': a diverged state (a zero pivot of M, an
+# infinite joint speed in the motor limit) gives inf/NaN, which the callers report as a
+# non-finite state (SimulationError), never a ZeroDivisionError from inside the kernel.
+
 #: the envelope formula and the Coulomb law of :mod:`flexarm_sim.motor`, compiled for the kernels
 torque_bounds = njit(cache=True, nogil=True, inline='always')(motor.torque_bounds)
 coulomb_friction = njit(cache=True, nogil=True, inline='always')(motor.coulomb_friction)
@@ -376,7 +380,7 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                     y[n + i] += hs / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model='numpy')
 def mass_bias(q, qd, km, m_p, i_p, M, h, out):
     """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy."""
     n = q.shape[0]
@@ -397,7 +401,7 @@ def workspace(n):
             np.empty(n), np.empty(n), np.empty(n))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model='numpy')
 def accel(q, qd, tau, km, m_p, i_p, qdd):
     """Forward dynamics: q̈ = M⁻¹ (B τ − h), τ acting on the joint coordinates."""
     n = q.shape[0]
@@ -408,7 +412,7 @@ def accel(q, qd, tau, km, m_p, i_p, qdd):
     qdd[:] = ws[8][0]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model='numpy')
 def rk4_step(y, tau, dt, substeps, km, m_p, i_p):
     """Advance the state y = [q, q̇] in place by dt with ``substeps`` classical RK4
     steps, τ held. The work arrays are allocated here, once per call: a workspace passed
@@ -418,7 +422,7 @@ def rk4_step(y, tau, dt, substeps, km, m_p, i_p):
     _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, ws[2], False, False)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model='numpy')
 def rk4(x, tau, dt, substeps, km, m_p, i_p):
     """Advance the state x = [q, q̇] by dt with ``substeps`` classical RK4 steps, τ held."""
     y = x.copy()
@@ -459,7 +463,7 @@ def sample_torques(x, command, km, applied):
         applied[j] = delivered_torque(command[j], x[n + j], km, j)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model='numpy')
 def rollout(x0, commands, dt, substeps, km, m_p, i_p, states, applied):
     """Many control periods in one call: command k held over period k, RK4 with the motor
     limit at every stage (:func:`delivered_torque`); states[0] = x0, states[k+1] after
