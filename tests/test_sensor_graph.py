@@ -15,7 +15,8 @@ from flexarm_payload.bag import check_message_order
 from flexarm_payload.cli import config_from_sections, load_params_file
 from flexarm_payload.replay_node import lockstep_samples
 from flexarm_payload.search import in_process_trial, run_search
-from flexarm_sim import ArmParams, FlexibleArm, kernels
+from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.motor import clamp_torque
 from flexarm_sim.graph import PLANT_TOPIC_ORDER
 from flexarm_sim.sensors import SensorMap
 from rosgraph import NodeProcess, run_to_exit
@@ -71,8 +72,7 @@ def test_graph_search_on_sensor_readings_equals_in_process_bit_for_bit(ros_env, 
     efforts = _efforts(out / trial["bag"])
     assert np.array_equal(efforts[1:], rec["tau"][:n])
     commands = np.array(got["/effort_controller/commands"])
-    stall, no_load = ArmParams.from_yaml(GAUGED).stall_torques(), ArmParams.from_yaml(GAUGED).no_load_speeds()
-    reclamped = np.array([[kernels.clamped_torque(u[i], qd[i], stall[i], no_load[i]) for i in range(2)]
+    reclamped = np.array([clamp_torque(u, qd[:2], ArmParams.from_yaml(GAUGED).motor_limits())
                           for u, qd in zip(commands, rec["qd"][:n])])
     assert np.array_equal(reclamped, rec["tau"][:n])
     truth = np.array([p for p, _ in got["/plant/ground_truth"]])
