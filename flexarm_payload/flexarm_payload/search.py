@@ -75,8 +75,8 @@ class SearchConfig:
             (self.open_loop_initial_payload > 0,
              f"open_loop_initial_payload must be > 0, got {self.open_loop_initial_payload}"),
             (self.control_period > 0, f"control_period must be > 0, got {self.control_period}"),
-            (int(self.substeps) == self.substeps and self.substeps >= 1,
-             f"substeps must be an integer >= 1, got {self.substeps}"),
+            (int(self.substeps) == self.substeps and self.substeps >= 0,
+             f"substeps must be an integer >= 0 (0: auto), got {self.substeps}"),
         ]
         for ok, reason in checks:
             if not ok:
@@ -148,8 +148,8 @@ def trial_verdict(config: SearchConfig, payload: float, t, tip, q_ref, tau, qd_j
     """
     params = config.plant_params(payload)
     tip_ref = planar_fk(q_ref, [link.length for link in params.links])
-    return evaluate_trial(t, tip, tip_ref, tau, qd_joints, params.stall_torques(),
-                          params.no_load_speeds(), config.accuracy_bound, mode="closed_loop",
+    return evaluate_trial(t, tip, tip_ref, tau, qd_joints, params.motor_limits(),
+                          config.accuracy_bound, mode="closed_loop",
                           payload=float(payload))
 
 

@@ -1,8 +1,9 @@
 """Stepping the arm one control period at a time (the plant's integrator).
 
-A motor driver samples the torque command once per control period and holds
-it (zero-order hold); the motor delivers only what its torque–speed envelope
-allows at the joint speed of that instant (MLCC paper eq. 42–43).
+A motor driver samples the command (a torque, or a current where the arm file says
+``motor.command: current``) once per control period and holds it (zero-order hold);
+the motor delivers only what its envelope allows at the joint speed of every instant
+of the period (:mod:`flexarm_sim.motor`; the RK4 path limits at every stage).
 """
 
 from __future__ import annotations
@@ -16,9 +17,62 @@ from .motor import clamp_torque
 from .refusals import Refused
 
 INTEGRATORS = ("rk4", "dop853")
-#: RK4 steps per control period (accuracy and speed against a DOP853 reference: README,
-#: make bench's plant_accuracy_tip_mm_* and plant_rtf_in_process)
-DEFAULT_SUBSTEPS = 4
+#: ``substeps`` value meaning "chosen by :func:`auto_substeps`" (the default everywhere)
+AUTO_SUBSTEPS = 0
+DEFAULT_SUBSTEPS = AUTO_SUBSTEPS
+#: the fewest RK4 steps per control period :func:`auto_substeps` picks: the forced response's
+#: accuracy against a DOP853 reference (README, make bench's plant_accuracy_tip_mm_*), which
+#: the eigenvalue bound alone does not measure
+MIN_AUTO_SUBSTEPS = 4
+#: RK4's stability limit on the real axis (|1 + z + z²/2 + z³/6 + z⁴/24| = 1 at z = −2.785;
+#: on the imaginary axis it is 2√2 = 2.83)
+RK4_STABILITY_LIMIT = 2.785
+#: h·max|λ| ≤ RK4_STABILITY_LIMIT / this: a factor 2 from the stability limit
+AUTO_SUBSTEPS_MARGIN = 2.0
+
+
+def linearised_spectral_radius(arm: FlexibleArm) -> float:
+    """max |λ| of the arm's dynamics linearised at q = 0, q̇ = 0 without payload, over the
+    joints free and the joints locked: λ of [[0, I], [−M⁻¹K, −M⁻¹D]] with D the modal damping
+    and joint friction plus the motor envelope's slope K2 on each joint rate (T_s/ω_nl, MLCC
+    eq. 42–43, or the back-EMF slope of a current-driven motor, when the torque is at the envelope). A payload only adds mass, which lowers
+    every frequency (Rayleigh), so this bound holds for every payload.
+    """
+    n, nj = arm.n_dof, arm.n_joints
+    M, h, out = np.empty((n, n)), np.empty(n), np.empty(3)
+    kernels.mass_bias(np.zeros(n), np.zeros(n), arm.kernel_model, 0.0, 0.0, M, h, out)
+    K = arm.kernel_model.stiffness
+    D = arm.kernel_model.damping.copy()
+    D[range(nj), range(nj)] += arm.params.motor_limits().k2
+    radius = 0.0
+    for block in (slice(0, n), slice(nj, n)):
+        m = block.stop - block.start
+        if m == 0:
+            continue
+        Mi_K = np.linalg.solve(M[block, block], K[block, block])
+        Mi_D = np.linalg.solve(M[block, block], D[block, block])
+        A = np.block([[np.zeros((m, m)), np.eye(m)], [-Mi_K, -Mi_D]])
+        radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return radius
+
+
+def auto_substeps(arm: FlexibleArm, control_period: float) -> int:
+    """RK4 steps per control period from the fastest eigenvalue of the linearised arm
+    (:func:`linearised_spectral_radius`): the fewest with h·max|λ| ≤ 2.785/2 (half RK4's
+    stability limit: the fastest, truncation-level mode stays stable and is damped numerically
+    by at most a few per cent per step; the slower, physical modes are accurate), and at least
+    :data:`MIN_AUTO_SUBSTEPS`. Independent of the payload (see the spectral radius)."""
+    bound = RK4_STABILITY_LIMIT / AUTO_SUBSTEPS_MARGIN
+    needed = int(np.ceil(float(control_period) * linearised_spectral_radius(arm) / bound))
+    return max(MIN_AUTO_SUBSTEPS, needed)
+
+
+def resolve_substeps(substeps, arm: FlexibleArm, control_period: float) -> int:
+    """``substeps`` as an int ≥ 1: :data:`AUTO_SUBSTEPS` (0) means :func:`auto_substeps`;
+    ValueError for a negative or non-integer value."""
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 0:
+        raise ValueError(f"substeps must be an integer >= 0 (0: auto), got {substeps!r}")
+    return auto_substeps(arm, control_period) if int(substeps) == AUTO_SUBSTEPS else int(substeps)
 
 
 class SimulationError(RuntimeError):
@@ -44,7 +98,7 @@ class Simulator:
     """Integrates a :class:`FlexibleArm` over fixed control periods.
 
     ``integrator="rk4"`` uses ``substeps`` classical Runge–Kutta steps per
-    period (compiled); ``"dop853"`` uses scipy's adaptive DOP853 with
+    period (compiled; 0 = :func:`auto_substeps`); ``"dop853"`` uses scipy's adaptive DOP853 with
     ``rtol``/``atol`` (slow; a reference).
     """
 
@@ -55,16 +109,15 @@ class Simulator:
             raise ValueError(f"control_period must be > 0, got {control_period!r}")
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-        if int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.arm = arm
         self.control_period = float(control_period)
-        self.substeps = int(substeps)
+        self.substeps = resolve_substeps(substeps, arm, self.control_period)
         self.integrator = integrator
         self.rtol, self.atol = rtol, atol
         self.apply_envelope = apply_envelope
-        self._stall = np.array(arm.params.stall_torques())
-        self._no_load = np.array(arm.params.no_load_speeds())
+        self.limits = arm.params.motor_limits()
+        km = arm.kernel_model
+        self._km = km if apply_envelope else km._replace(clamp=np.zeros(1, dtype=np.int64))
         self.reset()
 
     def reset(self, q0=None, qd0=None) -> None:
@@ -98,17 +151,20 @@ class Simulator:
     def qd(self) -> np.ndarray:
         return self.state[self.arm.n_dof:]
 
-    def envelope_clamp(self, tau) -> np.ndarray:
-        """The torque the motors deliver for command τ at the current joint speed."""
+    def envelope_clamp(self, command) -> np.ndarray:
+        """The torque the motors deliver for ``command`` (torque or current, as the arm's
+        motors take it) at the current joint speed."""
+        tau = self.limits.command_gain * np.asarray(command, dtype=float)
         if not self.apply_envelope:
-            return np.asarray(tau, dtype=float)
-        return clamp_torque(tau, self.qd[: self.arm.n_joints], self._stall, self._no_load)
+            return tau
+        return clamp_torque(tau, self.qd[: self.arm.n_joints], self.limits)
 
     def step(self, tau_command) -> np.ndarray:
-        """Advance one control period under command τ; returns the applied torque."""
-        tau = validate_command(tau_command, self.arm.n_joints)
-        applied = self.envelope_clamp(tau)
-        new_state = self._integrate(self.state, applied)
+        """Advance one control period under the held command; returns the applied torque
+        (the torque at the start of the period; within it the limit follows the joint speed)."""
+        command = validate_command(tau_command, self.arm.n_joints)
+        applied = self.envelope_clamp(command)
+        new_state = self._integrate(self.state, command)
         if not np.all(np.isfinite(new_state)):
             raise SimulationError(f"non-finite state after step {self.step_count}; "
                                   "reduce the control period or raise substeps")
@@ -131,9 +187,8 @@ class Simulator:
         states = np.empty((taus.shape[0] + 1, self.state.size))
         applied = np.empty_like(taus)
         arm = self.arm
-        kernels.rollout(self.state, taus, self.control_period, self.substeps, arm.kernel_model,
-                         arm.payload_mass, arm.payload_inertia, self._stall, self._no_load,
-                         self.apply_envelope, states, applied)
+        kernels.rollout(self.state, taus, self.control_period, self.substeps, self._km,
+                        arm.payload_mass, arm.payload_inertia, states, applied)
         if not np.all(np.isfinite(states[-1])):
             raise SimulationError("non-finite state during run(); reduce the control period or raise substeps")
         self.state = states[-1].copy()
@@ -142,15 +197,17 @@ class Simulator:
             self.applied_torque = applied[-1].copy()
         return states, applied
 
-    def _integrate(self, state, tau):
+    def _integrate(self, state, command):
         arm = self.arm
         if self.integrator == "rk4":
-            return kernels.rk4(state, tau, self.control_period, self.substeps, arm.kernel_model,
-                                arm.payload_mass, arm.payload_inertia)
-        n = arm.n_dof
+            return kernels.rk4(state, command, self.control_period, self.substeps, self._km,
+                               arm.payload_mass, arm.payload_inertia)
+        n, nj = arm.n_dof, arm.n_joints
+        tau_of = (lambda qd: clamp_torque(self.limits.command_gain * command, qd[:nj], self.limits)) \
+            if self.apply_envelope else (lambda qd: self.limits.command_gain * command)
 
         def rhs(_t, y):
-            return np.concatenate([y[n:], arm.forward_dynamics(y[:n], y[n:], tau)])
+            return np.concatenate([y[n:], arm.forward_dynamics(y[:n], y[n:], tau_of(y[n:]))])
 
         sol = solve_ivp(rhs, (0.0, self.control_period), state, method="DOP853",
                         rtol=self.rtol, atol=self.atol)
