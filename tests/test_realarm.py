@@ -177,22 +177,38 @@ def test_rig_to_bag_cli(tmp_path, capsys):
 
 
 def test_state_feedback_control_mode_builds_from_settings(runs):
-    """control_mode state_feedback from the controller's settings table: the same chain and law."""
+    """control_mode state_feedback from the controller's settings table: the same chain and law,
+    its current out as the torque Ktg·I; refused on arms it cannot serve."""
     from flexarm_control.settings import build_controller
     with pytest.raises(ValueError, match="thickness"):
         build_controller({"control_mode": "state_feedback", "arm": "mlcc_table1"})   # no thickness: no K_defl
-    ctrl = build_controller({"control_mode": "state_feedback", "arm": "mlcc_table1", "control_period": 0.002,
-                             "state_feedback.k_defl": [1.0, 1.0], "state_feedback.feedback": "psf",
-                             "trajectory.type": "quintic", "trajectory.q0": [0.0, 0.0],
-                             "trajectory.qf": [0.5, 0.2], "trajectory.duration": 1.0})
-    chain = StateFeedbackChain(chain_config(k_defl_values=[1.0, 1.0], feedback="psf"))
+    with pytest.raises(ValueError, match="motor.type current"):
+        build_controller({"control_mode": "state_feedback", "arm": "mlcc_table1", "state_feedback.k_defl": [1.0, 1.0]})
+    ctrl = build_controller({"control_mode": "state_feedback", "arm": "quanser_2dsfl", "control_period": 0.002,
+                             "state_feedback.feedback": "psf", "trajectory.type": "quintic",
+                             "trajectory.q0": [0.0, 0.0], "trajectory.qf": [0.5, 0.2], "trajectory.duration": 1.0})
+    np.testing.assert_allclose(ctrl.torque_per_amp, [0.75 * 0.119 * 100, 0.75 * 0.0232 * 50])
+    np.testing.assert_allclose(ctrl.config.k_defl, [2 / 3 * 0.202 / 0.00127, 2 / 3 * 0.20185 / 0.000889])
+    chain = StateFeedbackChain(ctrl.config)
     r = runs["psf"]
     for k in range(300):
         t = k * 0.002
         res = ctrl.step(t, r.hub_angle[k], np.zeros(2), None, gauges=np.zeros(2))
         ref = ctrl.trajectory.sample(t)[0]
-        np.testing.assert_allclose(res.tau, chain.step(t, r.hub_angle[k], np.zeros(2), ref).current, rtol=0, atol=0)
-    assert np.all(np.abs(res.tau) <= np.array([0.94, 1.2]))
+        np.testing.assert_array_equal(ctrl.last_output.current, chain.step(t, r.hub_angle[k], np.zeros(2), ref).current)
+        np.testing.assert_array_equal(res.tau, ctrl.torque_per_amp * ctrl.last_output.current)
+    assert np.all(np.abs(ctrl.last_output.current) <= np.array([0.94, 1.2]))
     with pytest.raises(ValueError, match="4 values per joint"):
-        build_controller({"control_mode": "state_feedback", "arm": "mlcc_table1", "state_feedback.k_defl": [1.0, 1.0],
-                          "state_feedback.gains": [1.0, 2.0]})
+        build_controller({"control_mode": "state_feedback", "arm": "quanser_2dsfl", "state_feedback.gains": [1.0, 2.0]})
+
+
+def test_gauge_readings_are_the_models_surface_strain():
+    """With clamped_loaded shapes (which depend on the tip body) the sensor map reads the same strain
+    as the model: gain x (-(T/2) w''(x_g))."""
+    from flexarm_sim import ArmParams, FlexibleArm
+    from flexarm_sim.sensors import SensorMap
+    arm = FlexibleArm(ArmParams.from_yaml("quanser_2dsfl"))
+    q = np.array([0.1, -0.2, 0.01, -0.002, 0.02, 0.001])
+    _, _, readings = SensorMap(arm).read(q, np.zeros(6))
+    model = [-1.0 * float(np.ravel(arm.strain(q, i, 0.0))[0]) for i in range(2)]   # gain -1 in the arm file
+    np.testing.assert_allclose(readings, model, rtol=1e-12)

@@ -43,15 +43,19 @@ def test_validation_on_the_shipped_recordings(tmp_path, feedback, capsys):
 
 
 def test_a_bag_is_a_run(tmp_path):
+    """The same validation from the export folder and from its bag."""
     rec = read_export(FACTORY, "psf").sliced(2.5)
     bag = convert.write_recording_bag(rec, tmp_path / "psf")
-    params = validate_params()
-    from_folder = validate.simulate_recording(params, rec, "psf")
-    from_bag = validate.simulate_recording(params, convert.read_recording(bag), "psf")
-    np.testing.assert_array_equal(from_folder.hub_angle, from_bag.hub_angle)
-    np.testing.assert_array_equal(from_folder.current, from_bag.current)
-    assert validate.main(["--arm", "quanser_2dsfl", "--run", str(bag), "--out", str(tmp_path / "v")]) == 0
-    assert json.loads((tmp_path / "v" / "validation.json").read_text())["feedback"] == "psf"
+    assert validate.main(["--arm", "quanser_2dsfl", "--run", str(bag), "--out", str(tmp_path / "bag")]) == 0
+    assert validate.main(["--arm", "quanser_2dsfl", "--run", str(FACTORY), "--feedback", "psf", "--duration", "2.5",
+                          "--out", str(tmp_path / "folder")]) == 0
+    from_bag, from_folder = (json.loads((tmp_path / d / "validation.json").read_text()) for d in ("bag", "folder"))
+    assert from_bag["feedback"] == "psf"
+    for a, b in zip(from_bag["stages"], from_folder["stages"]):   # times differ by rounding to ns only
+        assert a == pytest.approx(b, rel=1e-6)
+    for a, b in zip(from_bag["ringdown"], from_folder["ringdown"]):   # a weak component's fit is sensitive
+        for side in ("measured", "simulated"):
+            assert a[side]["frequency_hz"] == pytest.approx(b[side]["frequency_hz"], rel=1e-3)
 
 
 def validate_params():

@@ -151,14 +151,6 @@ def identification_options(values: dict):
             "modes": values["identification.modes"]}
 
 
-def gauge_gains(params: ArmParams) -> np.ndarray:
-    """The base gauges' calibration gain per link from the arm file's sensor map (1 without one)."""
-    gains = np.ones(params.n_joints)
-    for g in getattr(getattr(params, "sensors", None), "strain_gauges", None) or ():
-        gains[int(g.link) - 1] = float(g.gain)
-    return gains
-
-
 def state_feedback_controller(values: dict, arm: FlexibleArm, traj, duration) -> StateFeedbackController:
     """The ``state_feedback`` controller of these (validated) settings."""
     n = arm.n_joints
@@ -173,7 +165,7 @@ def state_feedback_controller(values: dict, arm: FlexibleArm, traj, duration) ->
         bias_time=values["state_feedback.bias_time"], feedback=values["state_feedback.feedback"],
         dt=values["control_period"],
         **{k: values[f"state_feedback.{k}"] for k in ("deflection_hz", "deflection_zeta", "rate_hz", "rate_zeta")})
-    return StateFeedbackController(arm, traj, config, gauge_gain=gauge_gains(arm.params), duration=duration)
+    return StateFeedbackController(arm, traj, config, duration=duration)
 
 
 def build_controller(values: dict, plant_modes_per_link=None):

@@ -169,26 +169,54 @@ class StateFeedbackChain:
         return ChainOutput(x, raw, cur)
 
 
+def stage_gauges(params) -> list[int]:
+    """Index (in the arm file's ``sensors.strain_gauges``) of each link's first gauge: the gauge
+    the rig's chain reads for that stage. ValueError when a link has none."""
+    spec = getattr(params, "sensors", None)
+    gauges = list(spec.strain_gauges) if spec is not None else []
+    out = []
+    for i in range(params.n_joints):
+        idx = [k for k, g in enumerate(gauges) if g.link == i + 1]
+        if not idx:
+            raise ValueError(f"state_feedback: link {i + 1} has no strain gauge in the arm file's sensors: "
+                             "section (the rig's chain reads one per stage)")
+        out.append(idx[0])
+    return out
+
+
 class StateFeedbackController:
     """``control_mode: state_feedback``: the rig's chain and LQR law as a controller.
 
-    ``step(t, q_r, qd_r, q_f_meas, gauges=None)`` (the other controllers' signature): q_r are
-    the encoder hub angles; ``gauges`` the base gauges' readings (surface strain × the arm
-    file's gauge gain). Without ``gauges`` they are computed from the measured modal
-    amplitudes on the nominal model ``arm`` (−(T/2) w''(0) per link × ``gauge_gain``). The
-    command is the current (A) per joint (``tau`` of the result, the arm file's
-    ``command: current``); ``tau_raw`` before the limit. The reference is ``trajectory``'s
-    joint angles. ``config.dt`` must be the control period.
+    ``step(t, q_r, qd_r, q_f_meas, gauges=None)`` (the other controllers' signature) takes what
+    the controller node takes: joint coordinates and modal amplitudes converted from the
+    sensors (flexarm_control.measurements.convert). The chain reads back what the sensors
+    read: hub angle θ = q_r + Φ'(0) q_f and each stage's gauge reading
+    gain·(−T/2) Σ_j φ_ij''(x_g) q_ij on the nominal model ``arm`` (its arm file's sensor map;
+    the rig's bias removal takes out the gauge bias), or the readings themselves given as
+    ``gauges`` (one per stage, reading units). The law's current I per joint goes out as the
+    torque τ = Ktg·I (``tau``, as every controller's; the node and the closed loop send
+    τ/Ktg = I for the arm file's ``command: current``); ``last_output`` holds the chain's sample.
+    ``config.dt`` must be the control period; every joint needs a current-driven motor.
     """
 
-    def __init__(self, arm, trajectory, config: ChainConfig, *, gauge_gain=1.0, duration=None):
-        if config.gains.shape[0] != arm.n_joints:
-            raise ValueError(f"state_feedback: {config.gains.shape[0]} stages of gains, the arm has "
-                             f"{arm.n_joints} joints")
+    def __init__(self, arm, trajectory, config: ChainConfig, *, duration=None):
+        from flexarm_sim.sensors import gauge_curvatures, root_slopes
+        n = arm.n_joints
+        if config.gains.shape[0] != n:
+            raise ValueError(f"state_feedback: {config.gains.shape[0]} stages of gains, the arm has {n} joints")
+        drives = [j.drive for j in arm.params.joints]
+        if any(d.type != "current" for d in drives):
+            raise ValueError("state_feedback commands motor currents: every joint of the arm file needs "
+                             "motor.type current")
         self.arm, self.trajectory, self.config = arm, trajectory, config
         self.dt = config.dt
         self.duration = trajectory.duration if duration is None else float(duration)
-        self.gauge_gain = np.broadcast_to(np.asarray(gauge_gain, dtype=float), (arm.n_joints,)).copy()
+        self.torque_per_amp = np.array([d.output_torque_constant for d in drives])
+        spec = arm.params.sensors
+        rows = stage_gauges(arm.params)
+        gains = np.array([spec.strain_gauges[k].gain for k in rows])
+        self._gauge_matrix = gains[:, None] * gauge_curvatures(arm, spec)[rows]
+        self._slopes = root_slopes(arm)
         self.measured_selection = None
         self.chain = StateFeedbackChain(config)
         self.last_output = None
@@ -197,22 +225,17 @@ class StateFeedbackController:
         self.chain.reset()
         self.last_output = None
 
-    def gauges_from_modes(self, q_f) -> np.ndarray:
-        """The base gauges' readings implied by modal amplitudes of the nominal model."""
-        q = np.zeros(self.arm.n_dof)
-        q[self.arm.n_joints:] = q_f
-        return self.gauge_gain * np.array(
-            [float(np.ravel(self.arm.strain(q, i, 0.0))[0]) for i in range(self.arm.n_joints)])
-
     def step(self, t, q_r, qd_r, q_f_meas, gauges=None):
         from .controllers import StepResult
         q_ref, qd_ref, _ = self.trajectory.sample(float(t))
         q_ref, qd_ref = np.asarray(q_ref, dtype=float), np.asarray(qd_ref, dtype=float)
+        q_f = np.zeros(self.arm.n_modes) if q_f_meas is None else np.asarray(q_f_meas, dtype=float)
+        hub = np.asarray(q_r, dtype=float) + self._slopes @ q_f
         if gauges is None:
-            gauges = self.gauges_from_modes(q_f_meas)
-        out = self.chain.step(float(t), q_r, gauges, q_ref)
+            gauges = self._gauge_matrix @ q_f
+        out = self.chain.step(float(t), hub, gauges, q_ref)
         self.last_output = out
         zeros = np.zeros(self.arm.n_modes)
-        return StepResult(out.current, out.current_raw, np.zeros(self.arm.n_joints),
-                          np.abs(out.current_raw) > self.config.current_limit, zeros, zeros.copy(),
-                          q_ref, qd_ref)
+        return StepResult(self.torque_per_amp * out.current, self.torque_per_amp * out.current_raw,
+                          np.zeros(self.arm.n_joints), np.abs(out.current_raw) > self.config.current_limit,
+                          zeros, zeros.copy(), q_ref, qd_ref)

@@ -175,7 +175,7 @@ def gauge_curvatures(arm, spec: SensorSpec) -> np.ndarray:
     for g, gauge in enumerate(spec.strain_gauges):
         i = gauge.link - 1
         lp, m = arm.params.links[i], arm.modes_per_link[i]
-        _, _, ddphi = mode_shapes(lp.mode_shape, m, lp.length, [gauge.position])
+        _, _, ddphi = arm.links[i].shapes([gauge.position])  # the model's shapes (clamped_loaded: with its tip load)
         out[g, starts[i]:starts[i] + m] = -0.5 * lp.thickness * ddphi[:, 0]
     return out
 

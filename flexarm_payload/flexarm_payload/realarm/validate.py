@@ -53,11 +53,15 @@ def _plant(arm_params, dt, substeps):
     return arm, Simulator(arm, dt, **kwargs)
 
 
-def _sensors(arm, q):
-    """(hub angles, base-gauge surface strains) of the plant at q."""
-    hub = np.asarray(q[: arm.n_joints], dtype=float)
-    gauges = np.array([float(np.ravel(arm.strain(q, i, 0.0))[0]) for i in range(arm.n_joints)])
-    return hub, gauges
+def _tip_angles(arm) -> np.ndarray:
+    """(n_joints, n_dof): w_i(L_i)/L_i per unit q (the tip deflection angles are linear in q)."""
+    out = np.zeros((arm.n_joints, arm.n_dof))
+    for k in range(arm.n_joints, arm.n_dof):
+        e = np.zeros(arm.n_dof)
+        e[k] = 1.0
+        for i, link in enumerate(arm.params.links):
+            out[i, k] = float(np.ravel(arm.deflection(e, i, link.length))[0]) / link.length
+    return out
 
 
 def rig_controller(arm, recording: Recording, feedback: str = "fsf", **settings):
@@ -81,23 +85,28 @@ def simulate_recording(arm_params, recording: Recording, feedback: str = "fsf", 
     plant is sent ``torque_per_amp * current``; None: the current itself (``command: current``).
     ``settings``: ``state_feedback.*`` controller settings (see :func:`rig_controller`).
     """
+    from flexarm_control.state_feedback import stage_gauges
+    from flexarm_sim.sensors import SensorMap
     arm, sim = _plant(arm_params, recording.dt, substeps)
+    if arm_params.sensors is None:
+        raise ValueError(f"arm {arm_params.name!r} has no sensors: section (encoders and a base gauge per link)")
     controller = rig_controller(arm, recording, feedback, **settings)
+    sensors, rows = SensorMap(arm), stage_gauges(arm_params)
     n, N = arm.n_joints, recording.t.size
     sim.reset(recording.hub_angle[0])
     hub = np.empty((N, n))
     defl, cur, tip = np.empty_like(hub), np.empty_like(hub), np.empty_like(hub)
-    lengths = np.array([link.length for link in arm_params.links])
-    gain = controller.gauge_gain
+    tip_map = _tip_angles(arm)
     t0 = recording.t[0]
     for k in range(N):
         q = sim.q
-        hub[k], strain = _sensors(arm, q)
-        tip[k] = [float(np.ravel(arm.deflection(q, i, lengths[i]))[0]) / lengths[i] for i in range(n)]
-        result = controller.step(recording.t[k] - t0, hub[k], None, None, gauges=gain * strain)
-        defl[k], cur[k] = controller.last_output.x[:, 1], result.tau
+        hub[k], _, readings = sensors.read(q, sim.qd)
+        tip[k] = tip_map @ q
+        controller.step(recording.t[k] - t0, hub[k], None, None, gauges=readings[rows])
+        out = controller.last_output
+        defl[k], cur[k] = out.x[:, 1], out.current
         if k + 1 < N:
-            sim.step(result.tau if torque_per_amp is None else np.asarray(torque_per_amp) * result.tau)
+            sim.step(out.current if torque_per_amp is None else np.asarray(torque_per_amp) * out.current)
     return SimulatedRun(recording.t.copy(), hub, defl, cur, tip)
 
 
