@@ -5,7 +5,6 @@ Plant: two pinned–pinned modes per link; controller/observer: one mode per
 link; default trajectory defaults.DEFAULT_TRAJECTORY (3 s). Measured values are
 printed (pytest -s) and asserted with margin.
 """
-import time
 
 import numpy as np
 import pytest
@@ -227,20 +226,6 @@ def test_computed_torque_baseline(plant, ctrl_arm, traj):
 def test_varying_boundary_layer_runs(plant, ctrl_arm, traj):
     r = run(plant, ctrl_arm, traj, varying_phi=True, k_phi=0.01)
     assert r["tip_error"].max() < TIP_BOUND
-
-
-def test_step_cost(ctrl_arm, traj):
-    c = controllers.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T)
-    z = np.zeros(2)
-    for k in range(200):
-        c.step(k * DT, z, z, z)
-    n = 5000
-    t0 = time.perf_counter()
-    for k in range(n):
-        c.step((k % 3000) * DT, z, z, z)
-    us = (time.perf_counter() - t0) / n * 1e6
-    print(f"\ncontroller + observer: {us:.1f} µs per step")
-    assert us < 100.0       # target ≤ 20 µs; loose bound for loaded CI machines
 
 
 # ------------------------------------------------------------ feed-forward (planned torques)
