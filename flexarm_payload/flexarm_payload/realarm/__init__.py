@@ -1,0 +1,1 @@
+"""The real arm (issue 11): recordings, the rig's signal chain, validation and identification."""

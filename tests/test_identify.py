@@ -1,0 +1,165 @@
+"""flexarm_payload.realarm.identify: least-squares identification of an arm file's parameters.
+
+The synthetic problem is independent of the rig: a small two-link flexible arm with known
+parameters is simulated open loop (torque pulses), white noise of known size is added to its hub
+angles and base strains, the fit starts from perturbed values and must recover the true ones
+within the uncertainty it reports (and that uncertainty must be far smaller than the
+perturbation, so a fit that stays near its start fails).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import yaml
+
+from flexarm_sim import ArmParams, FlexibleArm
+from flexarm_sim.params import JointParams, LinkParams
+from flexarm_sim.simulator import Simulator
+from flexarm_payload.realarm import identify as ident
+from flexarm_payload.realarm.identified_arm import write_identified_arm
+
+DT = 0.002
+STEPS = 1500  # 3 s
+
+
+def _torques() -> np.ndarray:
+    tau = np.zeros((STEPS, 2))
+    tau[0:60, 0], tau[60:120, 0] = 1.5, -1.5
+    tau[500:540, 1], tau[540:580, 1] = 0.4, -0.4
+    tau[900:950, 0], tau[900:950, 1] = -1.0, 0.3
+    return tau
+
+
+TAUS = _torques()
+
+
+def small_arm(ei=(20.0, 8.0), rho=(1.0, 0.6), zeta=(0.03, 0.05), viscous=(0.3, 0.1)) -> ArmParams:
+    links = [LinkParams(0.5, rho[i], ei[i], n_modes=1, mode_shape="clamped_free", modal_damping=zeta[i],
+                        thickness=0.002) for i in range(2)]
+    joints = [JointParams(50.0, 10.0, mass=m, hub_inertia=0.01, viscous_friction=viscous[i])
+              for i, m in enumerate((0.0, 0.5))]
+    return ArmParams(links, joints, name="small")
+
+
+def simulate(params: ArmParams) -> dict:
+    arm = FlexibleArm(params)
+    sim = Simulator(arm, DT, apply_envelope=False)
+    states, _ = sim.run(TAUS)
+    q = states[1:, : arm.n_dof]
+    out = {"q1": q[:, 0], "q2": q[:, 1]}
+    for link in range(2):
+        coeff = np.array([arm.strain(np.eye(arm.n_dof)[k], link, 0.0) for k in range(arm.n_dof)]).ravel()
+        out[f"strain{link + 1}"] = q @ coeff
+    return out
+
+
+TRUE = {"density": 1.1, "ei_factor1": 1.25, "ei_factor2": 0.8, "damping1": 0.03, "damping2": 0.05,
+        "viscous1": 0.3, "viscous2": 0.1}
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    documented = small_arm(zeta=(0.08, 0.01), viscous=(0.6, 0.02))  # what the "arm file" says
+    params = ident.select(documented, list(TRUE))
+    truth = ident.apply(documented, params, [TRUE[p.name] for p in params])
+    clean = simulate(truth)
+    rng = np.random.default_rng(7)
+    noise = {name: 0.02 * float(np.sqrt(np.mean(v ** 2))) for name, v in clean.items()}
+    measured = {name: v + rng.normal(0.0, noise[name], v.size) for name, v in clean.items()}
+    target = ident.Target.from_signals(measured)
+    result = ident.identify(documented, simulate, target, params)
+    return documented, truth, result
+
+
+def test_synthetic_recovery_within_reported_uncertainty(synthetic):
+    documented, truth, result = synthetic
+    assert result.cost_after < 0.05 * result.cost_before
+    assert not result.at_bound.any()
+    for p, x0, x, s in zip(result.parameters, result.initial, result.estimate, result.std_error):
+        true = TRUE[p.name]
+        assert np.isfinite(s) and s > 0.0, p.name
+        assert abs(x - true) < 4.0 * s, (p.name, x, true, s)
+        assert s < abs(x0 - true) / 5.0, (p.name, "uncertainty as large as the perturbation", s, x0, true)
+    # the identified arm carries the fitted values
+    assert result.arm.links[0].flexural_rigidity == pytest.approx(20.0 * result.estimate[1])
+
+
+def test_synthetic_noise_level_is_the_residual(synthetic):
+    # 2 % noise on every signal normalised by its RMS: the RMS error at the optimum is the noise
+    _, _, result = synthetic
+    for name, rms in result.rms_after.items():
+        meas_rms = result.rms_before[name]
+        assert rms < meas_rms
+    s2 = 2.0 * result.cost_after / (result.n_residuals - len(result.parameters))
+    assert np.sqrt(s2 * result.n_residuals / 4) == pytest.approx(0.02, rel=0.1)
+
+
+def test_identified_arm_file_round_trip(synthetic, tmp_path):
+    documented, _, result = synthetic
+    src = tmp_path / "small.yaml"
+    doc = {"name": "small", "links": [], "joints": []}
+    for link in documented.links:
+        doc["links"].append({k: {"value": v, "unit": "u", "source": "datasheet"} if isinstance(v, float) else v
+                             for k, v in dataclasses.asdict(link).items()})
+    for joint in documented.joints:
+        doc["joints"].append({k: v for k, v in dataclasses.asdict(joint).items()})
+    src.write_text("# a test arm\n" + yaml.safe_dump(doc, sort_keys=False))
+    out = write_identified_arm(src, tmp_path / "out" / "small_identified.yaml", result, "synthetic", "2026-12-20")
+    text = out.read_text()
+    assert text.startswith("# a test arm\n")
+    loaded = ArmParams.from_yaml(out)
+    assert loaded.links[1].flexural_rigidity == result.arm.links[1].flexural_rigidity
+    assert loaded.joints[0].viscous_friction == result.arm.joints[0].viscous_friction
+    assert loaded.links[0].linear_density == result.arm.links[0].linear_density
+    assert loaded.links[0].length == documented.links[0].length
+    data = yaml.safe_load(text)
+    rec = data["links"][0]["flexural_rigidity"]
+    assert rec["source"] == "identified by flexarm-identify from synthetic on 2026-12-20"
+    assert rec["unit"] == "u" and "documented: 20.0 (datasheet)" in rec["note"]
+    assert "documented: 0.6" in data["joints"][0]["viscous_friction"]["note"]  # a bare value kept too
+
+
+def test_table_and_selection():
+    arm = small_arm()
+    names = [p.name for p in ident.parameters_of(arm)]
+    # no tip bodies, (before H2) no Coulomb field: those rows are not offered on this arm
+    assert {"density", "ei_factor1", "ei_factor2", "viscous1", "viscous2", "damping1", "damping2"} <= set(names)
+    assert not any(n.startswith("tip_inertia") for n in names)
+    with pytest.raises(ident.IdentificationError, match="tip_inertia1"):
+        ident.select(arm, ["ei_factor1", "tip_inertia1"])
+    with pytest.raises(ident.IdentificationError, match="twice"):
+        ident.select(arm, ["ei_factor1", "ei_factor1"])
+    p = ident.select(arm, ["density", "viscous2"])
+    moved = ident.apply(arm, p, [2.0, 0.7])
+    assert moved.links[0].linear_density == 2.0 and moved.links[1].linear_density == pytest.approx(1.2)
+    assert moved.joints[1].viscous_friction == 0.7 and moved.joints[0].viscous_friction == 0.3
+    with pytest.raises(ident.ParameterError):
+        ident.apply(arm, p, [1.0, -1.0])
+
+
+def test_covariance_matches_linear_least_squares():
+    # for a linear model the formula is the textbook one: compare with numpy's lstsq residual
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(200, 3))
+    y = a @ [1.0, -2.0, 0.5] + rng.normal(0, 0.1, 200)
+    x, res, *_ = np.linalg.lstsq(a, y, rcond=None)
+    cov = ident.covariance(a, 0.5 * float(res[0]), np.ones(3, bool))
+    expected = res[0] / (200 - 3) * np.linalg.inv(a.T @ a)
+    np.testing.assert_allclose(cov, expected, rtol=1e-10)
+    partial = ident.covariance(a, 0.5 * float(res[0]), np.array([True, False, True]))
+    assert np.isnan(partial[1]).all() and np.isfinite(partial[0, 0])
+
+
+def test_target_skips_unmeasured_samples():
+    meas = {"a": np.array([1.0, np.nan, 3.0, np.nan])}
+    target = ident.Target.from_signals(meas)
+    assert target.scales["a"] == pytest.approx(np.sqrt(5.0))
+    r = target.residual({"a": np.array([2.0, 100.0, 3.0, -5.0])})
+    np.testing.assert_allclose(r, [1.0 / (np.sqrt(5.0) * np.sqrt(2)), 0.0])
+    with pytest.raises(ident.IdentificationError, match="no finite"):
+        ident.Target.from_signals({"b": np.array([np.nan])})
+    with pytest.raises(ident.IdentificationError, match="no signal 'a'"):
+        target.residual({"b": np.zeros(4)})
