@@ -163,3 +163,39 @@ def test_target_skips_unmeasured_samples():
         ident.Target.from_signals({"b": np.array([np.nan])})
     with pytest.raises(ident.IdentificationError, match="no signal 'a'"):
         target.residual({"b": np.zeros(4)})
+
+
+# ------------------------------------------------------------------------- CLI refusals
+from flexarm_payload.realarm import identify_cli  # noqa: E402
+
+
+def _cli(capsys, *argv):
+    code = identify_cli.main(list(argv))
+    return code, capsys.readouterr()
+
+
+def test_cli_refuses_bad_input(capsys, tmp_path):
+    run = str(tmp_path)
+    code, out = _cli(capsys, "--arm", "no_such_arm", "--run", run, "--out", str(tmp_path / "o"))
+    assert code == 2 and "no built-in arm 'no_such_arm'" in out.err and "Traceback" not in out.err
+    code, out = _cli(capsys, "--arm", "mlcc_table1", "--run", run, "--out", str(tmp_path / "o"), "--stride", "0")
+    assert code == 2 and "--stride must be >= 1" in out.err
+    code, out = _cli(capsys, "--arm", "mlcc_table1", "--run", run, "--out", str(tmp_path / "o"),
+                     "--params", "ei_factor1,bogus")
+    assert code == 2 and "['bogus'] not identifiable" in out.err
+    (tmp_path / "file").write_text("x")
+    code, out = _cli(capsys, "--arm", "mlcc_table1", "--run", run, "--out", str(tmp_path / "file"))
+    assert code == 2 and "is not a folder" in out.err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("links: 3\njoints: []\n")
+    code, out = _cli(capsys, "--arm", str(bad), "--run", run, "--out", str(tmp_path / "o"))
+    assert code == 2 and str(bad) in out.err and "links must be a list" in out.err
+    with pytest.raises(SystemExit) as exc:  # argparse: a missing option
+        identify_cli.main(["--arm", "mlcc_table1"])
+    assert exc.value.code == 2
+
+
+def test_cli_lists_parameters(capsys):
+    code, out = _cli(capsys, "--arm", "mlcc_table1", "--run", "x", "--out", "y", "--params", "list")
+    assert code == 0
+    assert "ei_factor2" in out.out and "viscous1" in out.out and "tip_inertia" not in out.out

@@ -1,0 +1,181 @@
+"""``flexarm-identify``: fit an arm file's uncertain parameters to one recording of the rig.
+
+``flexarm-identify --arm ARM --run RUN [--feedback fsf|psf] [--validate RUN2] --out DIR
+[--params a,b,...]`` simulates RUN's closed loop (the rig's chain and LQR around the plant, the
+validation's own simulation, :mod:`.validate`) for trial parameter sets, fits them by least
+squares (:mod:`.identify`), writes the identified arm file and ``identify.json``, and with
+``--validate`` runs the validation on RUN2 with the arm file's and the identified parameters
+(``validation_documented/``, ``validation_identified/``). Exit status 2 with one line for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from flexarm_sim.params import ArmParams, ParameterError, resolve_arm_file
+
+from . import identify as ident
+from .identified_arm import write_identified_arm
+
+#: residual scales "target": the issue's validation targets (hub angle 0.5 deg, current 0.05 A,
+#: deflection signal 30 % of its RMS), so that a signal at its target contributes 1/2 to the cost
+TARGET_SCALES = {"hub": math.radians(0.5), "current": 0.05, "deflection_fraction": 0.30}
+SCALES = ("target", "rms")
+
+
+class Refused(ValueError):
+    """Bad command-line input (exit status 2)."""
+
+
+def measured_signals(recording) -> dict:
+    """The recording's fitted signals: hub angles, deflection signals, measured currents (NaN where
+    a current file does not cover the run)."""
+    out = {}
+    for i in range(recording.hub_angle.shape[1]):
+        out[f"hub{i + 1}"] = recording.hub_angle[:, i]
+        out[f"deflection{i + 1}"] = recording.deflection[:, i]
+        out[f"current{i + 1}"] = recording.current_on_grid(i, "measured")
+    return out
+
+
+def signal_scales(measured: dict, kind: str) -> dict:
+    """Per-signal scales: the issue's targets (``target``) or each signal's RMS (``rms``)."""
+    if kind == "rms":
+        return {}
+    out = {}
+    for name, values in measured.items():
+        if name.startswith("hub"):
+            out[name] = TARGET_SCALES["hub"]
+        elif name.startswith("current"):
+            out[name] = TARGET_SCALES["current"]
+        else:
+            finite = values[np.isfinite(values)]
+            out[name] = TARGET_SCALES["deflection_fraction"] * float(np.sqrt(np.mean(finite ** 2)))
+    return out
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="flexarm-identify", description=__doc__.splitlines()[0])
+    p.add_argument("--arm", required=True, help="arm file (path or built-in name), e.g. quanser_2dsfl")
+    p.add_argument("--run", required=True, help="recording to fit: a bag or a folder in the rig's export layout")
+    p.add_argument("--feedback", choices=("fsf", "psf"), help="the run's controller (and export prefix)")
+    p.add_argument("--validate", metavar="RUN2", help="recording to validate the identified arm on")
+    p.add_argument("--validate-feedback", choices=("fsf", "psf"),
+                   help="RUN2's controller (default: RUN2's only prefix, else the other one than --feedback)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--params", help="comma-separated parameters to fit (default: the table's defaults); "
+                                    "'list' prints the identifiable parameters of the arm")
+    p.add_argument("--scales", choices=SCALES, default="target", help="residual scale per signal (default target)")
+    p.add_argument("--stride", type=int, default=1, help="fit every n-th sample of the residual (default 1)")
+    p.add_argument("--t-end", type=float, help="fit the first T seconds of the run only")
+    p.add_argument("--max-nfev", type=int, default=60, help="most simulations of the fit (default 60)")
+    return p
+
+
+def _check_args(args) -> None:
+    if args.stride < 1:
+        raise Refused(f"--stride must be >= 1, got {args.stride}")
+    if args.max_nfev < 1:
+        raise Refused(f"--max-nfev must be >= 1, got {args.max_nfev}")
+    if args.t_end is not None and not (math.isfinite(args.t_end) and args.t_end > 0.0):
+        raise Refused(f"--t-end must be a number > 0, got {args.t_end}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise Refused(f"--out {out} exists and is not a folder")
+
+
+def _other(feedback):
+    return {"fsf": "psf", "psf": "fsf"}.get(feedback)
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return _run(args)
+    except (Refused, ParameterError, ident.IdentificationError) as exc:
+        print(f"flexarm-identify: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # RecordingError and the validation's refusals are ValueErrors
+        print(f"flexarm-identify: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
+    _check_args(args)
+    arm_file = resolve_arm_file(args.arm)
+    arm = ArmParams.from_yaml(arm_file)
+    if args.params == "list":
+        for p in ident.parameters_of(arm):
+            print(f"{p.name:14s} {'on ' if p.default else 'off'} [{p.lower:g}, {p.upper:g}]  {p.description}")
+        return 0
+    names = None if args.params is None else [n.strip() for n in args.params.split(",") if n.strip()]
+    parameters = ident.select(arm, names)
+    from . import validate as rigval  # the rig's closed loop (imports the controller's chain)
+
+    recording, feedback = rigval.load_run(args.run, args.feedback)
+    validation_run = None
+    if args.validate:
+        validation_run = rigval.load_run(args.validate, args.validate_feedback, prefer=_other(feedback))
+    if args.t_end is not None:
+        if args.t_end >= recording.t[-1]:
+            raise Refused(f"--t-end {args.t_end} s is not inside the run (it ends at {recording.t[-1]:.3f} s)")
+        recording = recording.sliced(args.t_end)
+    measured = measured_signals(recording)
+    target = ident.Target.from_signals(measured, signal_scales(measured, args.scales), args.stride)
+
+    def simulate(params: ArmParams) -> dict:
+        return rigval.simulated_signals(params, recording, feedback)
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    simulate(arm)
+    one_sim = time.perf_counter() - start
+    print(f"flexarm-identify: one simulation of {recording.t[-1]:.1f} s takes {one_sim:.2f} s; fitting "
+          f"{[p.name for p in parameters]} on {args.run} ({feedback})", flush=True)
+    result = ident.identify(arm, simulate, target, parameters, max_nfev=args.max_nfev)
+    date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d")
+    run_label = f"{Path(args.run).name} ({feedback})"
+    arm_out = write_identified_arm(arm_file, out / f"{arm_file.stem}_identified_{feedback}.yaml", result,
+                                   run_label, date)
+    report = {"arm": str(arm_file), "run": str(args.run), "feedback": feedback, "date": date,
+              "identified_arm": arm_out.name, "scales": dict(target.scales), "scale_kind": args.scales,
+              "stride": args.stride, "t_end": args.t_end, "first_simulation_s": one_sim, **result.to_dict()}
+    if validation_run is not None:
+        rec2, fb2 = validation_run
+        report["validation"] = {"run": str(args.validate), "feedback": fb2}
+        for label, params in (("documented", arm), ("identified", result.arm)):
+            folder = out / f"validation_{label}"
+            summary = rigval.validate_run(params, rec2, fb2, folder)
+            report["validation"][label] = {"folder": folder.name, "summary": summary}
+    (out / "identify.json").write_text(json.dumps(report, indent=2, default=_jsonable) + "\n")
+    _print_summary(result, out)
+    return 0
+
+
+def _jsonable(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return str(value)
+
+
+def _print_summary(result: ident.Identification, out: Path) -> None:
+    for p, x, s, b in zip(result.parameters, result.estimate, result.std_error, result.at_bound):
+        flag = "  AT BOUND" if b else ""
+        print(f"  {p.name:14s} {x:.5g} +- {s:.2g}{flag}")
+    print(f"cost {result.cost_before:.4g} -> {result.cost_after:.4g} in {result.nfev} simulations, "
+          f"{result.wall_s:.0f} s; results: {out / 'identify.json'}")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
