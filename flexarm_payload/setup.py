@@ -35,6 +35,7 @@ setup(
             'plan = flexarm_payload.planner.cli:main',
             'flexarm-plan = flexarm_payload.planner.cli:main',
             'flexarm-bound = flexarm_payload.planner.bound_cli:main',
+            'flexarm-identify = flexarm_payload.realarm.identify_cli:main',
         ],
     },
 )

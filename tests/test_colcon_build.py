@@ -23,7 +23,7 @@ PACKAGES = {
     'flexarm_sim': ['plant', 'flexarm-plant'],
     'flexarm_control': ['controller', 'flexarm-controller'],
     'flexarm_payload': ['search', 'flexarm-search', 'replay', 'flexarm-replay', 'plan', 'flexarm-plan',
-                        'flexarm-mlcc', 'flexarm-study', 'flexarm-bound'],
+                        'flexarm-mlcc', 'flexarm-study', 'flexarm-bound', 'flexarm-identify'],
 }
 
 pytestmark = pytest.mark.slow
