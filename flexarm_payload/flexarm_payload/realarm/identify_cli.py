@@ -24,6 +24,7 @@ from flexarm_sim.params import ArmParams, ParameterError, resolve_arm_file
 
 from . import identify as ident
 from .identified_arm import write_identified_arm
+from .identify_plots import comparison_figure
 
 #: residual scales "target": the issue's validation targets (hub angle 0.5 deg, current 0.05 A,
 #: deflection signal 30 % of its RMS), so that a signal at its target contributes 1/2 to the cost
@@ -149,13 +150,20 @@ def _run(args) -> int:
     report = {"arm": str(arm_file), "run": str(args.run), "feedback": feedback, "date": date,
               "identified_arm": arm_out.name, "scales": dict(target.scales), "scale_kind": args.scales,
               "stride": args.stride, "t_end": args.t_end, "first_simulation_s": one_sim, **result.to_dict()}
+    comparison_figure(recording.t, measured, {"arm file": simulate(arm), "identified": simulate(result.arm)},
+                      f"fit on {run_label}", out / f"fit_{feedback}.png")
     if validation_run is not None:
         rec2, fb2 = validation_run
         report["validation"] = {"run": str(args.validate), "feedback": fb2}
-        for label, params in (("documented", arm), ("identified", result.arm)):
-            folder = out / f"validation_{label}"
+        sims = {}
+        for label, params in (("arm file", arm), ("identified", result.arm)):
+            folder = out / f"validation_{label.replace('arm file', 'documented')}"
             summary = rigval.validate_run(params, rec2, fb2, folder)
-            report["validation"][label] = {"folder": folder.name, "summary": summary}
+            report["validation"][folder.name] = {"folder": folder.name, "summary": summary}
+            sims[label] = rigval.simulated_signals(params, rec2, fb2)
+        comparison_figure(rec2.t, measured_signals(rec2), sims,
+                          f"validation on {Path(args.validate).name} ({fb2}), identified on {run_label}",
+                          out / f"validation_{fb2}.png")
     (out / "identify.json").write_text(json.dumps(report, indent=2, default=_jsonable) + "\n")
     _print_summary(result, out)
     return 0
