@@ -47,6 +47,32 @@ def measured_signals(recording) -> dict:
     return out
 
 
+def simulated_signals(run) -> dict:
+    """The same signals from a :class:`~.validate.SimulatedRun` (the simulated current is the command)."""
+    out = {}
+    for i in range(run.hub_angle.shape[1]):
+        out[f"hub{i + 1}"] = run.hub_angle[:, i]
+        out[f"deflection{i + 1}"] = run.deflection[:, i]
+        out[f"current{i + 1}"] = run.current[:, i]
+    return out
+
+
+def load_run(run, feedback=None, prefer=None):
+    """(recording, feedback) of ``run`` (an export folder or a bag). ``feedback`` selects the
+    recording of a folder holding several; without it the folder's only prefix, else ``prefer``."""
+    from .convert import read_recording
+    from .export import export_prefixes
+
+    path = Path(run)
+    if feedback is None and path.is_dir() and prefer is not None and len(export_prefixes(path)) > 1:
+        feedback = prefer
+    recording = read_recording(path, feedback)
+    feedback = feedback or recording.prefix
+    if feedback not in ("fsf", "psf"):
+        raise Refused(f"{run}: prefix {recording.prefix!r} does not say fsf or psf: give the feedback")
+    return recording, feedback
+
+
 def signal_scales(measured: dict, kind: str) -> dict:
     """Per-signal scales: the issue's targets (``target``) or each signal's RMS (``rms``)."""
     if kind == "rms":
@@ -121,19 +147,23 @@ def _run(args) -> int:
     parameters = ident.select(arm, names)
     from . import validate as rigval  # the rig's closed loop (imports the controller's chain)
 
-    recording, feedback = rigval.load_run(args.run, args.feedback)
+    recording, feedback = load_run(args.run, args.feedback)
     validation_run = None
     if args.validate:
-        validation_run = rigval.load_run(args.validate, args.validate_feedback, prefer=_other(feedback))
+        validation_run = load_run(args.validate, args.validate_feedback, prefer=_other(feedback))
+    for rec, where in ((recording, args.run), (validation_run[0] if validation_run else None, args.validate)):
+        if rec is not None and rec.hub_angle.shape[1] != arm.n_joints:
+            raise Refused(f"{where}: {rec.hub_angle.shape[1]} stages, the arm has {arm.n_joints} joints")
     if args.t_end is not None:
-        if args.t_end >= recording.t[-1]:
-            raise Refused(f"--t-end {args.t_end} s is not inside the run (it ends at {recording.t[-1]:.3f} s)")
-        recording = recording.sliced(args.t_end)
+        if args.t_end >= recording.t[-1] - recording.t[0]:
+            raise Refused(f"--t-end {args.t_end} s is not inside the run "
+                          f"({recording.t[-1] - recording.t[0]:.3f} s long)")
+        recording = recording.sliced(recording.t[0] + args.t_end)
     measured = measured_signals(recording)
     target = ident.Target.from_signals(measured, signal_scales(measured, args.scales), args.stride)
 
     def simulate(params: ArmParams) -> dict:
-        return rigval.simulated_signals(params, recording, feedback)
+        return simulated_signals(rigval.simulate_recording(params, recording, feedback))
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -158,9 +188,10 @@ def _run(args) -> int:
         sims = {}
         for label, params in (("arm file", arm), ("identified", result.arm)):
             folder = out / f"validation_{label.replace('arm file', 'documented')}"
-            summary = rigval.validate_run(params, rec2, fb2, folder)
-            report["validation"][folder.name] = {"folder": folder.name, "summary": summary}
-            sims[label] = rigval.simulated_signals(params, rec2, fb2)
+            summary = rigval.validate(params, rec2, fb2, folder)
+            report["validation"][folder.name] = summary
+            print(rigval.table(summary), flush=True)
+            sims[label] = simulated_signals(rigval.simulate_recording(params, rec2, fb2))
         comparison_figure(rec2.t, measured_signals(rec2), sims,
                           f"validation on {Path(args.validate).name} ({fb2}), identified on {run_label}",
                           out / f"validation_{fb2}.png")
