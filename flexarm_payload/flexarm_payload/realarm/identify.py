@@ -52,10 +52,12 @@ class Identifiable:
     relative: bool = False
 
 
-#: The identifiable parameters (issue 11 item 7).
+#: The identifiable parameters (issue 11 item 7). ``density`` is off by default: the frequencies
+#: depend on EI/ρ, so with an EI factor per link it is identified only through the link masses
+#: (small against tip bodies); ask for it with ``--params``.
 IDENTIFIABLE = (
     Identifiable("density", "plate density / the arm file's (scales every link's linear_density)",
-                 "links[*].linear_density", "arm", "scale", (0.5, 2.0), 0.1),
+                 "links[*].linear_density", "arm", "scale", (0.5, 2.0), 0.1, default=False),
     Identifiable("ei_factor{n}", "flexural rigidity of link {n} / the arm file's",
                  "links[{i}].flexural_rigidity", "link", "scale", (0.2, 5.0), 0.1),
     Identifiable("tip_inertia{n}", "rotary inertia of link {n}'s tip body (kg m^2)",

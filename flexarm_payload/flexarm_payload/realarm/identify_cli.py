@@ -103,7 +103,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scales", choices=SCALES, default="target", help="residual scale per signal (default target)")
     p.add_argument("--stride", type=int, default=1, help="fit every n-th sample of the residual (default 1)")
     p.add_argument("--t-end", type=float, help="fit the first T seconds of the run only")
-    p.add_argument("--max-nfev", type=int, default=60, help="most simulations of the fit (default 60)")
+    p.add_argument("--max-nfev", type=int, default=10,
+                   help="most iterations of the fit (default 10); each also simulates once per fitted "
+                        "parameter for the finite-difference Jacobian")
     return p
 
 
@@ -172,7 +174,7 @@ def _run(args) -> int:
     one_sim = time.perf_counter() - start
     print(f"flexarm-identify: one simulation of {recording.t[-1]:.1f} s takes {one_sim:.2f} s; fitting "
           f"{[p.name for p in parameters]} on {args.run} ({feedback})", flush=True)
-    result = ident.identify(arm, simulate, target, parameters, max_nfev=args.max_nfev)
+    result = ident.identify(arm, simulate, target, parameters, max_nfev=args.max_nfev, verbose=2)
     date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d")
     run_label = f"{Path(args.run).name} ({feedback})"
     arm_out = write_identified_arm(arm_file, out / f"{arm_file.stem}_identified_{feedback}.yaml", result,
