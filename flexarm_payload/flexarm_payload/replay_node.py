@@ -13,12 +13,12 @@ recorded type, on its recorded (absolute) name, as the recorded CDR bytes (rclpy
 ``Publisher.publish(bytes)`` publishes a serialized message as is), spaced by the recorded log
 times divided by ``rate``.
 
-Lockstep mode: the recorded plant samples (``clock``, ``strain_gauges``, ``tip_position``,
-``joint_states`` of one stamp, see :func:`lockstep_samples`) are published one at a time, and
-the next one only after the consumer's command on ``effort_controller/commands`` arrived, so
-a fresh controller computes its own commands for the recorded measurements.  These names are
-resolved in the replay's namespace: a bag recorded from an arm in ``/arm1`` (topics
-``/arm1/clock`` ...) is replayed in lockstep with ``--ros-args -r __ns:=/arm1``, against a
+Lockstep mode: the recorded plant samples (``clock``, ``plant/ground_truth`` if recorded,
+``strain_gauges``, ``tip_position``, ``joint_states`` of one stamp, see :func:`lockstep_samples`)
+are published one at a time, and the next one only after the consumer's command on
+``effort_controller/commands`` arrived, so a fresh controller computes its own commands for the
+recorded measurements.  These names are resolved in the replay's namespace: a bag recorded from
+an arm in ``/arm1`` (topics ``/arm1/clock`` ...) is replayed in lockstep with ``--ros-args -r __ns:=/arm1``, against a
 controller in ``/arm1`` (its ``controller/reset`` is ``/arm1/controller/reset``); no names are
 mapped.  The recorded commands are not republished; the answers are compared with them at the
 end (and written, with the samples, to ``--output`` if given).  Samples the recording left
@@ -49,14 +49,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, PLANT_SAMPLE_TOPICS,
-                               REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init, stamp,
-                               subscription)
+                               PLANT_TOPIC_ORDER, REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init,
+                               stamp, subscription)
 from flexarm_sim.parameter_table import Setting
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
 from .bag import BagError, BagMessage, BagWriter, bag_info, message_class, read_bag
 
 #: the plant's per-sample topics in the root namespace, in the order a lockstep replay publishes them
+#: (a recorded plant/ground_truth too, right after the clock: graph.PLANT_TOPIC_ORDER)
 PLANT_TOPICS = tuple(topic.in_namespace() for topic in PLANT_SAMPLE_TOPICS)
 #: message types whose CDR payload starts with a builtin_interfaces/Time (a header or the clock)
 _STAMP_FIRST = frozenset({
@@ -191,7 +192,7 @@ class ReplayNode(Node):
         super().__init__(REPLAY_NODE)
         # lockstep names, resolved in the replay's namespace (a timed replay uses the recorded ones)
         namespace = self.get_namespace()
-        self.plant_topics = tuple(topic.in_namespace(namespace) for topic in PLANT_SAMPLE_TOPICS)
+        self.plant_topics = tuple(topic.in_namespace(namespace) for topic in PLANT_TOPIC_ORDER)
         self.clock_topic = CLOCK.in_namespace(namespace)
         self.command_topic = EFFORT_COMMANDS.in_namespace(namespace)
         self.consumer_inputs = tuple(topic.in_namespace(namespace) for topic in CONTROLLER_INPUTS)
@@ -236,11 +237,13 @@ class ReplayNode(Node):
             plant = [t for t in self.plant_topics if t in selected]
             self.samples = lockstep_samples(cfg.bag, plant)
             if not self.samples:
+                optional = {topic.in_namespace(self.get_namespace()) for topic in PLANT_TOPIC_ORDER
+                            if topic not in PLANT_SAMPLE_TOPICS}
                 recorded = sorted(t for t in types if t.endswith(f"/{CLOCK.name}") and t != self.clock_topic)
                 hint = (f"; the bag has {', '.join(recorded)}: run the replay in that namespace "
                         "(--ros-args -r __ns:=/...)" if recorded else "")
                 raise BagError(cfg.bag, f"no plant samples to replay in lockstep (none of "
-                                        f"{', '.join(self.plant_topics)}){hint}")
+                                        f"{', '.join(t for t in self.plant_topics if t not in optional)}){hint}")
             commands = recorded_commands(cfg.bag, self.command_topic)
             self.expected = expected_answers(self.samples, commands)
             self.recorded = commands
