@@ -265,7 +265,14 @@ class FlexibleArm:
         q = _as_vector("q", q, self.n_dof)
         lm = self.links[link]
         off = self.mode_offsets()[link]
-        shapes = lm.shapes(x)[derivative]
+        if np.ndim(x) == 0:  # a sensor's position, asked every sample: clamped_loaded shapes cost a root search
+            cache = self.__dict__.setdefault("_shapes_at", {})
+            key = (link, float(x))
+            if key not in cache:
+                cache[key] = lm.shapes(x)
+            shapes = cache[key][derivative]
+        else:
+            shapes = lm.shapes(x)[derivative]
         return q[off:off + lm.n_modes] @ shapes
 
     # ---------------------------------------------------------------- energy
