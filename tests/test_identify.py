@@ -199,3 +199,60 @@ def test_cli_lists_parameters(capsys):
     code, out = _cli(capsys, "--arm", "mlcc_table1", "--run", "x", "--out", "y", "--params", "list")
     assert code == 0
     assert "ei_factor2" in out.out and "viscous1" in out.out and "tip_inertia" not in out.out
+
+
+# ------------------------------------------------------------------------- tip body and Coulomb friction
+TRUE_TIP = {"tip_inertia1": 0.012, "coulomb1": 0.15, "coulomb2": 0.04, "ei_factor1": 1.2}
+
+
+def tip_arm(tip_inertia=0.006, coulomb=(0.0, 0.0)) -> ArmParams:
+    from flexarm_sim.params import TipBody
+    base = small_arm()
+    links = (dataclasses.replace(base.links[0], mode_shape="clamped_loaded",
+                                 tip_body=TipBody(mass=0.8, inertia=tip_inertia, offset=0.0)), base.links[1])
+    joints = tuple(dataclasses.replace(j, coulomb_friction=c, coulomb_velocity=0.05)
+                   for j, c in zip(base.joints, coulomb))
+    return dataclasses.replace(base, links=links, joints=joints, name="small_tip")
+
+
+def test_synthetic_tip_inertia_and_coulomb_recovered():
+    documented = tip_arm()
+    names = [p.name for p in ident.parameters_of(documented)]
+    assert "tip_inertia1" in names and "tip_inertia2" not in names and "coulomb2" in names
+    params = ident.select(documented, list(TRUE_TIP))
+    truth = ident.apply(documented, params, [TRUE_TIP[p.name] for p in params])
+    clean = simulate(truth)
+    rng = np.random.default_rng(11)
+    measured = {n: v + rng.normal(0.0, 0.02 * float(np.sqrt(np.mean(v ** 2))), v.size) for n, v in clean.items()}
+    result = ident.identify(documented, simulate, ident.Target.from_signals(measured), params)
+    for p, x0, x, s in zip(result.parameters, result.initial, result.estimate, result.std_error):
+        true = TRUE_TIP[p.name]
+        assert abs(x - true) < 4.0 * s, (p.name, x, true, s)
+        assert s < abs(x0 - true) / 5.0, (p.name, s, x0, true)
+
+
+# ------------------------------------------------------------------------- the shipped recordings
+FACTORY = "/work/shared/realarm/quanser_2dsfl/factory"
+
+
+def test_cli_refuses_a_folder_without_recordings(capsys, tmp_path):
+    code, out = _cli(capsys, "--arm", "quanser_2dsfl", "--run", str(tmp_path), "--out", str(tmp_path / "o"))
+    assert code == 2 and "no export files" in out.err and "Traceback" not in out.err
+    code, out = _cli(capsys, "--arm", "quanser_2dsfl", "--run", FACTORY, "--feedback", "psf",
+                     "--out", str(tmp_path / "o"), "--t-end", "100")
+    assert code == 2 and "--t-end 100.0 s is not inside the run" in out.err
+
+
+def test_cli_smoke_on_a_shipped_recording(capsys, tmp_path):
+    # a short slice and one parameter: the pipeline end to end (the real fits are in docs/real_arm.md)
+    out = tmp_path / "id"
+    code, text = _cli(capsys, "--arm", "quanser_2dsfl", "--run", FACTORY, "--feedback", "psf", "--t-end", "1.5",
+                      "--max-nfev", "2", "--params", "viscous2", "--out", str(out))
+    assert code == 0, text.err
+    report = yaml.safe_load((out / "identify.json").read_text())  # JSON is YAML
+    assert report["feedback"] == "psf" and report["parameters"][0]["name"] == "viscous2"
+    assert report["cost_after"] <= report["cost_before"]
+    assert report["one_simulation_s"] > 0.0 and report["wall_s"] > 0.0
+    identified = ArmParams.from_yaml(out / report["identified_arm"])
+    assert identified.joints[1].viscous_friction == pytest.approx(report["parameters"][0]["estimate"])
+    assert (out / "fit_psf.png").stat().st_size > 0 and (out / "summary.md").is_file()
