@@ -180,6 +180,8 @@ def test_cli_refuses_bad_input(capsys, tmp_path):
     assert code == 2 and "no built-in arm 'no_such_arm'" in out.err and "Traceback" not in out.err
     code, out = _cli(capsys, "--arm", "mlcc_table1", "--run", run, "--out", str(tmp_path / "o"), "--stride", "0")
     assert code == 2 and "--stride must be >= 1" in out.err
+    code, out = _cli(capsys, "--arm", "mlcc_table1", "--run", run, "--out", str(tmp_path / "o"), "--diff-step", "0")
+    assert code == 2 and "--diff-step must be in (0, 1)" in out.err
     code, out = _cli(capsys, "--arm", "mlcc_table1", "--run", run, "--out", str(tmp_path / "o"),
                      "--params", "ei_factor1,bogus")
     assert code == 2 and "['bogus'] not identifiable" in out.err

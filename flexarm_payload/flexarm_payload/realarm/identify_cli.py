@@ -103,6 +103,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scales", choices=SCALES, default="target", help="residual scale per signal (default target)")
     p.add_argument("--stride", type=int, default=1, help="fit every n-th sample of the residual (default 1)")
     p.add_argument("--t-end", type=float, help="fit the first T seconds of the run only")
+    p.add_argument("--diff-step", type=float, default=1e-2,
+                   help="relative finite-difference step of the Jacobian (default 1e-2: a step in EI "
+                        "must move the hub angles by more than the encoders' resolution)")
     p.add_argument("--max-nfev", type=int, default=10,
                    help="most iterations of the fit (default 10); each also simulates once per fitted "
                         "parameter for the finite-difference Jacobian")
@@ -112,6 +115,8 @@ def _parser() -> argparse.ArgumentParser:
 def _check_args(args) -> None:
     if args.stride < 1:
         raise Refused(f"--stride must be >= 1, got {args.stride}")
+    if not (math.isfinite(args.diff_step) and 0.0 < args.diff_step < 1.0):
+        raise Refused(f"--diff-step must be in (0, 1), got {args.diff_step}")
     if args.max_nfev < 1:
         raise Refused(f"--max-nfev must be >= 1, got {args.max_nfev}")
     if args.t_end is not None and not (math.isfinite(args.t_end) and args.t_end > 0.0):
@@ -174,14 +179,16 @@ def _run(args) -> int:
     one_sim = time.perf_counter() - start
     print(f"flexarm-identify: one simulation of {recording.t[-1]:.1f} s takes {one_sim:.2f} s; fitting "
           f"{[p.name for p in parameters]} on {args.run} ({feedback})", flush=True)
-    result = ident.identify(arm, simulate, target, parameters, max_nfev=args.max_nfev, verbose=2)
+    result = ident.identify(arm, simulate, target, parameters, max_nfev=args.max_nfev,
+                            diff_step=args.diff_step, verbose=2)
     date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d")
     run_label = f"{Path(args.run).name} ({feedback})"
     arm_out = write_identified_arm(arm_file, out / f"{arm_file.stem}_identified_{feedback}.yaml", result,
                                    run_label, date)
     report = {"arm": str(arm_file), "run": str(args.run), "feedback": feedback, "date": date,
               "identified_arm": arm_out.name, "scales": dict(target.scales), "scale_kind": args.scales,
-              "stride": args.stride, "t_end": args.t_end, "first_simulation_s": one_sim, **result.to_dict()}
+              "stride": args.stride, "t_end": args.t_end, "diff_step": args.diff_step,
+              "first_simulation_s": one_sim, **result.to_dict()}
     comparison_figure(recording.t, measured, {"arm file": simulate(arm), "identified": simulate(result.arm)},
                       f"fit on {run_label}", out / f"fit_{feedback}.png")
     if validation_run is not None:
