@@ -37,6 +37,7 @@ setup(
             'flexarm-bound = flexarm_payload.planner.bound_cli:main',
             'flexarm-rig-to-bag = flexarm_payload.realarm.convert:main',
             'flexarm-validate = flexarm_payload.realarm.validate:main',
+            'flexarm-identify = flexarm_payload.realarm.identify_cli:main',
         ],
     },
 )
