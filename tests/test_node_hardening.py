@@ -34,7 +34,16 @@ def probe():
     rclpy.try_shutdown()
 
 
-def clear(probe):
+def clear(probe, quiet=0.3, timeout=10.0):
+    """Forget what the probe received, once it has taken what is still in flight: the previous
+    test's nodes are gone, but under load the probe's executor may not yet have taken all of
+    their samples from DDS (a late one would be counted as this test's)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        before = sum(len(msgs) for msgs in probe.messages.values())
+        time.sleep(quiet)
+        if sum(len(msgs) for msgs in probe.messages.values()) == before:
+            break
     for msgs in probe.messages.values():
         msgs.clear()
 
