@@ -178,3 +178,30 @@ def _param_value(v) -> ParameterValue:
         return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v)
     return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=list(v))
 
+
+
+def search_in_process_and_through_the_graph(sections: dict, tmp_path: Path, env: dict, name: str):
+    """The MLCC search of a parameters file with ``sections`` (node -> parameters) run in process
+    and through plant, controller and search nodes; checks that both find the same MLCC from the
+    same trials (payloads and verdicts) and returns (config, local results, graph results)."""
+    import json
+
+    import yaml
+
+    from flexarm_payload.cli import config_from_sections, load_params_file
+    from flexarm_payload.search import run_search
+    params = tmp_path / f"{name}.yaml"
+    params.write_text(yaml.safe_dump({node: {"ros__parameters": p} for node, p in sections.items()}))
+    config = config_from_sections(load_params_file(params))
+    local = run_search(config, tmp_path / "local", log=lambda _: None)
+    out = tmp_path / "graph"
+    args = ["--ros-args", "--params-file", str(params)]
+    with NodeProcess("flexarm-plant", *args, env=env, log_dir=tmp_path), \
+            NodeProcess("flexarm-controller", *args, env=env, log_dir=tmp_path):
+        result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=env, timeout=600)
+    assert result.returncode == 0, result.stderr
+    graph = json.loads((out / "results.json").read_text())
+    assert graph["mlcc_closed_loop_kg"] == local["mlcc_closed_loop_kg"], (graph["trials"], result.stderr[-4000:])
+    assert [(g["payload_kg"], g["passed"]) for g in graph["trials"]] == \
+        [(p["payload_kg"], p["passed"]) for p in local["trials"]]
+    return config, local, graph

@@ -6,7 +6,7 @@ import pytest
 from scipy.optimize import brentq
 
 from fe_beam import converged_frequencies
-from flexarm_sim import ArmParams, FlexibleArm, JointParams, LinkParams, PayloadParams
+from flexarm_sim import ArmParams, FlexibleArm, JointParams, LinkParams
 from flexarm_sim.modes import clamped_free_roots, clamped_loaded_roots, mode_shapes
 from flexarm_sim.params import TipBody
 

@@ -6,6 +6,7 @@ import pytest
 from flexarm_sim import kernels
 from flexarm_sim.symbolic import mass_bias_np
 
+from tests.reference_rk4 import rk4_reference
 from tests.test_model import ARMS, random_states
 
 
@@ -55,11 +56,5 @@ def test_rk4_step_matches_numpy_rk4_of_the_reference_dynamics(name):
         def f(s):
             return np.concatenate([s[n:], _reference_accel(km, m_p, i_p, s[:n], s[n:], tau)])
 
-        z, hs = x.copy(), dt / substeps
-        for _ in range(substeps):
-            k1 = f(z)
-            k2 = f(z + 0.5 * hs * k1)
-            k3 = f(z + 0.5 * hs * k2)
-            k4 = f(z + hs * k3)
-            z = z + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        z = rk4_reference(f, x, dt, substeps)
         assert np.max(np.abs(y - z)) <= 1e-12 * max(1.0, np.max(np.abs(z)))

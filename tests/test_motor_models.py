@@ -8,10 +8,11 @@ import yaml
 
 from flexarm_sim import ArmParams, FlexibleArm, JointParams, LinkParams, ParameterError
 from flexarm_sim import kernels
-from flexarm_sim.motor import clamp_torque, coulomb_friction, torque_envelope, torque_speed_limits
+from flexarm_sim.motor import clamp_torque, coulomb_friction, torque_envelope
 from flexarm_sim.params import MotorParams, resolve_arm_file
 from flexarm_sim.simulator import Simulator
 from flexarm_sim.symbolic import mass_bias_np
+from tests.reference_rk4 import rk4_reference
 
 #: the Quanser 2DSFL shoulder (config_2dslf.m); the resistance is an assumption (not in the file)
 QUANSER = dict(type="current", gear_ratio=100.0, torque_constant=0.119, back_emf_constant=0.119,
@@ -150,14 +151,7 @@ def _stagewise_rk4(arm, x, command, dt, substeps):
         tau = clamp_torque(lim.command_gain * command, s[n:n + nj], lim)
         return np.concatenate([s[n:], arm.forward_dynamics(s[:n], s[n:], tau)])
 
-    z, hs = x.copy(), dt / substeps
-    for _ in range(substeps):
-        k1 = f(z)
-        k2 = f(z + 0.5 * hs * k1)
-        k3 = f(z + 0.5 * hs * k2)
-        k4 = f(z + hs * k3)
-        z = z + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return z
+    return rk4_reference(f, x, dt, substeps)
 
 
 @pytest.mark.parametrize("which", ["mlcc_table1", "current"])

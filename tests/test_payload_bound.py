@@ -60,7 +60,7 @@ def test_bound_history_is_envelope_feasible_and_passes_the_verdict(bound):
     arm = FlexibleArm(cfg.plant_params(bound.payload))
     sim = Simulator(arm, cfg.control_period, substeps=cfg.substeps, apply_envelope=False)
     sim.reset(cfg.trajectory().sample(0.0)[0])
-    n, nj = arm.n_dof, arm.n_joints
+    nj = arm.n_joints
     ratios, devs = [], []
     for k, tau in enumerate(bound.tau):
         t = k * cfg.control_period

@@ -97,7 +97,6 @@ def test_planned_trajectory_drives_plant_and_controller(graph, plan, probe):
     n = int(round(RUN / DT))
     assert sorted(samples) == [k * 1_000_000 for k in range(n + 1)] and commands.shape == (n, 2)
     q = np.array([samples[k * 1_000_000].position for k in range(n + 1)])
-    qd = np.array([samples[k * 1_000_000].velocity for k in range(n + 1)])
     effort = np.array([samples[k * 1_000_000].effort for k in range(1, n + 1)])  # applied over [t_k-1, t_k)
     t = np.arange(n + 1) * DT
 

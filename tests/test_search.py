@@ -17,7 +17,7 @@ from flexarm_payload.cli import config_from_sections, load_params_file, mlcc_mai
 from flexarm_payload.search import SearchConfig, run_search
 from flexarm_payload.search_node import TrialRecorder
 from flexarm_sim.graph import JOINT_STATES, STREAM, stamp
-from rosgraph import BIN, NodeProcess, Probe, run_to_exit
+from rosgraph import BIN, NodeProcess, Probe, run_to_exit, search_in_process_and_through_the_graph
 
 #: a short search: 1 s trials (0.8 s quintic), coarse sweep of 4 over [0, 6] kg, 0.25 kg tolerance;
 #: a 20 ms heartbeat makes the plant republish samples mid-trial, which a bag must hold once
@@ -191,20 +191,8 @@ def test_graph_search_of_tip_tracking_equals_in_process_bit_for_bit(ros_env, tmp
     sections["controller"] = dict(SHORT["controller"], control_mode="tip_tracking",
                                   identification={"enabled": True})
     sections["search"] = dict(SHORT["search"], controller_follows_payload=True, payload_estimate_scale=0.5)
-    params = tmp_path / "tip_tracking.yaml"
-    params.write_text(yaml.safe_dump({node: {"ros__parameters": p} for node, p in sections.items()}))
-    config = config_from_sections(load_params_file(params))
-    local = run_search(config, tmp_path / "local", log=lambda _: None)
+    config, local, graph = search_in_process_and_through_the_graph(sections, tmp_path, ros_env, "tip_tracking")
     out = tmp_path / "graph"
-    args = ["--ros-args", "--params-file", str(params)]
-    with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path), \
-            NodeProcess("flexarm-controller", *args, env=ros_env, log_dir=tmp_path):
-        result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env, timeout=600)
-    assert result.returncode == 0, result.stderr
-    graph = json.loads((out / "results.json").read_text())
-    assert graph["mlcc_closed_loop_kg"] == local["mlcc_closed_loop_kg"], (graph["trials"], result.stderr[-4000:])
-    assert [(g["payload_kg"], g["passed"]) for g in graph["trials"]] == \
-        [(p["payload_kg"], p["passed"]) for p in local["trials"]]
     for g, p in zip(graph["trials"], local["trials"]):
         assert g["max_deviation_m"] == pytest.approx(p["max_deviation_m"], rel=1e-12)
     trial = max(graph["trials"], key=lambda t: t["max_torque_ratio"])  # the envelope's clamp at work

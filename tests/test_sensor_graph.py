@@ -2,24 +2,21 @@
 plant publishes encoder and strain-gauge readings, the controller converts them to its model's
 coordinates, the search records the ground truth; the same trials as in process, bit for bit."""
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from flexarm_payload.bag import check_message_order
-from flexarm_payload.cli import config_from_sections, load_params_file
 from flexarm_payload.replay_node import lockstep_samples
-from flexarm_payload.search import in_process_trial, run_search
+from flexarm_payload.search import in_process_trial
 from flexarm_sim import ArmParams, FlexibleArm
-from flexarm_sim.motor import clamp_torque
 from flexarm_sim.graph import PLANT_TOPIC_ORDER
+from flexarm_sim.motor import clamp_torque
 from flexarm_sim.sensors import SensorMap
-from rosgraph import NodeProcess, run_to_exit
+from rosgraph import search_in_process_and_through_the_graph
 
 GAUGED = str(Path(__file__).parent / "arms" / "gauged_table1_pinned.yaml")
 #: 2 pinned-pinned modes per link in plant and controller (2 gauges per link recover them; the encoders
@@ -35,20 +32,8 @@ SECTIONS = {
 
 @pytest.mark.ros
 def test_graph_search_on_sensor_readings_equals_in_process_bit_for_bit(ros_env, tmp_path):
-    params = tmp_path / "gauged.yaml"
-    params.write_text(yaml.safe_dump({node: {"ros__parameters": p} for node, p in SECTIONS.items()}))
-    config = config_from_sections(load_params_file(params))
-    local = run_search(config, tmp_path / "local", log=lambda _: None)
+    config, local, graph = search_in_process_and_through_the_graph(SECTIONS, tmp_path, ros_env, "gauged")
     out = tmp_path / "graph"
-    args = ["--ros-args", "--params-file", str(params)]
-    with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path), \
-            NodeProcess("flexarm-controller", *args, env=ros_env, log_dir=tmp_path):
-        result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env, timeout=600)
-    assert result.returncode == 0, result.stderr
-    graph = json.loads((out / "results.json").read_text())
-    assert graph["mlcc_closed_loop_kg"] == local["mlcc_closed_loop_kg"], (graph["trials"], result.stderr[-4000:])
-    assert [(g["payload_kg"], g["passed"]) for g in graph["trials"]] == \
-        [(p["payload_kg"], p["passed"]) for p in local["trials"]]
     for g, p in zip(graph["trials"], local["trials"]):
         assert g["max_deviation_m"] == p["max_deviation_m"] and g["max_torque_ratio"] == p["max_torque_ratio"]
     trial = max(graph["trials"], key=lambda t: t["max_torque_ratio"])

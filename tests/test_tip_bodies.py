@@ -68,7 +68,7 @@ def test_energy_is_conserved_with_tip_bodies(record_property):
 def rigid_reference_mass(q2, L1, L2, rod1, rod2, hub1, hub2, m_joint2, body1, body2, payload):
     """M_rr of a rigid two-link arm (uniform rods; body1 rigid on link 1 at L1 + d1, body2 and
     the payload rigid on link 2), by the parallel-axis theorem, written independently of the model."""
-    c2, s2 = np.cos(q2), np.sin(q2)
+    c2 = np.cos(q2)
     m_p, i_p = payload
     # link 2's bodies: (mass, position along link 2, inertia about the centre)
     outer = [(rod2, L2 / 2, rod2 * L2**2 / 12), (body2.mass, L2 + body2.offset, body2.inertia), (m_p, L2, i_p)]
