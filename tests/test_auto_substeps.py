@@ -17,11 +17,12 @@ from test_fe_verification import quanser
 CONFIG = Path(__file__).resolve().parent.parent / "flexarm_sim" / "config"
 
 
-@pytest.mark.parametrize("path", sorted(glob.glob(str(CONFIG / "*.yaml"))))
+PAPER_ARMS = sorted(p for p in glob.glob(str(CONFIG / "*.yaml")) if not Path(p).stem.startswith("quanser"))
+
+
+@pytest.mark.parametrize("path", PAPER_ARMS)
 def test_the_papers_arms_keep_four_substeps(path):
     arm = FlexibleArm(ArmParams.from_yaml(path))
-    if Path(path).stem.startswith("quanser"):
-        pytest.skip("not a paper arm")
     assert auto_substeps(arm, 1e-3) == MIN_AUTO_SUBSTEPS == 4
     assert Simulator(arm, 1e-3).substeps == 4  # the default is auto
 
