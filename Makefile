@@ -57,7 +57,7 @@ $(TEST_STAMP): requirements-test.txt $(STAMP)
 	touch $@
 
 test: $(TEST_STAMP)
-	$(PY) -m pytest -q -p no:cacheprovider tests
+	$(PY) -m pytest -q -p no:cacheprovider --durations=15 tests
 
 bench: $(STAMP)
 	$(PY) bench/run.py
