@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexarm_sim.simulator import DEFAULT_SUBSTEPS
+from flexarm_sim.simulator import DEFAULT_SUBSTEPS, resolve_substeps
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", os.environ.get("FLEXARM_BENCH_DOMAIN_ID", "201"))
@@ -157,7 +157,8 @@ def bench_in_process(repeats: int = 3) -> list[dict]:
     start = time.perf_counter()
     ref = _reference(arm)
     ref_wall = time.perf_counter() - start
-    for substeps in (DEFAULT_SUBSTEPS, 2 * DEFAULT_SUBSTEPS):
+    chosen = resolve_substeps(DEFAULT_SUBSTEPS, arm, PERIOD)  # the plant's own count (auto: 4 here)
+    for substeps in (chosen, 2 * chosen):
         states = _run_simulator(arm, substeps)[1]
         q_err = float(np.max(np.abs(states[:, :arm.n_dof] - ref[:, :arm.n_dof])))
         out.append(result(f"plant_accuracy_tip_mm_substeps{substeps}", _max_tip_error_mm(arm, states, ref),
