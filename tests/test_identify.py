@@ -258,3 +258,77 @@ def test_cli_smoke_on_a_shipped_recording(capsys, tmp_path):
     identified = ArmParams.from_yaml(out / report["identified_arm"])
     assert identified.joints[1].viscous_friction == pytest.approx(report["parameters"][0]["estimate"])
     assert (out / "fit_psf.png").stat().st_size > 0 and (out / "summary.md").is_file()
+
+
+# ------------------------------------------------------------------------- scalar features, start values
+def test_target_features_add_one_scaled_term_each():
+    target = ident.Target.from_signals({"a": np.array([1.0, 1.0])}, {"a": 1.0},
+                                       features={"f_hz": (2.0, 0.1)})
+    r = target.residual({"a": np.array([1.0, 1.0]), "f_hz": 2.05})
+    np.testing.assert_allclose(r, [0.0, 0.0, 0.5])
+    # a feature the simulation did not find counts FEATURE_MISSING scales off
+    r = target.residual({"a": np.array([1.0, 1.0]), "f_hz": float("nan")})
+    assert r[-1] == pytest.approx(ident.Target.FEATURE_MISSING)
+    assert target.rms_errors({"a": np.array([1.0, 3.0]), "f_hz": 1.9})["f_hz"] == pytest.approx(0.1)
+    with pytest.raises(ident.IdentificationError, match="no feature 'f_hz'"):
+        target.residual({"a": np.zeros(2)})
+    with pytest.raises(ident.IdentificationError, match="scale > 0"):
+        ident.Target.from_signals({"a": np.ones(2)}, features={"f": (1.0, 0.0)})
+    with pytest.raises(ident.IdentificationError, match="name of a signal"):
+        ident.Target.from_signals({"a": np.ones(2)}, features={"a": (1.0, 1.0)})
+
+
+def test_a_feature_pins_what_the_signals_do_not():
+    # the signal depends on x0 + x1 only; the feature (x1 - x0 measured as 1) separates them
+    arm = small_arm()
+    params = ident.select(arm, ["viscous1", "viscous2"])
+    t = np.linspace(0.0, 1.0, 50)
+
+    def sim(p):
+        v = (p.joints[0].viscous_friction, p.joints[1].viscous_friction)
+        return {"y": (v[0] + v[1]) * t, "diff": v[1] - v[0]}
+
+    truth = {"y": 1.0 * t}
+    result = ident.identify(arm, sim, ident.Target.from_signals(truth, {"y": 0.01}, features={"diff": (0.4, 0.01)}),
+                            params, start={"viscous1": 0.1, "viscous2": 0.1})
+    np.testing.assert_allclose(result.initial, [0.1, 0.1])
+    np.testing.assert_allclose(result.estimate, [0.3, 0.7], atol=1e-4)
+    with pytest.raises(ident.IdentificationError, match="not fitted"):
+        ident.identify(arm, sim, ident.Target.from_signals(truth), params, start={"damping1": 0.1})
+
+
+def test_ringdown_features_of_a_known_two_mode_ringdown():
+    # constant references with one step: after it, y = two damped sinusoids of known frequency and damping
+    t = np.arange(0.0, 8.0, 0.002)
+    ref = np.where(t < 1.0, 0.0, 0.3)[:, None] * np.ones((1, 2))
+    tau = np.clip(t - 1.0, 0.0, None)
+    modes = ((1.8, 0.02, 0.01), (5.4, 0.015, 0.004))
+
+    def ring(k):
+        f, z, a = modes[k]
+        w = 2 * np.pi * f
+        return np.where(t < 1.0, 0.0, a * np.exp(-z * w * tau) * np.cos(w * np.sqrt(1 - z * z) * tau))
+
+    defl = np.column_stack([ring(0), ring(0) + ring(1)])
+    feats = identify_cli.ringdown_features(t, ref, defl, 2)
+    assert feats["ringdown_link1_mode1_hz"] == pytest.approx(1.8, rel=0.01)
+    assert feats["ringdown_link2_mode2_hz"] == pytest.approx(5.4, rel=0.01)
+    assert feats["ringdown_link2_mode2_damping"] == pytest.approx(0.015, abs=0.003)
+    targets = identify_cli.feature_targets(feats, "frequency")
+    assert set(targets) == {"ringdown_link1_mode1_hz", "ringdown_link2_mode2_hz"}
+    assert targets["ringdown_link1_mode1_hz"][1] == pytest.approx(0.05 * feats["ringdown_link1_mode1_hz"])
+    assert targets["ringdown_link2_mode2_hz"][1] == pytest.approx(0.10 * feats["ringdown_link2_mode2_hz"])
+    both = identify_cli.feature_targets(feats, "frequency,damping")
+    assert both["ringdown_link2_mode2_damping"][1] == identify_cli.DAMPING_SCALE_FLOOR  # one window: no spread
+    assert identify_cli.feature_targets(feats, "none") == {}
+
+
+def test_cli_refuses_bad_start_values(capsys, tmp_path):
+    base = ("--arm", "quanser_2dsfl", "--run", FACTORY, "--feedback", "psf", "--t-end", "1.5",
+            "--params", "viscous2,tip_inertia1", "--out", str(tmp_path / "o"))
+    code, out = _cli(capsys, *base, "--start", "viscous1=0.3")
+    assert code == 2 and "'viscous1=0.3' is not <fitted parameter>=<value>" in out.err
+    code, out = _cli(capsys, *base, "--start", "viscous2=x")
+    assert code == 2 and "'x' is not a number" in out.err
+    code, out = _cli(capsys, *base, "--start", "tip_inertia1=9")
+    assert code == 2 and "tip_inertia1=9 is outside its bounds" in out.err

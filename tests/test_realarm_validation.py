@@ -81,3 +81,16 @@ def test_the_simulated_loop_follows_the_reference():
     run = validate.simulate_recording(validate_params(), rec, "fsf")
     k = int(round(2.4 / rec.dt))
     assert np.all(np.abs(run.hub_angle[k] - rec.hub_reference[k]) < math.radians(2.0))
+
+
+def test_the_sampled_reference_is_the_waypoint_spline():
+    # the rig loop's precomputed reference samples are the spline's own values, at the samples and between
+    from flexarm_control.trajectories.waypoints import WaypointTrajectory
+    rec = convert.read_recording(FACTORY, "psf")
+    rec = rec.sliced(rec.t[0] + 3.0)
+    times = rec.t - rec.t[0]
+    fast, spline = validate._sampled_reference(times, rec.hub_reference), WaypointTrajectory(times, rec.hub_reference)
+    for t in (times[0], times[1], times[700], times[-1], 0.5 * (times[3] + times[4]), times[-1] + 1.0):
+        for a, b in zip(fast.sample(float(t)), spline.sample(float(t))):
+            np.testing.assert_array_equal(a, b)
+    assert fast.duration == spline.duration

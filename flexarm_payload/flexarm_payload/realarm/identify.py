@@ -9,7 +9,8 @@ fitted by default. A ``scale`` parameter multiplies the arm file's value (an EI 
 The fit (:func:`identify`) minimises, with ``scipy.optimize.least_squares`` (trust-region
 reflective, bounds, ``x_scale``, finite-difference Jacobian), the residual of the simulated
 against the measured signals, each signal divided by its scale (default: its RMS) and by the
-square root of its number of samples, so that the cost is ½ Σ_signals (RMS error / scale)².
+square root of its number of samples, so that the cost is ½ Σ_signals (RMS error / scale)²;
+optional scalar features (e.g. ring-down frequencies) add ½ ((simulated − measured) / scale)² each.
 Samples measured as NaN are left out (a current file may cover part of a run only).
 
 Uncertainty (ordinary weighted least squares, e.g. Seber & Wild, *Nonlinear Regression*, §2.1):
@@ -197,10 +198,13 @@ class Target:
     signals: Mapping[str, np.ndarray]
     scales: Mapping[str, float]
     stride: int = 1
+    #: measured scalar features (e.g. ring-down frequencies), name -> (value, scale): each adds
+    #: (simulated − measured)/scale to the residual, so a feature at its scale adds ½ to the cost
+    features: Mapping[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
 
     @classmethod
     def from_signals(cls, signals: Mapping[str, np.ndarray], scales: Mapping[str, float] | None = None,
-                     stride: int = 1) -> "Target":
+                     stride: int = 1, features: Mapping[str, tuple[float, float]] | None = None) -> "Target":
         """Scales default to each signal's RMS over its measured samples."""
         if not signals:
             raise IdentificationError("no measured signal to fit")
@@ -216,7 +220,15 @@ class Target:
             if not (math.isfinite(scale) and scale > 0.0):
                 raise IdentificationError(f"signal {name!r}: scale must be > 0, got {scale!r}")
             arrays[name], out_scales[name] = arr, float(scale)
-        return cls(arrays, out_scales, int(stride))
+        checked = {}
+        for name, (value, scale) in (features or {}).items():
+            if name in arrays:
+                raise IdentificationError(f"feature {name!r} has the name of a signal")
+            if not (math.isfinite(value) and math.isfinite(scale) and scale > 0.0):
+                raise IdentificationError(f"feature {name!r}: needs a finite value and a scale > 0, "
+                                          f"got {value!r}, {scale!r}")
+            checked[name] = (float(value), float(scale))
+        return cls(arrays, out_scales, int(stride), checked)
 
     def residual(self, simulated: Mapping[str, np.ndarray]) -> np.ndarray:
         """(simulated − measured) / (scale·√n) over the measured samples of every signal."""
@@ -231,15 +243,32 @@ class Target:
             keep = np.isfinite(meas)
             error = sim[:: self.stride][keep] - meas[keep]
             parts.append(error / (self.scales[name] * math.sqrt(keep.sum())))
+        parts.append(np.array([self.feature_error(name, simulated) / scale
+                               for name, (_, scale) in self.features.items()]))
         return np.concatenate(parts)
 
+    #: the residual of a feature the simulation could not measure (NaN): FEATURE_MISSING scales
+    FEATURE_MISSING = 10.0
+
+    def feature_error(self, name: str, simulated: Mapping) -> float:
+        """simulated − measured of feature ``name``; a non-finite simulated value (the feature not
+        found in the simulation) counts as FEATURE_MISSING scales off."""
+        if name not in simulated:
+            raise IdentificationError(f"the simulation returned no feature {name!r}")
+        value, scale = self.features[name]
+        sim = float(simulated[name])
+        return sim - value if math.isfinite(sim) else self.FEATURE_MISSING * scale
+
     def rms_errors(self, simulated: Mapping[str, np.ndarray]) -> dict[str, float]:
-        """RMS of simulated − measured per signal, over all measured samples (no stride)."""
+        """RMS of simulated − measured per signal, over all measured samples (no stride); per
+        feature, |simulated − measured|."""
         out = {}
         for name, measured in self.signals.items():
             keep = np.isfinite(measured)
             err = np.asarray(simulated[name], dtype=float).ravel()[keep] - measured[keep]
             out[name] = float(np.sqrt(np.mean(err ** 2)))
+        for name in self.features:
+            out[name] = abs(self.feature_error(name, simulated))
         return out
 
 
@@ -307,16 +336,21 @@ def covariance(jac: np.ndarray, cost: float, free: np.ndarray) -> np.ndarray:
 
 def identify(arm: ArmParams, simulate: Callable[[ArmParams], Mapping[str, np.ndarray]], target: Target,
              parameters: Sequence[Parameter] | None = None, *, max_nfev: int = 100,
-             diff_step: float = 1e-3, tol: float = 1e-6, verbose: int = 0) -> Identification:
+             diff_step: float = 1e-3, tol: float = 1e-6, verbose: int = 0,
+             start: Mapping[str, float] | None = None) -> Identification:
     """Fit ``parameters`` (default: the table's defaults on ``arm``) so that ``simulate(arm)``
     matches ``target``; returns the estimates, their uncertainty and the identified arm.
 
+    ``start``: start values by parameter name (default each parameter's :meth:`Parameter.initial`).
     ``diff_step``: relative finite-difference step of the Jacobian (large enough to step over a
     quantised sensor's steps). ``simulate`` may raise ParameterError for a parameter set that is
     not an arm; a simulation that fails otherwise propagates.
     """
     parameters = list(parameters if parameters is not None else select(arm))
-    x0 = np.array([p.initial() for p in parameters])
+    unknown = set(start or {}) - {p.name for p in parameters}
+    if unknown:
+        raise IdentificationError(f"start values for parameters not fitted: {sorted(unknown)}")
+    x0 = np.array([float((start or {}).get(p.name, p.initial())) for p in parameters])
     lower = np.array([p.lower for p in parameters])
     upper = np.array([p.upper for p in parameters])
     timing = []

@@ -89,6 +89,71 @@ def signal_scales(measured: dict, kind: str) -> dict:
     return out
 
 
+RINGDOWN = ("none", "frequency", "frequency,damping")
+#: floor of a ring-down damping feature's scale (its spread between windows can be ~0)
+DAMPING_SCALE_FLOOR = 0.005
+
+
+def ringdown_features(t, references, deflection, n_links: int) -> dict:
+    """The ring-down frequencies (Hz) and damping ratios of the modes the validation's targets name
+    (:func:`.validate.target_modes`), as medians over the windows of constant references:
+    ``ringdown_link<l>_mode<m>_hz`` / ``_damping`` -> value (NaN where no window was found)."""
+    from . import ringdown
+    from .validate import target_modes
+    modes = target_modes(n_links)
+    fits = ringdown.analyse(t, references, np.asarray(deflection)[:, sorted({l - 1 for l, _, _ in modes})])
+    column = {l: k for k, l in enumerate(sorted({l for l, _, _ in modes}))}
+    out = {}
+    for link, mode, key in modes:
+        summary = ringdown.summary(fits[column[link]], mode - 1)
+        out[f"ringdown_link{link}_mode{mode}_hz"] = summary.get("frequency_hz", float("nan"))
+        out[f"ringdown_link{link}_mode{mode}_damping"] = summary.get("damping", float("nan"))
+        out[f"ringdown_link{link}_mode{mode}_damping_spread"] = summary.get("damping_spread", float("nan"))
+    return out
+
+
+def feature_targets(measured: dict, kind: str) -> dict:
+    """(value, scale) per fitted feature: a frequency's scale is its target's tolerance
+    (validate.TARGETS) times the measured value; a damping ratio's the spread of the measured one
+    between windows (at least DAMPING_SCALE_FLOOR). Features the recording lacks are left out."""
+    from .validate import TARGETS
+    out = {}
+    if kind == "none":
+        return out
+    for name, value in measured.items():
+        if not math.isfinite(value) or name.endswith("_spread"):
+            continue
+        if name.endswith("_hz"):
+            key = "mode1_frequency_rel" if "_mode1_" in name else "mode2_frequency_rel"
+            out[name] = (value, TARGETS[key] * value)
+        elif name.endswith("_damping") and "damping" in kind:
+            spread = measured.get(name + "_spread", float("nan"))
+            out[name] = (value, max(spread if math.isfinite(spread) else 0.0, DAMPING_SCALE_FLOOR))
+    return out
+
+
+def parse_start(text, parameters) -> dict:
+    """``--start name=value,...`` -> {name: value}, each a fitted parameter inside its bounds."""
+    out = {}
+    if not text:
+        return out
+    known = {p.name: p for p in parameters}
+    for item in text.split(","):
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or name not in known:
+            raise Refused(f"--start: {item!r} is not <fitted parameter>=<value> (fitted: {sorted(known)})")
+        try:
+            x = float(value)
+        except ValueError:
+            raise Refused(f"--start: {item!r}: {value!r} is not a number") from None
+        p = known[name]
+        if not (p.lower <= x <= p.upper):
+            raise Refused(f"--start: {name}={x:g} is outside its bounds [{p.lower:g}, {p.upper:g}]")
+        out[name] = x
+    return out
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="flexarm-identify", description=__doc__.splitlines()[0])
     p.add_argument("--arm", required=True, help="arm file (path or built-in name), e.g. quanser_2dsfl")
@@ -106,6 +171,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--diff-step", type=float, default=1e-2,
                    help="relative finite-difference step of the Jacobian (default 1e-2: a step in EI "
                         "must move the hub angles by more than the encoders' resolution)")
+    p.add_argument("--ringdown", choices=RINGDOWN, default="frequency",
+                   help="ring-down features added to the residual (default frequency: the frequencies of "
+                        "the modes the validation's targets name, each scaled by its target's tolerance)")
+    p.add_argument("--start", help="start values of fitted parameters, name=value,... (default: the arm file's)")
     p.add_argument("--max-nfev", type=int, default=10,
                    help="most iterations of the fit (default 10); each also simulates once per fitted "
                         "parameter for the finite-difference Jacobian")
@@ -166,11 +235,18 @@ def _run(args) -> int:
             raise Refused(f"--t-end {args.t_end} s is not inside the run "
                           f"({recording.t[-1] - recording.t[0]:.3f} s long)")
         recording = recording.sliced(recording.t[0] + args.t_end)
+    start_values = parse_start(args.start, parameters)
     measured = measured_signals(recording)
-    target = ident.Target.from_signals(measured, signal_scales(measured, args.scales), args.stride)
+    features = feature_targets(ringdown_features(recording.t, recording.hub_reference, recording.deflection,
+                                                 arm.n_joints), args.ringdown)
+    target = ident.Target.from_signals(measured, signal_scales(measured, args.scales), args.stride, features)
 
     def simulate(params: ArmParams) -> dict:
-        return simulated_signals(rigval.simulate_recording(params, recording, feedback))
+        run = rigval.simulate_recording(params, recording, feedback)
+        out = simulated_signals(run)
+        if features:
+            out.update(ringdown_features(run.t, recording.hub_reference, run.deflection, arm.n_joints))
+        return out
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -180,7 +256,7 @@ def _run(args) -> int:
     print(f"flexarm-identify: one simulation of {recording.t[-1]:.1f} s takes {one_sim:.2f} s; fitting "
           f"{[p.name for p in parameters]} on {args.run} ({feedback})", flush=True)
     result = ident.identify(arm, simulate, target, parameters, max_nfev=args.max_nfev,
-                            diff_step=args.diff_step, verbose=2)
+                            diff_step=args.diff_step, verbose=2, start=start_values)
     date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d")
     run_label = f"{Path(args.run).name} ({feedback})"
     arm_out = write_identified_arm(arm_file, out / f"{arm_file.stem}_identified_{feedback}.yaml", result,
@@ -188,6 +264,8 @@ def _run(args) -> int:
     report = {"arm": str(arm_file), "run": str(args.run), "feedback": feedback, "date": date,
               "identified_arm": arm_out.name, "scales": dict(target.scales), "scale_kind": args.scales,
               "stride": args.stride, "t_end": args.t_end, "diff_step": args.diff_step,
+              "ringdown": args.ringdown, "features": {k: list(v) for k, v in target.features.items()},
+              "start": start_values,
               "first_simulation_s": one_sim, **result.to_dict()}
     comparison_figure(recording.t, measured, {"arm file": simulate(arm), "identified": simulate(result.arm)},
                       f"fit on {run_label}", out / f"fit_{feedback}.png")

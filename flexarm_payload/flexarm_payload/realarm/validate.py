@@ -64,16 +64,36 @@ def _tip_angles(arm) -> np.ndarray:
     return out
 
 
+def _sampled_reference(times, positions):
+    """The waypoint trajectory through the logged references, its samples at the waypoints
+    computed once: the rig's loop asks for them one by one, which costs one spline evaluation
+    each otherwise. Same values (the spline's own, evaluated vectorised); other times fall back
+    to the spline."""
+    from flexarm_control.trajectories.waypoints import WaypointTrajectory
+
+    class SampledWaypoints(WaypointTrajectory):
+        def sample(self, t):
+            if np.ndim(t) == 0:
+                k = int(np.searchsorted(self._grid, t))
+                if k < self._grid.size and self._grid[k] == t:
+                    return self._at[0][k].copy(), self._at[1][k].copy(), self._at[2][k].copy()
+            return super().sample(t)
+
+    traj = SampledWaypoints(times, positions)
+    traj._grid = np.asarray(times, dtype=float) - float(times[0])
+    traj._at = WaypointTrajectory.sample(traj, traj._grid)
+    return traj
+
+
 def rig_controller(arm, recording: Recording, feedback: str = "fsf", **settings):
     """The ``state_feedback`` controller of the rig for ``arm`` (a FlexibleArm), following the
     recording's logged references (a waypoint table through them); ``settings``: further
     ``state_feedback.*`` controller settings (dots as ``__``)."""
     from flexarm_control.settings import state_feedback_controller, with_defaults
-    from flexarm_control.trajectories.waypoints import WaypointTrajectory
     values = with_defaults({"control_mode": "state_feedback", "control_period": recording.dt,
                             "state_feedback.feedback": feedback,
                             **{k.replace("__", "."): v for k, v in settings.items()}})
-    traj = WaypointTrajectory(recording.t - recording.t[0], recording.hub_reference)
+    traj = _sampled_reference(recording.t - recording.t[0], recording.hub_reference)
     return state_feedback_controller(values, arm, traj, traj.duration)
 
 
@@ -158,11 +178,17 @@ def _mode(modes, link, mode):
     return next(m for m in modes if m["link"] == link and m["mode"] == mode)
 
 
+def target_modes(n_links: int) -> tuple:
+    """The (link, mode, TARGETS key) of the ring-down targets: mode 1 from link 1's deflection,
+    mode 2 from the last (at most the second) link's."""
+    return ((1, 1, "mode1_frequency_rel"), (min(2, n_links), 2, "mode2_frequency_rel"))
+
+
 def _targets(stages, modes) -> list:
-    """The issue's targets: mode 1 from link 1's deflection, mode 2 from link 2's."""
+    """The issue's targets (ring-down modes of :func:`target_modes`, RMS errors per stage)."""
     out = []
-    for name, link, mode, key in (("mode 1 ring-down frequency", 1, 1, "mode1_frequency_rel"),
-                                  ("mode 2 ring-down frequency", min(2, len(stages)), 2, "mode2_frequency_rel")):
+    for link, mode, key in target_modes(len(stages)):
+        name = f"mode {mode} ring-down frequency"
         err = _mode(modes, link, mode)["frequency_rel_error"]
         out.append({"target": f"{name} (link {link}) within {100 * TARGETS[key]:.0f} %", "value": err,
                     "limit": TARGETS[key], "pass": bool(err <= TARGETS[key])})
