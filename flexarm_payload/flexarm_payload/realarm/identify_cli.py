@@ -24,7 +24,7 @@ from flexarm_sim.params import ArmParams, ParameterError, resolve_arm_file
 
 from . import identify as ident
 from .identified_arm import write_identified_arm
-from .identify_report import comparison_figure, parameter_table, validation_table
+from .identify_report import comparison_figure, fit_summary, parameter_table, validation_table
 
 #: residual scales "target": the issue's validation targets (hub angle 0.5 deg, current 0.05 A,
 #: deflection signal 30 % of its RMS), so that a signal at its target contributes 1/2 to the cost
@@ -283,7 +283,7 @@ def _run(args) -> int:
                           f"validation on {Path(args.validate).name} ({fb2}), identified on {run_label}",
                           out / f"validation_{fb2}.png")
     (out / "identify.json").write_text(json.dumps(report, indent=2, default=_jsonable) + "\n")
-    lines = [f"# {arm.name} identified on {run_label}", "", parameter_table(report)]
+    lines = [f"# {arm.name} identified on {run_label}", "", fit_summary(report), "", parameter_table(report)]
     if validation_run is not None:
         lines += ["", validation_table(report)]
     (out / "summary.md").write_text("\n".join(lines) + "\n")

@@ -52,11 +52,30 @@ def _fmt(value, digits=4) -> str:
 
 def parameter_table(report: dict) -> str:
     """Markdown: arm file's value, identified value ± standard error, per fitted parameter."""
-    lines = ["| parameter | arm file | identified | std. error | at bound |", "|---|---|---|---|---|"]
+    lines = ["| parameter | arm file | start | identified | std. error | at bound |", "|---|---|---|---|---|---|"]
     for p in report["parameters"]:
         doc = 1.0 if p["kind"] == "scale" else p["documented"]
-        lines.append(f"| `{p['name']}` ({p['description']}) | {_fmt(doc)} | {_fmt(p['estimate'])} | "
-                     f"{_fmt(p['std_error'], 2)} | {'yes' if p['at_bound'] else ''} |")
+        lines.append(f"| `{p['name']}` ({p['description']}) | {_fmt(doc)} | {_fmt(p['initial'])} | "
+                     f"{_fmt(p['estimate'])} | {_fmt(p['std_error'], 2)} | {'yes' if p['at_bound'] else ''} |")
+    return "\n".join(lines)
+
+
+def fit_summary(report: dict) -> str:
+    """Markdown: the fit's cost, budget and status, and its errors on the fitted run, start → identified."""
+    t_end = report.get("t_end")
+    span = "the whole run" if t_end is None else f"the first {t_end:g} s"
+    lines = [f"Fitted on {span} of `{report['feedback']}`: cost {report['cost_before']:.4g} → "
+             f"{report['cost_after']:.4g} in {report['function_evaluations']} evaluations and "
+             f"{report['jacobian_evaluations']} Jacobians ({report['wall_s']:.0f} s wall, one simulation "
+             f"{report['one_simulation_s']:.1f} s median); status {report['status']}: {report['message']}", ""]
+    before, after = report["rms_error_before"], report["rms_error_after"]
+    errors = ", ".join(f"{k} {_fmt(before[k])} → {_fmt(after[k])}" for k in before)
+    lines.append(f"Errors on the fitted run, start → identified (rad, A, Hz; ring-down features as "
+                 f"|simulated − measured|): {errors}")
+    features = report.get("features") or {}
+    if features:
+        lines += ["", "Ring-down features in the residual (measured, scale): " +
+                  ", ".join(f"{k} {_fmt(v[0])} ({_fmt(v[1], 2)})" for k, v in features.items())]
     return "\n".join(lines)
 
 
