@@ -112,3 +112,36 @@ def test_rigid_arm_needs_only_the_floor():
     assert linearised_spectral_radius(arm) > 0.0
     joints = tuple(JointParams(j.stall_torque, j.no_load_speed) for j in params.joints)
     assert auto_substeps(FlexibleArm(dataclasses.replace(params, joints=joints)), 1e-3) == 4
+
+
+def _with_coulomb(params, tau_c, v_c):
+    joints = tuple(dataclasses.replace(j, coulomb_friction=tau_c, coulomb_velocity=v_c) for j in params.joints)
+    return FlexibleArm(dataclasses.replace(params, joints=joints))
+
+
+def test_a_stiff_coulomb_regularisation_counts_and_is_resolved():
+    """τ_c tanh(q̇/v_c) has slope τ_c/v_c at rest: a small v_c is a fast real eigenvalue. The rule
+    counts it, and at the substeps it picks a hub resting against friction under a constant torque
+    below τ_c creeps as the regularised law says (τ = τ_c tanh(v/v_c) + b v, solved for v) and as
+    a run with four times the substeps; with the count the slope is left out of, it does not."""
+    from scipy.optimize import brentq
+    params = ArmParams.from_yaml("mlcc_table1")
+    tau_c, v_c, tau = 2.0, 1e-3, 1.0
+    arm = _with_coulomb(params, tau_c, v_c)
+    n = auto_substeps(arm, 1e-3)
+    without = auto_substeps(_with_coulomb(params, 0.0, v_c), 1e-3)
+    assert n > without
+    b = params.joints[0].viscous_friction
+    v_creep = brentq(lambda v: tau_c * np.tanh(v / v_c) + b * v - tau, 0.0, v_c * 10)
+
+    def creep(substeps):
+        sim = Simulator(arm, 1e-3, substeps=substeps, apply_envelope=False)
+        sim.reset(np.zeros(arm.n_dof))
+        states, _ = sim.run(np.tile([tau, 0.0], (1000, 1)))   # joint 2 has no torque: it rests
+        return states[-200:, arm.n_dof]                        # joint 1's rate over the last 0.2 s
+
+    rates = creep(n)
+    assert np.all(np.abs(rates / v_creep - 1.0) < 0.02), (rates.min(), rates.max(), v_creep)
+    np.testing.assert_allclose(rates, creep(4 * n), rtol=1e-3)
+    coarse = creep(without)
+    assert not np.all(np.abs(coarse / v_creep - 1.0) < 0.02)

@@ -35,7 +35,9 @@ def linearised_spectral_radius(arm: FlexibleArm) -> float:
     """max |λ| of the arm's dynamics linearised at q = 0, q̇ = 0 without payload, over the
     joints free and the joints locked: λ of [[0, I], [−M⁻¹K, −M⁻¹D]] with D the modal damping
     and joint friction plus the motor envelope's slope K2 on each joint rate (T_s/ω_nl, MLCC
-    eq. 42–43, or the back-EMF slope of a current-driven motor, when the torque is at the envelope). A payload only adds mass, which lowers
+    eq. 42–43, or the back-EMF slope of a current-driven motor, when the torque is at the envelope)
+    and the regularised Coulomb term's slope at rest, τ_c/v_c (d/dq̇ of τ_c tanh(q̇/v_c) at q̇ = 0:
+    a small v_c, a stiffer stick, is a fast real eigenvalue). A payload only adds mass, which lowers
     every frequency (Rayleigh), so this bound holds for every payload.
     """
     n, nj = arm.n_dof, arm.n_joints
@@ -44,6 +46,7 @@ def linearised_spectral_radius(arm: FlexibleArm) -> float:
     K = arm.kernel_model.stiffness
     D = arm.kernel_model.damping.copy()
     D[range(nj), range(nj)] += arm.params.motor_limits().k2
+    D[range(nj), range(nj)] += [j.coulomb_friction / j.coulomb_velocity for j in arm.params.joints]
     radius = 0.0
     for block in (slice(0, n), slice(nj, n)):
         m = block.stop - block.start

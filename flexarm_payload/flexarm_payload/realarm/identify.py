@@ -55,7 +55,9 @@ class Identifiable:
 
 #: The identifiable parameters (issue 11 item 7). ``density`` is off by default: the frequencies
 #: depend on EI/ρ, so with an EI factor per link it is identified only through the link masses
-#: (small against tip bodies); ask for it with ``--params``.
+#: (small against tip bodies); ask for it with ``--params``. ``coulomb_velocity`` (off by default):
+#: a smaller v_c sticks harder (a hub under a torque below τ_c creeps at about v_c) and costs
+#: substeps (the plant's rule counts the slope τ_c/v_c).
 IDENTIFIABLE = (
     Identifiable("density", "plate density / the arm file's (scales every link's linear_density)",
                  "links[*].linear_density", "arm", "scale", (0.5, 2.0), 0.1, default=False),
@@ -67,6 +69,8 @@ IDENTIFIABLE = (
                  "joints[{i}].viscous_friction", "joint", "value", (0.0, 10.0), 0.1),
     Identifiable("coulomb{n}", "Coulomb friction of joint {n} (N m)",
                  "joints[{i}].coulomb_friction", "joint", "value", (0.0, 2.0), 0.05),
+    Identifiable("coulomb_velocity{n}", "regularisation speed of joint {n}'s Coulomb term / the arm file's",
+                 "joints[{i}].coulomb_velocity", "joint", "scale", (0.05, 2.0), 0.1, default=False),
     Identifiable("damping{n}", "modal damping ratio of link {n}'s modes",
                  "links[{i}].modal_damping", "link", "value", (0.0, 1.0), 0.01),
 )
