@@ -13,9 +13,9 @@ Names are relative (ROS convention): in the root namespace the topics are
 run side by side. ``clock`` too: a namespaced node with ``use_sim_time`` remaps
 ``/clock:=/arm1/clock``.
 
-Lockstep: the plant publishes a sample (``clock``, ``plant/ground_truth`` when the plant's
-``ground_truth`` is on, ``strain_gauges``, ``tip_position``, ``joint_states``, one stamp, in
-this order), the controller
+Lockstep: the plant publishes a sample (``clock``, ``strain_gauges``, ``joint_states``,
+``tip_position``, ``plant/ground_truth`` when the plant's ``ground_truth`` is on, one stamp, in
+this order: the controller's inputs right after the clock), the controller
 answers it with one command on ``effort_controller/commands``, the plant steps
 one control period and publishes the next sample. After ``controller/reset``
 then ``plant/reset`` a trial starts at stamp 0; each stamp is answered once (a
@@ -109,12 +109,13 @@ TRIAL_TOPICS = (CLOCK, JOINT_STATES, STRAIN_GAUGES, TIP_POSITION, EFFORT_COMMAND
                 CONTROLLER_DIAGNOSTICS, PAYLOAD_ESTIMATE, GROUND_TRUTH)
 #: trial topics a trial may leave empty (published only when the controller's or plant's setting is on)
 OPTIONAL_TRIAL_TOPICS = (PAYLOAD_ESTIMATE, GROUND_TRUTH)
-#: the plant's optional per-sample topics (one message per sample when on), published right after ``clock``
+#: the plant's optional per-sample topics (one message per sample when on), published last
 PLANT_OPTIONAL_TOPICS = (GROUND_TRUTH,)
-#: the plant's per-sample topics (one stamp each), /clock first, the controller's inputs last
-PLANT_SAMPLE_TOPICS = (CLOCK, STRAIN_GAUGES, TIP_POSITION, JOINT_STATES)
+#: the plant's per-sample topics (one stamp each) in publishing order: /clock first, then the
+#: controller's inputs (the lockstep loop's critical path), then what only recorders take
+PLANT_SAMPLE_TOPICS = (CLOCK, STRAIN_GAUGES, JOINT_STATES, TIP_POSITION)
 #: every topic the plant may publish with a sample, in its publishing order
-PLANT_TOPIC_ORDER = (CLOCK, *PLANT_OPTIONAL_TOPICS, *PLANT_SAMPLE_TOPICS[1:])
+PLANT_TOPIC_ORDER = (*PLANT_SAMPLE_TOPICS, *PLANT_OPTIONAL_TOPICS)
 #: what the controller subscribes
 CONTROLLER_INPUTS = (JOINT_STATES, STRAIN_GAUGES)
 

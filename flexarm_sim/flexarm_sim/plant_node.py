@@ -4,8 +4,8 @@ Publishes ``joint_states`` (effort = applied torque), ``strain_gauges``
 (modal amplitudes; with the arm file's ``sensors:`` section the encoders' hub angles and
 rates and the gauges' readings instead, flexarm_sim.sensors), ``tip_position``, with the
 ``ground_truth`` setting the true state on ``plant/ground_truth`` and, in lockstep,
-``clock`` (first: a sample's topics in the order of graph.PLANT_SAMPLE_TOPICS, the
-ground truth right after the clock); takes torques on
+``clock`` (first: a sample's topics in the order of graph.PLANT_TOPIC_ORDER, the
+controller's inputs right after the clock, what only recorders take last); takes torques on
 ``effort_controller/commands``. Lockstep: every accepted command advances the
 simulation by one control period and publishes the next sample; realtime: a
 timer steps at the control rate, holding the last command, and a watchdog
@@ -33,7 +33,7 @@ from std_srvs.srv import Trigger
 
 from .cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock
 from .graph import (CLOCK, COMMAND_QUEUE, EFFORT_COMMANDS, GROUND_TRUTH, JOINT_STATES, PLANT_NODE,
-                    PLANT_SAMPLE_TOPICS, RESET, STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher,
+                    PLANT_TOPIC_ORDER, RESET, STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher,
                     run_node, subscription)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
@@ -66,17 +66,10 @@ class PlantNode(Node):
                        EFFORT_COMMANDS.name: Float64MultiArrayCodec(n),
                        GROUND_TRUTH.name: JointStateCodec(self.joint_names + self.mode_names, n_dof, n_dof)}
 
-        #: the sample's publishers in the order of PLANT_SAMPLE_TOPICS (clock only in lockstep)
-        self.publishers_by_topic = {t.name: publisher(self, t) for t in PLANT_SAMPLE_TOPICS
-                                    if t is not CLOCK or self.mode == "lockstep"}
-        # always offered, so that recorders match it; published only with the ground_truth setting,
-        # right after the clock
-        ground_truth = publisher(self, GROUND_TRUTH)
+        # the sample's publishers (ground truth always offered, so that recorders match it; published
+        # only with the ground_truth setting; clock only in lockstep)
+        self.pub = {t.name: publisher(self, t) for t in PLANT_TOPIC_ORDER if t is not CLOCK or self.mode == "lockstep"}
         self.ground_truth = values["ground_truth"]
-        if self.ground_truth:
-            order = list(self.publishers_by_topic.items())
-            at = 1 if CLOCK.name in self.publishers_by_topic else 0
-            self.publishers_by_topic = dict(order[:at] + [(GROUND_TRUTH.name, ground_truth)] + order[at:])
         subscription(self, EFFORT_COMMANDS, self._on_command, COMMAND_QUEUE, raw=True)
         self.steady = RclClock(clock_type=ClockType.STEADY_TIME)
         self.refusals = RefusalLog(self.get_logger().warning)
@@ -175,7 +168,8 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------ messages
     def _publish_sample(self):
-        """Publish the current sample, one stamp, in the order of PLANT_SAMPLE_TOPICS (clock first)."""
+        """Publish the current sample, one stamp, in the order of PLANT_TOPIC_ORDER: the clock,
+        the controller's inputs, then the tip and ground truth (computed after those went out)."""
         sim, arm = self.sim, self.sim.arm
         if self.mode == "lockstep":
             t_ns = sim.step_count * self.period_ns
@@ -192,17 +186,20 @@ class PlantNode(Node):
             measured_q = measured_q + pos_std * self.rng.standard_normal(n)
             measured_qd = measured_qd + vel_std * self.rng.standard_normal(n)
             measured_f = measured_f + strain_std * self.rng.standard_normal(measured_f.shape[0])
+        codecs, pub = self.codecs, self.pub
+        if self.mode == "lockstep":
+            pub[CLOCK.name].publish(encode_clock(t_ns))
+        pub[STRAIN_GAUGES.name].publish(codecs[STRAIN_GAUGES.name].encode(t_ns, measured_f))
+        pub[JOINT_STATES.name].publish(codecs[JOINT_STATES.name].encode(t_ns, measured_q, measured_qd,
+                                                                        sim.applied_torque))
         tip = arm.tip_position(q)
-        codecs = self.codecs
-        messages = {CLOCK.name: encode_clock(t_ns),
-                    STRAIN_GAUGES.name: codecs[STRAIN_GAUGES.name].encode(t_ns, measured_f),
-                    TIP_POSITION.name: codecs[TIP_POSITION.name].encode(t_ns, float(tip[0]), float(tip[1])),
-                    JOINT_STATES.name: codecs[JOINT_STATES.name].encode(t_ns, measured_q, measured_qd,
-                                                                       sim.applied_torque)}
+        pub[TIP_POSITION.name].publish(codecs[TIP_POSITION.name].encode(t_ns, float(tip[0]), float(tip[1])))
         if self.ground_truth:
-            messages[GROUND_TRUTH.name] = codecs[GROUND_TRUTH.name].encode(t_ns, q, qd)
-        for name, pub in self.publishers_by_topic.items():
-            pub.publish(messages[name])
+            pub[GROUND_TRUTH.name].publish(codecs[GROUND_TRUTH.name].encode(t_ns, q, qd))
+
+
+#: the order _publish_sample writes, which must be the contract's
+assert PLANT_TOPIC_ORDER == (CLOCK, STRAIN_GAUGES, JOINT_STATES, TIP_POSITION, GROUND_TRUTH)
 
 
 def main(args=None):
