@@ -1,6 +1,7 @@
 """Controller node: SMC + observer (or tip tracking, open loop, computed torque) over ros2_control topics.
 
-Subscribes ``joint_states`` and ``strain_gauges`` (with the arm file's ``sensors:`` section
+Subscribes ``joint_states`` and ``strain_gauges`` (the latter taken from in the former's
+callback: one executor wake-up per sample; with the arm file's ``sensors:`` section
 encoder and gauge readings, converted to the nominal model's coordinates by
 flexarm_control.measurements.convert before the plausibility checks); for every state sample
 (both topics with the same stamp, answered once) publishes the clamped torque
@@ -30,7 +31,8 @@ from std_srvs.srv import Trigger
 from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, JointStateDecoder
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
                                OBSERVER_ESTIMATE, PAYLOAD_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate,
-                               cdr_stamp_ns, declare_settings, publisher, run_node, subscription)
+                               TakenSubscription, cdr_stamp_ns, declare_settings, publisher, run_node,
+                               subscription)
 from flexarm_sim.refusals import RefusalLog, Refused
 from flexarm_sim.sensors import gauge_names
 
@@ -41,6 +43,8 @@ from .settings import SETTINGS, build_controller, with_defaults
 DIAGNOSTIC_FIELDS = ("s", "q_ref", "qd_ref", "tau_raw", "tau", "saturated")
 #: the values of a payload_estimate message after data[0] (the sample time)
 PAYLOAD_ESTIMATE_FIELDS = ("m_hat", "std", "m_in_use", "samples")
+#: how long (ns) a joint-states message waits for the strain message of its sample
+STRAIN_WAIT_NS = 50_000_000
 #: settings that rebuild the controller when changed (applied at the next reset)
 _REBUILD_ON_RESET = {s.name for s in SETTINGS if not s.read_only}
 
@@ -87,7 +91,9 @@ class ControllerNode(Node):
                                                 len(PAYLOAD_ESTIMATE_FIELDS)),), data_offset=1)
         self.pub_payload = publisher(self, PAYLOAD_ESTIMATE)  # always offered: recorders match it
         subscription(self, JOINT_STATES, self._on_joints, raw=True)
-        subscription(self, STRAIN_GAUGES, self._on_strain, raw=True)
+        # taken from in the joint-states callback: the plant publishes a sample's strain first, so
+        # one executor wake-up per sample
+        self.strain = TakenSubscription(self, STRAIN_GAUGES)
         self.create_service(Trigger, RESET, self._on_reset)
         self.latest_joints = self.latest_strain = None
         self.gate = self._new_gate()
@@ -137,12 +143,33 @@ class ControllerNode(Node):
     def _on_joints(self, msg: bytes):
         """A sensor_msgs/JointState of the joints, as CDR bytes."""
         self.latest_joints = msg
+        self._take_strain(msg)
         self._try_answer()
 
     def _on_strain(self, msg: bytes):
-        """A sensor_msgs/JointState of the modes, as CDR bytes."""
+        """A sensor_msgs/JointState of the modes, as CDR bytes (taken by :meth:`_take_strain`)."""
         self.latest_strain = msg
         self._try_answer()
+
+    def _take_strain(self, joints: bytes):
+        """Take the strain messages that arrived, keeping the latest; if none has the stamp of
+        ``joints`` (its sample's strain, published before it, is normally there already), wait
+        for it up to STRAIN_WAIT_NS once. (Else the sample is answered when its joint states come
+        again: the plant's heartbeat republishes an unanswered sample.)"""
+        for waited in (False, True):
+            while (taken := self.strain.take()) is not None:
+                self.latest_strain = taken
+            try:
+                if self.latest_strain is not None and cdr_stamp_ns(self.latest_strain) == cdr_stamp_ns(joints):
+                    return
+            except ValueError:
+                return  # malformed: _try_answer reports it
+            if not waited:
+                self.strain.wait(STRAIN_WAIT_NS)
+
+    def destroy_node(self):
+        self.strain.destroy()
+        super().destroy_node()
 
     def _try_answer(self):
         if self.latest_joints is None or self.latest_strain is None:

@@ -41,8 +41,10 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.type_support import check_is_valid_msg_type
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -140,6 +142,36 @@ def subscription(node, topic: Topic, callback, qos: QoSProfile = RELIABLE, **kwa
     """``node``'s subscription to ``topic``: reliable, depth 10 unless ``qos`` says otherwise
     (a recorder takes STREAM's history)."""
     return node.create_subscription(topic.msg_type, topic.name, callback, qos, **kwargs)
+
+
+class TakenSubscription:
+    """A subscription of ``node`` to ``topic`` that no executor waits on: its owner takes the
+    messages (CDR bytes) itself, e.g. the second input of a sample inside the callback of the
+    first, one executor wake-up per sample. It is the node's own (``ros2 node info`` lists it);
+    :meth:`destroy` it before the node."""
+
+    def __init__(self, node, topic: Topic, qos: QoSProfile = RELIABLE):
+        check_is_valid_msg_type(topic.msg_type)
+        with node.handle:
+            self.handle = _rclpy.Subscription(node.handle, topic.msg_type, topic.name, qos.get_c_qos_profile())
+        self.msg_type, self.context = topic.msg_type, node.context
+        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+
+    def take(self) -> bytes | None:
+        """The next message, or None."""
+        with self.handle:
+            taken = self.handle.take_message(self.msg_type, True)
+        return None if taken is None else taken[0]
+
+    def wait(self, timeout_ns: int) -> None:
+        """Return when a message can be taken, or after ``timeout_ns``."""
+        with self.context.handle, self.handle:
+            self._wait_set.clear_entities()
+            self._wait_set.add_subscription(self.handle)
+            self._wait_set.wait(timeout_ns)
+
+    def destroy(self) -> None:
+        self.handle.destroy_when_not_in_use()
 
 
 PLANT_RESET = service_name(PLANT_NODE, RESET)
