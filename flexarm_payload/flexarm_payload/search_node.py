@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import shutil
 import sys
+from contextlib import ExitStack
 import threading
 import time
 from pathlib import Path
@@ -25,6 +26,7 @@ import numpy as np
 import rclpy
 from rcl_interfaces.msg import ParameterType
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -76,8 +78,11 @@ class TrialRecorder:
     recorder the graph search's largest CPU load).
     """
 
-    #: the recorder's thread sleeps this long (s) when no subscription has a message
-    IDLE_POLL = 0.001
+    #: the recorder's thread waits at most this long (ns) for a message before it looks at close()
+    WAIT_NS = 100_000_000
+    #: after a message woke it, the thread lets this many s of messages gather before it takes them
+    #: all: a few samples per wake-up instead of one per message (less CPU taken from the loop)
+    GATHER = 0.002
 
     def __init__(self, node: Node):
         self._lock = threading.Lock()
@@ -97,24 +102,40 @@ class TrialRecorder:
         self.subscriptions = [subscription(self._node, topic, _never_called, STREAM, raw=True)
                               for topic in TRIAL_TOPICS]
         self.failure = None  # what stopped the recorder's thread, if anything did
+        self._closing = self._close_failure = None  # the thread closing the last trial's bag, its error
         self._running = True
         self._thread = threading.Thread(target=self._take_messages, name="recorder", daemon=True)
         self._thread.start()
 
     def _take_messages(self):
-        """Take every message of every trial topic as it arrives, until :meth:`close`: one message
-        of each topic in turn, so that a recorder lagging the lockstep loop still takes the topics'
-        messages about in log-time order (the bag writer reorders a bounded number)."""
-        pairs = list(zip(TRIAL_TOPICS, self.subscriptions))
+        """Take every message of every trial topic, until :meth:`close`: wait (in rcl, GIL released)
+        until one arrives, let more gather, then take one message of each topic in turn until none
+        is left, so that a recorder lagging the lockstep loop still takes the topics' messages
+        about in log-time order (the bag writer reorders a bounded number)."""
+        context = self._node.context
         try:
-            while self._running:
-                took = False
-                for topic, sub in pairs:
-                    if (taken := self._take(sub)) is not None:
-                        self._on_message(topic, taken[0], taken[1]["source_timestamp"])
-                        took = True
-                if not took:
-                    time.sleep(self.IDLE_POLL)
+            with ExitStack() as stack:
+                handles = [sub.handle for sub in self.subscriptions]
+                for handle in (*handles, context.handle):
+                    stack.enter_context(handle)
+                wait_set = _rclpy.WaitSet(len(handles), 0, 0, 0, 0, 0, context.handle)
+                pairs = [(topic, handle, sub.msg_type)
+                         for topic, handle, sub in zip(TRIAL_TOPICS, handles, self.subscriptions)]
+                while self._running:
+                    wait_set.clear_entities()
+                    for handle in handles:
+                        wait_set.add_subscription(handle)
+                    wait_set.wait(self.WAIT_NS)
+                    if not wait_set.get_ready_entities("subscription"):
+                        continue
+                    time.sleep(self.GATHER)
+                    took = True
+                    while took and self._running:
+                        took = False
+                        for topic, handle, msg_type in pairs:
+                            if (taken := handle.take_message(msg_type, True)) is not None:
+                                self._on_message(topic, taken[0], taken[1]["source_timestamp"])
+                                took = True
         except Exception as exc:  # noqa: BLE001 - kept for the trial to report (raise_failure)
             if self._running and rclpy.ok():  # else: the context was shut down under the thread
                 self.failure = exc
@@ -124,16 +145,12 @@ class TrialRecorder:
         if self.failure is not None:
             raise RuntimeError(f"the recorder stopped: {self.failure!r}")
 
-    @staticmethod
-    def _take(sub):
-        """(CDR bytes, message info) of the next message of ``sub``, or None."""
-        with sub.handle:
-            return sub.handle.take_message(sub.msg_type, True)
-
     def close(self) -> None:
-        """Stop taking messages and destroy the recorder's node."""
+        """Stop taking messages, wait for the last bag to be closed, destroy the recorder's node."""
         self._running = False
         self._thread.join(timeout=5)
+        if self._closing is not None:
+            self._closing.join()
         self._node.destroy_node()
 
     def publisher_counts(self) -> dict:
@@ -203,10 +220,32 @@ class TrialRecorder:
             raise RuntimeError(f"the trial's messages do not match its {n} steps: {wrong}")
 
     def stop(self):
+        """Stop recording and return the trial's messages. The bag is closed in the background
+        (the writer's held messages go to the file while the next trial runs); :meth:`finish`
+        waits for it, and the next stop() does."""
         with self._lock:
             writer, self._writer = self._writer, None
-        writer.close()
+        self.finish()
+        self._closing = threading.Thread(target=self._close_bag, args=(writer,), name="bag-close", daemon=True)
+        self._closing.start()
         return self.messages
+
+    def _close_bag(self, writer):
+        try:
+            writer.close()
+        except Exception as exc:  # noqa: BLE001 - raised by finish()
+            self._close_failure = exc
+            writer.abort()
+
+    def finish(self) -> None:
+        """Wait until the last stopped trial's bag is closed; RuntimeError if closing it failed
+        (the bag is then left as ``.partial``)."""
+        if self._closing is not None:
+            self._closing.join()
+            self._closing = None
+        failure, self._close_failure = self._close_failure, None
+        if failure is not None:
+            raise RuntimeError(f"closing a trial's bag failed: {failure!r}") from failure
 
     def abort(self):
         with self._lock:
@@ -324,6 +363,7 @@ class SearchNode(Node):
             self.recorder.abort()  # leaves <bag>.partial, never mistaken for a finished bag
             raise
         if not self.value("record_bags"):
+            self.recorder.finish()
             shutil.rmtree(bag_path, ignore_errors=True)
         return self._verdict(config, payload, messages, n), (str(bag_path) if self.value("record_bags") else None)
 
@@ -380,8 +420,10 @@ class SearchNode(Node):
         self.get_logger().info(f"search ready: arm {config.arm!r}, R_p {config.accuracy_bound} m, "
                                f"payloads [{config.payload_min}, {config.payload_max}] kg, "
                                f"output {self.output_dir}")
-        return run_search(config, self.output_dir, closed_loop_trial=lambda m, i: self.graph_trial(config, m, i),
-                          bag_ok=is_finished, log=self.get_logger().info)
+        summary = run_search(config, self.output_dir, closed_loop_trial=lambda m, i: self.graph_trial(config, m, i),
+                             bag_ok=is_finished, log=self.get_logger().info)
+        self.recorder.finish()  # the last trial's bag
+        return summary
 
 
 def main(args=None):
