@@ -41,7 +41,7 @@ from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, GROUND_T
                                spin, subscription)
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
-from .bag import BagWriter, is_finished
+from .bag import DEFAULT_REORDER_DEPTH, BagWriter, is_finished
 from .search import SearchConfig, run_search, trial_verdict
 from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
 
@@ -181,9 +181,15 @@ class TrialRecorder:
             self.messages[topic.name].append((t_ns, data))
             self._writer.write_serialized(self.bag_names[topic.name], data, t_ns)
 
-    def start(self, bag_path: Path, custom_data: dict, period_ns: int, optional=()):
-        """Record a new trial to ``bag_path``; ``optional``: the OPTIONAL_TRIAL_TOPICS it has."""
-        writer = BagWriter(bag_path, overwrite=True, custom_data=custom_data)
+    def start(self, bag_path: Path, custom_data: dict, period_ns: int, optional=(), n_steps: int | None = None):
+        """Record a new trial to ``bag_path``; ``optional``: the OPTIONAL_TRIAL_TOPICS it has. With
+        ``n_steps``, the bag writer holds the whole trial and writes it in log-time order when the
+        bag is closed (in the background, :meth:`stop`), so that a topic whose messages DDS delivers
+        seconds late (a reliable repair under heavy load) still goes in; else its reorder buffer
+        holds DEFAULT_REORDER_DEPTH messages."""
+        depth = DEFAULT_REORDER_DEPTH if n_steps is None else sum(
+            _expected_count(topic, n_steps, optional) for topic in TRIAL_TOPICS)
+        writer = BagWriter(bag_path, overwrite=True, custom_data=custom_data, reorder_depth=depth)
         for topic in TRIAL_TOPICS:
             if topic in PLANT_OPTIONAL_TOPICS and topic not in optional:
                 continue  # a bag of a plant without it has no such channel
@@ -233,9 +239,8 @@ class TrialRecorder:
     def _close_bag(self, writer):
         try:
             writer.close()
-        except Exception as exc:  # noqa: BLE001 - raised by finish()
+        except Exception as exc:  # noqa: BLE001 - raised by finish(); the bag stays .partial
             self._close_failure = exc
-            writer.abort()
 
     def finish(self) -> None:
         """Wait until the last stopped trial's bag is closed; RuntimeError if closing it failed
@@ -343,7 +348,7 @@ class SearchNode(Node):
         optional = (((PAYLOAD_ESTIMATE,) if config.controller["identification.enabled"] else ())
                     + ((GROUND_TRUTH,) if self.plant_ground_truth else ()))
         self.recorder.start(bag_path, {"payload_kg": repr(payload), "trial_index": str(index),
-                                       "config_digest": config.digest()}, self.period_ns, optional)
+                                       "config_digest": config.digest()}, self.period_ns, optional, n)
         try:
             self.reset(self.plant)
             deadline = time.monotonic() + self.value("trial_timeout")

@@ -1,0 +1,95 @@
+"""The graph search's faster paths (issue 10, graph speed): the controller takes a sample's strain
+message inside its joint-states callback, the recorder closes a trial's bag in the background."""
+
+import shutil
+import time
+
+import pytest
+
+from flexarm_sim.cdr import JointStateCodec
+from flexarm_sim.graph import EFFORT_COMMANDS, STRAIN_GAUGES, STREAM, publisher
+from rosgraph import Probe
+
+MODES = ["link1_mode1", "link1_mode2", "link2_mode1", "link2_mode2"]
+JOINTS = ["joint1", "joint2"]
+
+
+@pytest.fixture
+def controller_and_probe():
+    """The controller node in this process (not spun: samples are fed by direct calls) and a
+    probe node that publishes strain messages over DDS and records the commands."""
+    from flexarm_control.controller_node import ControllerNode
+
+    probe = Probe("lockstep_paths_probe")
+    node = ControllerNode()
+    probe.subscribe(EFFORT_COMMANDS)
+    yield node, probe
+    node.destroy_node()
+    probe.close()
+
+
+def _answer(node, probe, stamp_ns: int, publish_strain: bool) -> float:
+    """Publish the strain of a sample over DDS (or not), then hand the controller its joint states
+    as the executor would: the wall seconds the callback took."""
+    strain, joints = JointStateCodec(MODES, 4), JointStateCodec(JOINTS, 2, 2, 2)
+    if publish_strain:
+        probe.pub.publish(strain.encode(stamp_ns, [0.0] * 4))
+        time.sleep(0.2)  # delivered to the controller's strain subscription
+    start = time.monotonic()
+    node._on_joints(joints.encode(stamp_ns, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
+    return time.monotonic() - start
+
+
+def test_the_joint_states_callback_takes_its_samples_strain_and_answers(controller_and_probe):
+    from std_srvs.srv import Trigger
+
+    node, probe = controller_and_probe
+    probe.pub = publisher(probe.node, STRAIN_GAUGES)
+    probe.wait_until(lambda: probe.pub.get_subscription_count() >= 1, what="the controller's strain subscription")
+    assert node._on_reset(Trigger.Request(), Trigger.Response()).success
+    _answer(node, probe, 0, publish_strain=True)
+    probe.wait_until(lambda: len(probe.messages[EFFORT_COMMANDS.name]) == 1, what="the answer to sample 0")
+    assert node.gate.last_ns == 0
+    # no strain of sample 1: not answered, and the callback waited for it only about STRAIN_WAIT_NS
+    from flexarm_control.controller_node import STRAIN_WAIT_NS
+    took = _answer(node, probe, 1_000_000, publish_strain=False)
+    assert node.gate.last_ns == 0
+    assert STRAIN_WAIT_NS * 1e-9 * 0.5 < took < 2.0
+    # its strain comes with the plant's heartbeat republish of the sample: answered then
+    _answer(node, probe, 1_000_000, publish_strain=True)
+    probe.wait_until(lambda: len(probe.messages[EFFORT_COMMANDS.name]) == 2, what="the answer to sample 1")
+    assert node.gate.last_ns == 1_000_000
+
+
+def test_the_recorder_closes_a_bag_in_the_background_and_reports_a_failed_close(tmp_path):
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+
+    from flexarm_payload.bag import is_finished, read_bag
+    from flexarm_payload.search_node import TrialRecorder
+    from flexarm_sim.graph import JOINT_STATES, stamp
+
+    probe = Probe("recorder_close_probe")
+    recorder = TrialRecorder(probe.node)
+    try:
+        pub = probe.node.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, STREAM)
+        probe.wait_for_subscribers(pub)
+        for name in ("first", "second"):
+            recorder.start(tmp_path / name, {}, 1_000_000, n_steps=2)
+            for t_ms in (0, 2, 1):  # out of order: the bag is written sorted when it is closed
+                pub.publish(JointState(header=Header(stamp=stamp(t_ms * 1_000_000)), position=[float(t_ms)]))
+            probe.wait_until(lambda: recorder.counts()[JOINT_STATES.name] == 3, what="three samples")
+            if name == "second":
+                shutil.rmtree(tmp_path / "second.partial")  # closing it must fail
+            recorder.stop()
+        # the first bag was closed by the second stop() at the latest
+        assert is_finished(tmp_path / "first")
+        assert [m.t_ns for m in read_bag(tmp_path / "first") if m.topic == "/joint_states"] == [0, 1_000_000,
+                                                                                                 2_000_000]
+        with pytest.raises(RuntimeError, match="closing a trial's bag failed"):
+            recorder.finish()
+        recorder.finish()  # reported once
+        assert not is_finished(tmp_path / "second")
+    finally:
+        recorder.close()
+        probe.close()
