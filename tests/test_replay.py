@@ -284,5 +284,5 @@ def test_lockstep_replay_of_a_namespaced_bag_outside_its_namespace_says_where(tr
     bag = _in_namespace(trial, "/arm1")
     out = run_replay(str(bag), "--lockstep", env=ros_env, timeout=30)
     assert out.returncode == 2, out.stdout + out.stderr
-    assert ("no plant samples to replay in lockstep (none of /clock, /strain_gauges, /tip_position, "
-            "/joint_states); the bag has /arm1/clock: run the replay in that namespace") in out.stderr
+    assert ("no plant samples to replay in lockstep (none of /clock, /strain_gauges, /joint_states, "
+            "/tip_position); the bag has /arm1/clock: run the replay in that namespace") in out.stderr
