@@ -152,20 +152,25 @@ class ControllerNode(Node):
         self._try_answer()
 
     def _take_strain(self, joints: bytes):
-        """Take the strain messages that arrived, keeping the latest; if none has the stamp of
-        ``joints`` (its sample's strain, published before it, is normally there already), wait
-        for it up to STRAIN_WAIT_NS once. (Else the sample is answered when its joint states come
-        again: the plant's heartbeat republishes an unanswered sample.)"""
+        """Take strain messages in arrival order until one has the stamp of ``joints`` (its
+        sample's strain, published before it, is normally there already; older ones are passed
+        over). If none has and the latest is older than ``joints``, wait for it up to
+        STRAIN_WAIT_NS once. (An unanswered lockstep sample is answered when the plant's
+        heartbeat republishes it.)"""
+        target = _stamp_or_none(joints)
+        if target is None:
+            return  # malformed: _try_answer reports it
         for waited in (False, True):
+            if self.latest_strain is not None and _stamp_or_none(self.latest_strain) == target:
+                return
             while (taken := self.strain.take()) is not None:
                 self.latest_strain = taken
-            try:
-                if self.latest_strain is not None and cdr_stamp_ns(self.latest_strain) == cdr_stamp_ns(joints):
+                if _stamp_or_none(taken) == target:
                     return
-            except ValueError:
-                return  # malformed: _try_answer reports it
-            if not waited:
-                self.strain.wait(STRAIN_WAIT_NS)
+            latest = None if self.latest_strain is None else _stamp_or_none(self.latest_strain)
+            if waited or (latest is not None and latest > target):
+                return  # stamps went back (a new trial), or this sample's strain was not kept
+            self.strain.wait(STRAIN_WAIT_NS)
 
     def destroy_node(self):
         self.strain.destroy()
@@ -212,6 +217,14 @@ class ControllerNode(Node):
         estimate = getattr(self.controller, "payload_estimate", None)
         if estimate is not None:
             self.pub_payload.publish(self.payload_codec.encode([t_ns * 1e-9, *estimate]))
+
+
+def _stamp_or_none(data: bytes):
+    """The leading stamp (ns) of a CDR message, None for a malformed one."""
+    try:
+        return cdr_stamp_ns(data)
+    except ValueError:
+        return None
 
 
 def _none(_name) -> bool:
