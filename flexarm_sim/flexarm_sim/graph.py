@@ -13,9 +13,9 @@ Names are relative (ROS convention): in the root namespace the topics are
 run side by side. ``clock`` too: a namespaced node with ``use_sim_time`` remaps
 ``/clock:=/arm1/clock``.
 
-Lockstep: the plant publishes a sample (``clock``, ``plant/ground_truth`` when the plant's
-``ground_truth`` is on, ``strain_gauges``, ``tip_position``, ``joint_states``, one stamp, in
-this order), the controller
+Lockstep: the plant publishes a sample (``clock``, ``strain_gauges``, ``joint_states``,
+``tip_position``, ``plant/ground_truth`` when the plant's ``ground_truth`` is on, one stamp, in
+this order: the controller's inputs right after the clock), the controller
 answers it with one command on ``effort_controller/commands``, the plant steps
 one control period and publishes the next sample. After ``controller/reset``
 then ``plant/reset`` a trial starts at stamp 0; each stamp is answered once (a
@@ -41,8 +41,10 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.type_support import check_is_valid_msg_type
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -109,12 +111,13 @@ TRIAL_TOPICS = (CLOCK, JOINT_STATES, STRAIN_GAUGES, TIP_POSITION, EFFORT_COMMAND
                 CONTROLLER_DIAGNOSTICS, PAYLOAD_ESTIMATE, GROUND_TRUTH)
 #: trial topics a trial may leave empty (published only when the controller's or plant's setting is on)
 OPTIONAL_TRIAL_TOPICS = (PAYLOAD_ESTIMATE, GROUND_TRUTH)
-#: the plant's optional per-sample topics (one message per sample when on), published right after ``clock``
+#: the plant's optional per-sample topics (one message per sample when on), published last
 PLANT_OPTIONAL_TOPICS = (GROUND_TRUTH,)
-#: the plant's per-sample topics (one stamp each), /clock first, the controller's inputs last
-PLANT_SAMPLE_TOPICS = (CLOCK, STRAIN_GAUGES, TIP_POSITION, JOINT_STATES)
+#: the plant's per-sample topics (one stamp each) in publishing order: /clock first, then the
+#: controller's inputs (the lockstep loop's critical path), then what only recorders take
+PLANT_SAMPLE_TOPICS = (CLOCK, STRAIN_GAUGES, JOINT_STATES, TIP_POSITION)
 #: every topic the plant may publish with a sample, in its publishing order
-PLANT_TOPIC_ORDER = (CLOCK, *PLANT_OPTIONAL_TOPICS, *PLANT_SAMPLE_TOPICS[1:])
+PLANT_TOPIC_ORDER = (*PLANT_SAMPLE_TOPICS, *PLANT_OPTIONAL_TOPICS)
 #: what the controller subscribes
 CONTROLLER_INPUTS = (JOINT_STATES, STRAIN_GAUGES)
 
@@ -139,6 +142,36 @@ def subscription(node, topic: Topic, callback, qos: QoSProfile = RELIABLE, **kwa
     """``node``'s subscription to ``topic``: reliable, depth 10 unless ``qos`` says otherwise
     (a recorder takes STREAM's history)."""
     return node.create_subscription(topic.msg_type, topic.name, callback, qos, **kwargs)
+
+
+class TakenSubscription:
+    """A subscription of ``node`` to ``topic`` that no executor waits on: its owner takes the
+    messages (CDR bytes) itself, e.g. the second input of a sample inside the callback of the
+    first, one executor wake-up per sample. It is the node's own (``ros2 node info`` lists it);
+    :meth:`destroy` it before the node."""
+
+    def __init__(self, node, topic: Topic, qos: QoSProfile = RELIABLE):
+        check_is_valid_msg_type(topic.msg_type)
+        with node.handle:
+            self.handle = _rclpy.Subscription(node.handle, topic.msg_type, topic.name, qos.get_c_qos_profile())
+        self.msg_type, self.context = topic.msg_type, node.context
+        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+
+    def take(self) -> bytes | None:
+        """The next message, or None."""
+        with self.handle:
+            taken = self.handle.take_message(self.msg_type, True)
+        return None if taken is None else taken[0]
+
+    def wait(self, timeout_ns: int) -> None:
+        """Return when a message can be taken, or after ``timeout_ns``."""
+        with self.context.handle, self.handle:
+            self._wait_set.clear_entities()
+            self._wait_set.add_subscription(self.handle)
+            self._wait_set.wait(timeout_ns)
+
+    def destroy(self) -> None:
+        self.handle.destroy_when_not_in_use()
 
 
 PLANT_RESET = service_name(PLANT_NODE, RESET)
