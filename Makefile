@@ -28,7 +28,7 @@ help:
 	@echo "flexarm make targets:"
 	@echo "  venv       create .venv, install requirements.txt and the three packages (editable)"
 	@echo "  demo       run the end-to-end demo (python -m flexarm_payload.demo), ROS_DOMAIN_ID=$(ROS_DOMAIN_ID)"
-	@echo "  test       run the test suite (pytest tests)"
+	@echo "  test       run the test suite (pytest tests, 2 xdist workers: TEST_WORKERS=2)"
 	@echo "  bench      run the benchmarks (bench/run.py)"
 	@echo "  soak       run the soak benchmark (bench/soak.py: RSS of plant and controller over many trials)"
 	@echo "  reproduce  regenerate the reported results (python -m flexarm_payload.papers)"
@@ -56,8 +56,11 @@ $(TEST_STAMP): requirements-test.txt $(STAMP)
 	$(PIP) install -r requirements-test.txt
 	touch $@
 
+# two pytest-xdist workers, one test file each at a time (module fixtures run once; each worker
+# has its own ROS_DOMAIN_ID, tests/conftest.py)
+TEST_WORKERS ?= 2
 test: $(TEST_STAMP)
-	$(PY) -m pytest -q -p no:cacheprovider --durations=15 tests
+	$(PY) -m pytest -q -p no:cacheprovider --durations=15 -n $(TEST_WORKERS) --dist loadfile tests
 
 bench: $(STAMP)
 	$(PY) bench/run.py

@@ -14,12 +14,23 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
+def _xdist_worker_index() -> int | None:
+    """0, 1, ... in a pytest-xdist worker (PYTEST_XDIST_WORKER = gw0, gw1, ...), else None."""
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    return int(worker[2:]) if worker.startswith('gw') and worker[2:].isdigit() else None
+
+
 def _test_domain_id() -> str:
+    """FLEXARM_TEST_DOMAIN_ID (plus the xdist worker index, so parallel workers never share a
+    domain), else 100..199 from the pid (of the xdist controller plus the worker index)."""
+    worker = _xdist_worker_index()
     explicit = os.environ.get('FLEXARM_TEST_DOMAIN_ID')
     if explicit:
-        return str(int(explicit))
-    # 100..199, distinct per pytest process, away from the demo's 42.
-    return str(100 + os.getpid() % 100)
+        return str(int(explicit) + (worker or 0))
+    # 100..199, distinct per pytest run (and per worker of one run), away from the demo's 42.
+    if worker is None:
+        return str(100 + os.getpid() % 100)
+    return str(100 + (os.getppid() + worker) % 100)
 
 
 def _apply_ros_env(env) -> None:

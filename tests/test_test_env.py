@@ -16,3 +16,22 @@ def test_ros_env_for_subprocesses(ros_env):
     assert '_ROS_WHEELS_BOOTSTRAP_COMPLETE' not in ros_env
     ros_env['X_FLEXARM_MUTATE'] = '1'
     assert 'X_FLEXARM_MUTATE' not in os.environ
+
+
+def test_parallel_workers_get_distinct_domains(monkeypatch):
+    """Under pytest-xdist (make test runs two workers) each worker has a DDS domain of its own."""
+    import conftest
+    monkeypatch.setenv('FLEXARM_TEST_DOMAIN_ID', '71')
+    domains = set()
+    for worker in ('gw0', 'gw1', 'gw2'):
+        monkeypatch.setenv('PYTEST_XDIST_WORKER', worker)
+        domains.add(conftest._test_domain_id())
+    assert domains == {'71', '72', '73'}
+    monkeypatch.delenv('FLEXARM_TEST_DOMAIN_ID')
+    domains = set()
+    for worker in ('gw0', 'gw1'):
+        monkeypatch.setenv('PYTEST_XDIST_WORKER', worker)
+        domains.add(int(conftest._test_domain_id()))
+    assert len(domains) == 2 and all(100 <= d <= 199 for d in domains)
+    monkeypatch.delenv('PYTEST_XDIST_WORKER')
+    assert conftest._test_domain_id() == str(100 + os.getpid() % 100)
