@@ -203,11 +203,13 @@ def test_cantilever_with_tip_mass_converges_to_exact_frequency(record_property):
 
     beta1 = brentq(char, 0.5, 1.875)
     exact = beta1**2 * np.sqrt(ei / (rho * L**4))
-    errors = [one_link("clamped_free", m, m_tip).natural_frequencies()[0] / exact - 1 for m in (1, 2, 4, 8)]
+    # 1, 3, 5 modes: 2, 4, 6 coordinates, sizes the two-link arms compile anyway (the kernels
+    # specialise on the coordinate count, a new count costs a numba compile on a cold cache)
+    errors = [one_link("clamped_free", m, m_tip).natural_frequencies()[0] / exact - 1 for m in (1, 3, 5)]
     record_property("tip_mass_frequency_errors", errors)
     assert all(e >= -1e-12 for e in errors)  # Rayleigh–Ritz is an upper bound
-    assert errors[0] > errors[1] > errors[3]
-    assert errors[3] < 1e-3
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 1e-3
 
 
 def test_pinned_pinned_tip_slope_rotates_the_next_link():
