@@ -1,6 +1,7 @@
 """Physics checks of the assumed-modes model against independent references."""
 
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -138,9 +139,13 @@ def rigid_two_link_reference(m1, m2, L1, L2, m_joint2, m_p, I_p, J1, J2, g):
     return dynamics
 
 
+#: the textbook rigid arm of the rigid-limit tests
+RIGID_REFERENCE = dict(m1=4.68, m2=3.1 * 0.8, L1=1.0, L2=0.8, m_joint2=0.8, m_p=0.7, I_p=0.02, J1=0.05, J2=0.03, g=G)
+
+
 def test_rigid_arm_equals_textbook_two_link_model():
     arm = two_link(modes=0)
-    ref = rigid_two_link_reference(4.68, 3.1 * 0.8, 1.0, 0.8, 0.8, 0.7, 0.02, 0.05, 0.03, G)
+    ref = rigid_two_link_reference(**RIGID_REFERENCE)
     rng = np.random.default_rng(3)
     for q, qd in random_states(arm, 20, rng):
         _, M_ref, h_ref = ref(q, qd, np.zeros(2))
@@ -149,25 +154,37 @@ def test_rigid_arm_equals_textbook_two_link_model():
         assert np.allclose(h, h_ref, rtol=1e-11, atol=1e-11)
 
 
-def _swing(arm, dynamics, duration=1.0, dt=2e-5):
-    """Free swing under gravity from θ1 = −1.5, θ2 = −0.5 rad (Robotica 2009 model check)."""
-    sim = Simulator(arm, dt, substeps=1, apply_envelope=False)
-    sim.reset([-1.5, -0.5])
+@functools.lru_cache(maxsize=None)
+def _rigid_swing(duration: float, dt: float) -> np.ndarray:
+    """θ1, θ2 of the rigid reference after each RK4 step of the free swing from (−1.5, −0.5) rad;
+    the same steps for every arm compared with it at this dt, so computed once (read-only)."""
+    dynamics = rigid_two_link_reference(**RIGID_REFERENCE)
     x = np.array([-1.5, -0.5, 0.0, 0.0])
     f = lambda y: np.concatenate([y[2:], dynamics(y[:2], y[2:], np.zeros(2))[0]])
-    err = 0.0
-    for _ in range(int(duration / dt)):
-        sim.step(np.zeros(2))
+    out = np.empty((int(duration / dt), 2))
+    for k in range(out.shape[0]):
         k1 = f(x); k2 = f(x + dt / 2 * k1); k3 = f(x + dt / 2 * k2); k4 = f(x + dt * k3)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        err = max(err, np.max(np.abs(sim.q[:2] - x[:2])))
+        out[k] = x[:2]
+    out.flags.writeable = False
+    return out
+
+
+def _swing(arm, duration=1.0, dt=2e-5):
+    """Free swing under gravity from θ1 = −1.5, θ2 = −0.5 rad (Robotica 2009 model check): the
+    largest joint-angle difference from the rigid reference (RK4 at the same dt)."""
+    sim = Simulator(arm, dt, substeps=1, apply_envelope=False)
+    sim.reset([-1.5, -0.5])
+    err = 0.0
+    for x in _rigid_swing(duration, dt):
+        sim.step(np.zeros(2))
+        err = max(err, np.max(np.abs(sim.q[:2] - x)))
     return err
 
 
 @pytest.mark.parametrize("shape", ["pinned_pinned", "clamped_free"])
 def test_flexible_arm_converges_to_rigid_arm_as_EI_grows(shape, record_property):
-    ref = rigid_two_link_reference(4.68, 3.1 * 0.8, 1.0, 0.8, 0.8, 0.7, 0.02, 0.05, 0.03, G)
-    errors = [_swing(two_link(ei=ei, modes=2, shape=shape), ref, dt=5e-5 if ei < 1e5 else 2e-5)
+    errors = [_swing(two_link(ei=ei, modes=2, shape=shape), dt=5e-5 if ei < 1e5 else 2e-5)
               for ei in (1e3, 1e4, 1e5)]
     record_property("rigid_limit_errors_rad", errors)
     print(f"{shape}: max joint-angle difference vs rigid over 1 s, EI=1e3/1e4/1e5: {errors}")
