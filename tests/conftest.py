@@ -82,3 +82,24 @@ def ros_env():
 @pytest.fixture(scope='session')
 def repo_root() -> Path:
     return REPO_ROOT
+
+
+def _plain(value):
+    """``value`` with numpy scalars and arrays as Python floats, ints and lists, tuples as lists
+    (recursively)."""
+    if isinstance(value, dict):
+        return {_plain(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, 'tolist'):  # numpy scalar or array
+        return value.tolist()
+    return value
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """record_property values as plain Python values: a pytest-xdist worker sends each report to
+    the controller with execnet, which cannot serialise numpy types (the worker would crash)."""
+    report = yield
+    report.user_properties = [(name, _plain(value)) for name, value in report.user_properties]
+    return report

@@ -35,3 +35,15 @@ def test_parallel_workers_get_distinct_domains(monkeypatch):
     assert len(domains) == 2 and all(100 <= d <= 199 for d in domains)
     monkeypatch.delenv('PYTEST_XDIST_WORKER')
     assert conftest._test_domain_id() == str(100 + os.getpid() % 100)
+
+
+def test_recorded_properties_reach_the_report_as_plain_python(record_property, request):
+    """numpy values given to record_property are converted (execnet, which carries the reports of
+    the xdist workers, cannot serialise numpy types)."""
+    import numpy as np
+
+    import conftest
+    assert conftest._plain({"a": [np.float64(1.5), (np.int64(2), np.array([0.5, 1.0]))]}) == \
+        {"a": [1.5, [2, [0.5, 1.0]]]}
+    assert type(conftest._plain(np.float64(1.5))) is float
+    record_property("x", [np.float64(0.25)])
