@@ -536,9 +536,18 @@ def test_qos_dict_and_short_type_name(tmp_path):
     assert (qos['reliability'], qos['history'], qos['depth']) == ('best_effort', 'keep_last', 5)
 
 
-def test_library_created_no_ros_context():
-    import rclpy
-    assert not rclpy.ok()  # nothing here called rclpy.init()
+def test_library_created_no_ros_context(tmp_path):
+    """Writing and reading a bag creates no ROS context (in a fresh process: under xdist an earlier
+    test file of this worker may have initialised rclpy)."""
+    code = ("import rclpy, sys\n"
+            "from flexarm_payload.bag import BagWriter, read_bag\n"
+            "with BagWriter(sys.argv[1]) as w:\n"
+            "    w.add_topic('/x', 'std_msgs/msg/Float64MultiArray')\n"
+            "list(read_bag(sys.argv[1]))\n"
+            "assert not rclpy.ok()\n")
+    proc = subprocess.run([sys.executable, '-c', code, str(tmp_path / 'b')], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
 
 
 # ------------------------------------------- what the reader adds to rosbags

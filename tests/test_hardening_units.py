@@ -91,11 +91,14 @@ def controller_node():
 
     from flexarm_control.controller_node import ControllerNode
 
-    rclpy.init()
+    started = not rclpy.ok()  # an earlier test of this process (xdist worker) may have initialised it
+    if started:
+        rclpy.init()
     node = ControllerNode()
     yield node
     node.destroy_node()
-    rclpy.try_shutdown()
+    if started:
+        rclpy.try_shutdown()
 
 
 def run_node_trial(node, n: int) -> None:
