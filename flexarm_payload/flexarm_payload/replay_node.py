@@ -57,7 +57,7 @@ from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 from .bag import BagError, BagMessage, BagWriter, bag_info, message_class, read_bag
 
 #: the plant's per-sample topics in the root namespace, in the order a lockstep replay publishes them
-#: (a recorded plant/ground_truth too, right after the clock: graph.PLANT_TOPIC_ORDER)
+#: (a recorded plant/ground_truth too, after them: graph.PLANT_TOPIC_ORDER)
 PLANT_TOPICS = tuple(topic.in_namespace() for topic in PLANT_SAMPLE_TOPICS)
 #: message types whose CDR payload starts with a builtin_interfaces/Time (a header or the clock)
 _STAMP_FIRST = frozenset({
