@@ -8,6 +8,10 @@
 * ``search_graph_vs_round_trip_s``: the same graph search time; baseline: the DDS round-trip
   limit of its trials, trials × 3001 lockstep round trips timed in the same run against the null
   plant (``bench/null_plant.py`` and an echo controller, ``plant_lockstep_rtf_dds``'s baseline).
+* ``search_graph_vs_message_floor_s``: the same graph search time; baseline: the floor of its
+  message pattern, the same trials × 3001 round trips of ``bench/null_graph.py`` (every topic
+  the plant and controller publish per sample, the search's recorder taking them all; no
+  computation).
 
 The graph figures also give ``cpu_s``: the CPU seconds (user + system) that the plant, the
 controller and the search process each spent during the search.
@@ -23,6 +27,7 @@ import time
 from pathlib import Path
 
 from bench.bench_plant import BENCH_DIR, Deadline, Proc, echo_rtf, result, ros_env
+from bench.null_graph import message_floor
 from flexarm_control.settings import build_controller
 from tests.stepwise_loop import simulate_closed_loop
 from flexarm_payload.cli import config_from_sections, load_params_file
@@ -103,7 +108,11 @@ def run() -> list[dict]:
     out.append(result("search_graph_s", graph, "s", fast, "in-process search", higher_is_better=False, **extra))
     out.append(result("search_graph_vs_round_trip_s", graph, "s", _round_trip_limit(extra["trials"], config.duration),
                       "DDS round-trip limit (null plant, same trials)", higher_is_better=False, **extra))
+    out.append(result("search_graph_vs_message_floor_s", graph, "s",
+                      message_floor(extra["trials"], int(round(config.duration / config.control_period)) + 1),
+                      "message-pattern floor (null graph, same trials)", higher_is_better=False, **extra))
     return out
+
 
 
 def _round_trip_limit(trials: int, duration: float) -> float:

@@ -111,7 +111,7 @@ def run_node_trial(node, n: int) -> None:
     joints = JointStateCodec(JOINTS, 2, 2, 2)
     assert node._on_reset(Trigger.Request(), Trigger.Response()).success
     for k in range(n):
-        node._on_strain(strain.encode(k * 1_000_000, [0.0] * 4))
+        node.latest_strain = strain.encode(k * 1_000_000, [0.0] * 4)  # as if taken in the joints callback
         node._on_joints(joints.encode(k * 1_000_000, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
 
 

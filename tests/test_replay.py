@@ -38,19 +38,21 @@ TYPE_NAMES = {topic.in_namespace(): topic.type_name for topic in RECORDED}
 
 
 class Recorder:
-    """Raw subscriptions on every topic: (receive index, monotonic time, CDR bytes) per topic."""
+    """Raw subscriptions on every topic: (receive index, DDS source timestamp in s, CDR bytes) per
+    topic. The source timestamp is the publisher's clock at publishing: a replay's pacing is
+    measured on it, not on when this busy test process got round to the message."""
 
     def __init__(self, node):
         self.lock = threading.Lock()
         self.seq = 0
         self.messages = {t: [] for t in TOPICS}
-        self.subs = {name: subscription(node, topic, lambda data, name=name: self._store(name, data), STREAM,
-                                        raw=True)
+        self.subs = {name: subscription(node, topic, lambda data, info, name=name: self._store(name, data, info),
+                                        STREAM, raw=True)
                      for name, topic in TOPICS.items()}
 
-    def _store(self, topic, data):
+    def _store(self, topic, data, info):
         with self.lock:
-            self.messages[topic].append((self.seq, time.monotonic(), bytes(data)))
+            self.messages[topic].append((self.seq, info["source_timestamp"] * 1e-9, bytes(data)))
             self.seq += 1
 
     def clear(self):
@@ -205,11 +207,11 @@ def test_rate_5_replays_every_topic_in_order_at_a_fifth_of_the_recorded_spacing(
     for topic in TOPICS:
         expected = [m.data for m in recorded if m.topic == topic]
         assert [d for _, _, d in got[topic]] == expected, topic  # every message, bytes and order
-    # timing: arrival vs recorded log time, per sample of /joint_states
+    # timing: publishing time (DDS source timestamp) vs recorded log time, per sample of /joint_states
     log_t = np.array([m.t_ns * stretch * 1e-9 for m in recorded if m.topic == JOINTS])
-    arrival = np.array([t for _, t, _ in got[JOINTS]])
-    slope = np.polyfit(log_t - log_t[0], arrival - arrival[0], 1)[0]
-    span = arrival[-1] - arrival[0]
+    sent = np.array([t for _, t, _ in got[JOINTS]])
+    slope = np.polyfit(log_t - log_t[0], sent - sent[0], 1)[0]
+    span = sent[-1] - sent[0]
     print(f"--rate 5: recorded span {log_t[-1] - log_t[0]:.2f} s replayed in {span:.3f} s, "
           f"fitted time scale {slope:.4f} (ideal 0.2)")
     assert 0.17 < slope < 0.23

@@ -146,11 +146,6 @@ class ControllerNode(Node):
         self._take_strain(msg)
         self._try_answer()
 
-    def _on_strain(self, msg: bytes):
-        """A sensor_msgs/JointState of the modes, as CDR bytes (taken by :meth:`_take_strain`)."""
-        self.latest_strain = msg
-        self._try_answer()
-
     def _take_strain(self, joints: bytes):
         """Take strain messages in arrival order until one has the stamp of ``joints`` (its
         sample's strain, published before it, is normally there already; older ones are passed

@@ -1,0 +1,156 @@
+"""The graph search's message pattern without its computation: the floor of ``search_graph_s``.
+
+A null plant publishes the plant node's per-sample topics (graph.PLANT_SAMPLE_TOPICS: clock,
+strain gauges, joint states, tip position), as CDR bytes of the demo arm's shapes, and answers
+every command with the next sample; a null controller takes the strain gauges in its joint-states
+callback and answers with the controller node's three topics (command, observer estimate,
+diagnostics), as the controller node does; the search's own recorder (search_node.TrialRecorder,
+in the benchmark process, not writing a bag) takes every trial topic. Same QoS, executors and
+raw CDR as the nodes; no physics, no control law, no bag writing, no reset between trials. The
+plant runs ``trials`` trials of ``steps`` lockstep round trips back to back and prints the wall
+time of them (from its first sample after everything matched).
+
+Run a role as ``python bench/null_graph.py plant|controller [trials steps]``;
+:func:`message_floor` runs the three and returns the wall seconds.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+if __name__ == "__main__":  # run as a script: the repository root for `bench`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from rclpy.node import Node  # noqa: E402
+
+from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock  # noqa: E402
+from flexarm_sim.graph import (CLOCK, COMMAND_QUEUE, CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS,  # noqa: E402
+                               JOINT_STATES, OBSERVER_ESTIMATE, PLANT_SAMPLE_TOPICS, STRAIN_GAUGES,
+                               TIP_POSITION, TakenSubscription, publisher, run_node, subscription)
+
+PERIOD_NS = 1_000_000
+N_JOINTS, N_STRAIN, N_ESTIMATE = 2, 4, 2  # the demo arm (mlcc_table1, 2 modes per link) and controller (1 per link)
+DIAGNOSTIC_ROWS = 6  # the controller node's DIAGNOSTIC_FIELDS
+READY, DONE = "null graph ready", "null graph done:"
+
+
+class NullGraphPlant(Node):
+    """The plant node's per-sample publishing, no simulation; ``trials`` × ``steps`` round trips."""
+
+    def __init__(self, trials: int, steps: int):
+        super().__init__("null_plant")
+        self.trials, self.steps = trials, steps
+        self.pub = [publisher(self, topic) for topic in PLANT_SAMPLE_TOPICS]
+        zeros = [0.0] * N_JOINTS
+        joints = JointStateCodec([f"joint{i + 1}" for i in range(N_JOINTS)], N_JOINTS, N_JOINTS, N_JOINTS)
+        strain = JointStateCodec([f"mode{i + 1}" for i in range(N_STRAIN)], N_STRAIN)
+        tip = PointStampedCodec("base")
+        self.encode = {CLOCK.name: encode_clock,
+                       STRAIN_GAUGES.name: lambda t: strain.encode(t, [0.0] * N_STRAIN),
+                       JOINT_STATES.name: lambda t: joints.encode(t, zeros, zeros, zeros),
+                       TIP_POSITION.name: lambda t: tip.encode(t, 0.0, 0.0)}
+        self.readers = {CLOCK.name: 1, STRAIN_GAUGES.name: 2, JOINT_STATES.name: 2, TIP_POSITION.name: 1}
+        self.commands = subscription(self, EFFORT_COMMANDS, self._on_command, COMMAND_QUEUE, raw=True)
+        self.step = self.done = 0
+        self.start = None
+        self.timer = self.create_timer(0.1, self._start_when_matched)
+        self.get_logger().info(READY)
+
+    def _start_when_matched(self):
+        if all(pub.get_subscription_count() >= self.readers[pub.topic_name.lstrip("/")] for pub in self.pub) \
+                and self.commands.get_publisher_count() >= 1:
+            self.timer.cancel()
+            time.sleep(1.0)  # let the matching settle on the readers' side too
+            self.start = time.perf_counter()
+            self._publish()
+
+    def _publish(self):
+        t_ns = self.step * PERIOD_NS
+        for topic, pub in zip(PLANT_SAMPLE_TOPICS, self.pub):
+            pub.publish(self.encode[topic.name](t_ns))
+
+    def _on_command(self, _data: bytes):
+        if self.start is None:
+            return
+        self.step += 1
+        if self.step == self.steps:
+            self.step, self.done = 0, self.done + 1
+            if self.done == self.trials:
+                seconds = time.perf_counter() - self.start
+                self.get_logger().info(f"{DONE} {self.trials * self.steps} round trips in {seconds:.6f} s")
+                self.start = None
+                return
+        self._publish()
+
+
+class NullGraphController(Node):
+    """The controller node's message handling, no control law: every sample answered once."""
+
+    def __init__(self):
+        super().__init__("null_controller")
+        self.strain = TakenSubscription(self, STRAIN_GAUGES)
+        self.pub = [publisher(self, topic) for topic in (EFFORT_COMMANDS, OBSERVER_ESTIMATE, CONTROLLER_DIAGNOSTICS)]
+        command = Float64MultiArrayCodec(N_JOINTS)
+        estimate = JointStateCodec([f"mode{i + 1}" for i in range(N_ESTIMATE)], N_ESTIMATE, N_ESTIMATE)
+        diagnostics = Float64MultiArrayCodec(1 + DIAGNOSTIC_ROWS * N_JOINTS)
+        self.messages = (command.encode([0.0] * N_JOINTS), estimate.encode(0, [0.0] * N_ESTIMATE, [0.0] * N_ESTIMATE),
+                         diagnostics.encode([0.0] * (1 + DIAGNOSTIC_ROWS * N_JOINTS)))
+        subscription(self, JOINT_STATES, self._on_joints, raw=True)
+        self.get_logger().info(READY)
+
+    def _on_joints(self, _data: bytes):
+        if self.strain.take() is None:
+            self.strain.wait(50_000_000)
+            self.strain.take()
+        for pub, message in zip(self.pub, self.messages):
+            pub.publish(message)
+
+    def destroy_node(self):
+        self.strain.destroy()
+        super().destroy_node()
+
+
+def message_floor(trials: int, steps: int, budget: float = 300.0) -> float:
+    """Wall s of ``trials`` × ``steps`` lockstep round trips of the null graph (module docstring)."""
+    import re
+    import tempfile
+
+    from bench.bench_plant import Deadline, Proc, RosClient
+    from flexarm_payload.search_node import TrialRecorder
+
+    deadline = Deadline(budget)
+    script = [sys.executable, str(Path(__file__).resolve())]
+    with tempfile.TemporaryDirectory(prefix="flexarm-bench-") as logs, \
+            Proc([*script, "controller"], logs, READY, deadline) as controller:
+        controller.wait_ready()
+        ros = RosClient("bench_null_search", (), lambda node: None)
+        recorder = TrialRecorder(ros.node)
+        try:
+            with Proc([*script, "plant", str(trials), str(steps)], logs, READY, deadline) as plant:
+                plant.wait_ready()
+                while (found := re.search(rf"{DONE} \d+ round trips in ([0-9.]+) s", plant.log_path.read_text())) \
+                        is None:
+                    if plant.proc.poll() is not None:
+                        raise RuntimeError(f"the null plant exited: {plant.log_path.read_text()[-2000:]}")
+                    deadline.check("the null graph's trials")
+                    time.sleep(0.1)
+                recorder.raise_failure()
+                return float(found.group(1))
+        finally:
+            recorder.close()
+            ros.close()
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    role, rest = argv[0], argv[1:]
+    numbers = [int(a) for a in rest if a.isdigit()]
+    if role == "plant":
+        raise SystemExit(run_node(lambda: NullGraphPlant(*numbers[:2]), rest))
+    raise SystemExit(run_node(NullGraphController, rest))
+
+
+if __name__ == "__main__":
+    main()
