@@ -16,6 +16,7 @@ make the controller's state non-finite (the observer integrates what it is given
 from __future__ import annotations
 
 import functools
+import math
 import re
 from typing import NamedTuple
 
@@ -67,16 +68,20 @@ class Plausibility:
     def __init__(self, arm):
         self.rate_max = RATE_LIMIT * arm.params.motor_limits().no_load_speed
         self.amplitude_max = np.repeat([link.length for link in arm.params.links], arm.modes_per_link)
+        # the bounds as floats: a sample's few values are checked in Python, cheaper than numpy calls
+        self._bounds = (np.broadcast_to(self.rate_max, (arm.n_joints,)).tolist(), self.amplitude_max.tolist())
 
     def check(self, q_r, qd_r, q_f) -> None:
         """Refused unless the sample (joint angles, rates, modal amplitudes) is plausible."""
-        if not np.isfinite(np.concatenate((q_r, qd_r, q_f))).all():
+        angles, rates, amplitudes = (np.asarray(v, dtype=float).tolist() for v in (q_r, qd_r, q_f))
+        if not all(map(math.isfinite, (*angles, *rates, *amplitudes))):
             raise Refused("non-finite samples", "NaN or inf in the measurement")
-        if np.any(np.abs(qd_r) > self.rate_max):
-            raise Refused("implausible samples", f"joint rates {qd_r.tolist()} rad/s beyond "
+        rate_max, amplitude_max = self._bounds
+        if any(abs(v) > bound for v, bound in zip(rates, rate_max)):
+            raise Refused("implausible samples", f"joint rates {rates} rad/s beyond "
                                    f"{RATE_LIMIT:g} x the no-load speeds")
-        if np.any(np.abs(q_f) > self.amplitude_max):
-            raise Refused("implausible samples", f"modal amplitudes {q_f.tolist()} beyond the "
+        if any(abs(v) > bound for v, bound in zip(amplitudes, amplitude_max)):
+            raise Refused("implausible samples", f"modal amplitudes {amplitudes} beyond the "
                                    "link lengths")
 
 
