@@ -140,6 +140,26 @@ def test_table_and_selection():
         ident.apply(arm, p, [1.0, -1.0])
 
 
+def test_a_parameter_pinned_at_its_bound_is_flagged_without_an_error():
+    # the data want viscous1 = -0.5, below its bound 0: the fit stops there, flags it and gives it
+    # no standard error; the free parameter keeps its estimate and error
+    arm = small_arm()
+    params = ident.select(arm, ["viscous1", "viscous2"])
+    t = np.linspace(0.0, 1.0, 50)
+    noise = 1e-3 * np.sin(37.0 * t)
+
+    def sim(p):
+        return {"a": (p.joints[0].viscous_friction + 1.0) * t, "b": p.joints[1].viscous_friction * t}
+
+    target = ident.Target.from_signals({"a": 0.5 * t + noise, "b": 0.7 * t - noise}, {"a": 0.01, "b": 0.01})
+    result = ident.identify(arm, sim, target, params, start={"viscous1": 0.2, "viscous2": 0.2})
+    assert result.at_bound.tolist() == [True, False]
+    assert result.estimate[0] == pytest.approx(0.0, abs=1e-9) and np.isnan(result.std_error[0])
+    assert result.estimate[1] == pytest.approx(0.7, abs=1e-3) and 0.0 < result.std_error[1] < np.inf
+    row = result.to_dict()["parameters"][0]
+    assert row["at_bound"] is True and row["std_error"] is None
+
+
 def test_covariance_matches_linear_least_squares():
     # for a linear model the formula is the textbook one: compare with numpy's lstsq residual
     rng = np.random.default_rng(1)
@@ -246,10 +266,14 @@ def test_cli_refuses_a_folder_without_recordings(capsys, tmp_path):
 
 
 def test_cli_smoke_on_a_shipped_recording(capsys, tmp_path):
-    # a short slice and one parameter: the pipeline end to end (the real fits are in docs/real_arm.md)
+    # a short slice and one parameter: the pipeline end to end, validated on a slice of the other
+    # recording given as a bag (the real fits are in docs/real_arm.md)
+    from flexarm_payload.realarm import convert
+    from flexarm_payload.realarm.export import read_export
+    other = convert.write_recording_bag(read_export(FACTORY, "fsf").sliced(2.5), tmp_path / "fsf_bag")
     out = tmp_path / "id"
     code, text = _cli(capsys, "--arm", "quanser_2dsfl", "--run", FACTORY, "--feedback", "psf", "--t-end", "1.5",
-                      "--max-nfev", "2", "--params", "viscous2", "--out", str(out))
+                      "--max-nfev", "2", "--params", "viscous2", "--validate", str(other), "--out", str(out))
     assert code == 0, text.err
     report = yaml.safe_load((out / "identify.json").read_text())  # JSON is YAML
     assert report["feedback"] == "psf" and report["parameters"][0]["name"] == "viscous2"
@@ -258,6 +282,14 @@ def test_cli_smoke_on_a_shipped_recording(capsys, tmp_path):
     identified = ArmParams.from_yaml(out / report["identified_arm"])
     assert identified.joints[1].viscous_friction == pytest.approx(report["parameters"][0]["estimate"])
     assert (out / "fit_psf.png").stat().st_size > 0 and (out / "summary.md").is_file()
+    # validated on the other run, with the arm file's and the identified parameters
+    val = report["validation"]
+    assert val["feedback"] == "fsf" and (out / "validation_fsf.png").stat().st_size > 0
+    for folder in ("validation_documented", "validation_identified"):
+        written = yaml.safe_load((out / folder / "validation.json").read_text())
+        assert written["prefix"] == "fsf" and written["stages"] == val[folder]["stages"]
+    assert val["validation_identified"]["stages"] != val["validation_documented"]["stages"]
+    assert "Validation on `fsf` (identified on `psf`)" in (out / "summary.md").read_text()
 
 
 # ------------------------------------------------------------------------- scalar features, start values

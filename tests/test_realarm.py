@@ -137,6 +137,7 @@ def test_ringdown_recovers_known_modes():
     assert comps[0].frequency_hz == pytest.approx(f1, rel=2e-3)
     assert comps[0].damping == pytest.approx(z1, abs=3e-3)
     assert comps[1].frequency_hz == pytest.approx(f2, rel=2e-3)
+    assert comps[1].damping == pytest.approx(z2, abs=1e-3)
     assert rms < 2e-4
 
 
@@ -212,3 +213,56 @@ def test_gauge_readings_are_the_models_surface_strain():
     _, _, readings = SensorMap(arm).read(q, np.zeros(6))
     model = [-1.0 * float(np.ravel(arm.strain(q, i, 0.0))[0]) for i in range(2)]   # gain -1 in the arm file
     np.testing.assert_allclose(readings, model, rtol=1e-12)
+
+
+def _config_m() -> dict:
+    """The assignments of config_2dslf.m and config_2dslf_sensors.m, evaluated (MATLAB ^ as **;
+    the expressions, not their comments)."""
+    import re
+    ns = {"pi": math.pi, "sqrt": math.sqrt}
+    for name in ("config_2dslf.m", "config_2dslf_sensors.m"):
+        for line in (FACTORY.parent / name).read_text().splitlines():
+            m = re.match(r"^([A-Za-z_]\w*)\s*=\s*(.+?);?$", line.split("%", 1)[0].strip())
+            if m:
+                ns[m.group(1)] = eval(m.group(2).replace("^", "**"), ns)  # noqa: S307 (the rig's own file)
+    return ns
+
+
+def test_arm_file_values_follow_config_2dslf():
+    """Issue 11 item 4: every value of quanser_2dsfl.yaml has a source, and those taken from the
+    rig's .m files are their expressions' values (evaluated here from the files themselves)."""
+    import yaml
+    from flexarm_sim import ArmParams
+    from flexarm_sim.params import resolve_arm_file
+
+    def sourced(node, where):
+        if isinstance(node, dict):
+            if "value" in node:
+                assert str(node.get("source", "")).strip(), f"{where} has no source"
+            for k, v in node.items():
+                sourced(v, f"{where}.{k}")
+        elif isinstance(node, list):
+            for k, v in enumerate(node):
+                sourced(v, f"{where}[{k}]")
+
+    sourced(yaml.safe_load(resolve_arm_file("quanser_2dsfl").read_text()), "quanser_2dsfl")
+    c, arm = _config_m(), ArmParams.from_yaml("quanser_2dsfl")
+    rel = dict(rel=1e-6)   # the arm file writes 7 significant digits
+    for i, (L, X, T) in enumerate(((c["L1"], c["X1"], c["T1"]), (c["L2"], c["X2"], c["T2"]))):
+        link = arm.links[i]
+        assert link.length == pytest.approx(L, **rel) and link.thickness == pytest.approx(T, **rel)
+        assert link.flexural_rigidity == pytest.approx(c["Me"] * X * T**3 / 12, **rel)
+        assert link.linear_density == pytest.approx(7850.0 * X * T, **rel)    # density: the file's assumption
+    assert arm.links[0].tip_body.mass == c["M12"] and arm.links[1].tip_body.mass == c["M22"]
+    assert arm.links[0].tip_body.inertia == pytest.approx(c["J12"], **rel)
+    assert arm.links[1].tip_body.inertia == pytest.approx(c["J22_meas"] - c["M22"] * c["L22"] ** 2, **rel)
+    assert arm.links[1].modal_damping == pytest.approx(c["B22"] / (2 * math.sqrt(c["Ks2_th"] * c["J22"])), rel=1e-3)
+    assert arm.links[0].modal_damping == c["B12"]
+    for j, s in enumerate("12"):
+        joint, motor = arm.joints[j], arm.joints[j].motor
+        assert joint.hub_inertia == pytest.approx(c[f"J{s}1"], **rel)
+        assert joint.viscous_friction == c[f"B{s}1"]
+        assert motor.gear_ratio == c[f"Kg{s}"] and motor.torque_constant == c[f"Kt{s}"]
+        assert motor.back_emf_constant == c[f"Km{s}"] and motor.voltage_limit == c["V_MAX"]
+        assert motor.output_torque_constant == pytest.approx(c[f"Ktg{s}"], rel=1e-12)
+        assert arm.sensors.encoders[j].resolution == pytest.approx(c[f"KE_D{s}"], **rel)

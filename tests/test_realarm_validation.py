@@ -23,8 +23,9 @@ def _finite(result):
     for s in result["stages"]:
         for key in ("hub_rms_error_deg", "deflection_rms_error_percent", "current_rms_error_a"):
             assert math.isfinite(s[key]), key
-    for m in result["ringdown"]:
-        assert math.isfinite(m["measured"]["frequency_hz"]) and math.isfinite(m["simulated"]["frequency_hz"])
+    for m in result["ringdown"]:   # frequency and damping, measured and simulated (issue 11 item 6)
+        for side in ("measured", "simulated"):
+            assert math.isfinite(m[side]["frequency_hz"]) and math.isfinite(m[side]["damping"]), (m, side)
     assert all(math.isfinite(f) and f > 0 for f in result["locked_joint_frequencies_hz"])
     assert {t["pass"] for t in result["targets"]} <= {True, False}
 
@@ -94,3 +95,28 @@ def test_the_sampled_reference_is_the_waypoint_spline():
         for a, b in zip(fast.sample(float(t)), spline.sample(float(t))):
             np.testing.assert_array_equal(a, b)
     assert fast.duration == spline.duration
+
+
+def test_a_slice_with_a_zero_deflection_signal_and_a_diverged_loop(tmp_path, capsys, monkeypatch):
+    # psf's first second: stage 1's measured deflection signal is still 0 (the rig's bias removal),
+    # so its relative error is undefined: NaN, and that target fails (no ZeroDivisionError)
+    assert validate.main(["--arm", "quanser_2dsfl", "--run", str(FACTORY), "--feedback", "psf",
+                          "--duration", "1.0", "--out", str(tmp_path / "zero")]) == 0
+    result = json.loads((tmp_path / "zero" / "validation.json").read_text())
+    assert math.isnan(result["stages"][0]["deflection_rms_error_percent"])
+    assert math.isfinite(result["stages"][1]["deflection_rms_error_percent"])
+    stage1 = next(t for t in result["targets"] if t["target"].startswith("stage 1: RMS deflection"))
+    assert stage1["pass"] is False
+    # a loop that diverges is reported in one line, exit status 2
+    real = validate.simulate_recording
+
+    def diverged(*args, **kwargs):
+        run = real(*args, **kwargs)
+        return run._replace(hub_angle=np.full_like(run.hub_angle, np.nan))
+
+    monkeypatch.setattr(validate, "simulate_recording", diverged)
+    capsys.readouterr()
+    assert validate.main(["--arm", "quanser_2dsfl", "--run", str(FACTORY), "--feedback", "psf",
+                          "--duration", "0.5", "--out", str(tmp_path / "nan")]) == 2
+    err = capsys.readouterr().err
+    assert "diverged" in err and "Traceback" not in err

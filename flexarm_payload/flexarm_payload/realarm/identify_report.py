@@ -93,10 +93,12 @@ def validation_table(report: dict) -> str:
                      f"{sd['deflection_rms_error_percent']:.1f} | {si['deflection_rms_error_percent']:.1f} |")
         lines.append(f"| stage {s} RMS current error (A) | ≤ 0.05 | {sd['current_rms_error_a']:.4f} | "
                      f"{si['current_rms_error_a']:.4f} |")
+    from .validate import TARGETS, target_modes
+    targeted = {(link, mode): f"{100 * TARGETS[key]:.0f} %" for link, mode, key in target_modes(len(doc["stages"]))}
     for md, mi in zip(doc["ringdown"], ide["ringdown"]):
         meas = md["measured"].get("frequency_hz")
         lines.append(f"| link {md['link']} mode {md['mode']} ring-down frequency (Hz), measured {_fmt(meas)} | "
-                     f"{'5' if md['mode'] == 1 else '10'} % | {_fmt(md['simulated'].get('frequency_hz'))} "
+                     f"{targeted.get((md['link'], md['mode']), '—')} | {_fmt(md['simulated'].get('frequency_hz'))} "
                      f"({_pct(md['frequency_rel_error'])}) | {_fmt(mi['simulated'].get('frequency_hz'))} "
                      f"({_pct(mi['frequency_rel_error'])}) |")
         lines.append(f"| link {md['link']} mode {md['mode']} ring-down damping ratio, measured "

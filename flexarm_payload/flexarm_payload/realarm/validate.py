@@ -152,7 +152,9 @@ def compare(arm_params, recording: Recording, run: SimulatedRun) -> dict:
         stages.append({
             "stage": i + 1,
             "hub_rms_error_deg": math.degrees(_rms(run.hub_angle[:, i] - recording.hub_angle[:, i])),
-            "deflection_rms_error_percent": 100.0 * _rms(run.deflection[:, i] - recording.deflection[:, i]) / rms_defl,
+            # NaN where the measured signal is zero throughout (e.g. a slice inside the bias-removal time)
+            "deflection_rms_error_percent": (100.0 * _rms(run.deflection[:, i] - recording.deflection[:, i]) / rms_defl
+                                             if rms_defl > 0.0 else float("nan")),
             "deflection_rms_measured_deg": math.degrees(rms_defl),
             "current_rms_error_a": _rms(run.current[:, i] - meas_cur),
             "current_rms_error_vs_command_a": _rms(run.current[:, i] - cmd_cur),
@@ -294,7 +296,7 @@ def main(argv=None) -> int:
         if rec.hub_angle.shape[1] != params.n_joints:
             raise RecordingError(args.run, f"{rec.hub_angle.shape[1]} stages, the arm has {params.n_joints} joints")
         result = validate(params, rec, feedback, args.out, substeps=args.substeps)
-    except (RecordingError, ParameterError, ValueError) as exc:
+    except (RecordingError, ParameterError, ValueError, RuntimeError) as exc:   # RuntimeError: diverged
         print(f"flexarm-validate: {exc}", file=sys.stderr)
         return 2
     print(table(result))
