@@ -113,4 +113,4 @@ def validation_table(report: dict) -> str:
 
 
 def _pct(rel) -> str:
-    return "—" if rel is None or not math.isfinite(rel) else f"{100 * rel:.1f} %"
+    return "—" if rel is None or not math.isfinite(rel) else f"{100 * rel:.2f} %"   # 10.03 % is not 10 %
