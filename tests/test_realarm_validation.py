@@ -120,3 +120,32 @@ def test_a_slice_with_a_zero_deflection_signal_and_a_diverged_loop(tmp_path, cap
                           "--duration", "0.5", "--out", str(tmp_path / "nan")]) == 2
     err = capsys.readouterr().err
     assert "diverged" in err and "Traceback" not in err
+
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "real_arm"
+#: docs/real_arm.md's validation of the shipped identified arm files on the other whole recording:
+#: per stage (hub-angle deg, deflection-signal % of its RMS, current A), the targeted ring-downs (Hz)
+#: and which of the eight targets pass (validate's order: mode 1, mode 2, then per stage hub, deflection, current)
+SHIPPED = {
+    "fsf": ("psf", [(0.1323, 29.66, 0.04824), (0.1660, 51.00, 0.04611)], (1.7514, 4.8177),
+            [True, False, True, True, True, True, False, True]),
+    "psf": ("fsf", [(0.2235, 31.20, 0.04568), (0.6299, 53.14, 0.08674)], (1.8705, 5.1163),
+            [True, True, True, False, True, False, False, False]),
+}
+
+
+@pytest.mark.parametrize("identified_on", sorted(SHIPPED))
+def test_the_shipped_identified_arms_give_the_notes_validation(identified_on):
+    """The identified arm files in docs/real_arm/ load as arm files and, validated on the other
+    whole recording, reproduce the note's table (so the note cannot drift from the code)."""
+    from flexarm_sim import ArmParams
+    other, stages, ringdowns, passes = SHIPPED[identified_on]
+    params = ArmParams.from_yaml(DOCS / f"quanser_2dsfl_identified_{identified_on}.yaml")
+    rec = read_export(FACTORY, other)
+    result = validate.compare(params, rec, validate.simulate_recording(params, rec, other))
+    for got, want in zip(result["stages"], stages):
+        assert (got["hub_rms_error_deg"], got["deflection_rms_error_percent"], got["current_rms_error_a"]) == \
+            pytest.approx(want, rel=2e-3)
+    modes = {(m["link"], m["mode"]): m["simulated"]["frequency_hz"] for m in result["ringdown"]}
+    assert (modes[(1, 1)], modes[(2, 2)]) == pytest.approx(ringdowns, rel=2e-3)
+    assert [t["pass"] for t in result["targets"]] == passes

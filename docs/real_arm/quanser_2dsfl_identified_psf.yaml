@@ -9,22 +9,22 @@ gravity: {value: [0.0, 0.0], unit: m/s^2, source: 'README: planar, horizontal (g
 links:
 - length: {value: 0.202, unit: m, source: config_2dslf.m L1 (distance from tip load to base strain gauge)}
   linear_density: {value: 0.7596759, unit: kg/m, source: 'assumption: steel 7850 kg/m^3 (README: density not given) x X1 x T1 = 7850 x 0.0762 x 0.00127'}
-  flexural_rigidity: {value: 2.691662327230109, unit: N m^2, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 2.690451 (config_2dslf.m Me*X1*T1^3/12 (Me = 2.068427e11 Pa, X1 = 3.0 in, T1 = 0.050 in); = Ks1_th*L1/3); ei_factor1 factor 1.00045 +- 0.000371'}
+  flexural_rigidity: {value: 2.665740216867041, unit: N m^2, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 2.690451 (config_2dslf.m Me*X1*T1^3/12 (Me = 2.068427e11 Pa, X1 = 3.0 in, T1 = 0.050 in); = Ks1_th*L1/3); ei_factor1 factor 0.990815 +- 0.000439'}
   thickness: {value: 0.00127, unit: m, source: config_2dslf.m T1 = 0.050 in}
   n_modes: {value: 2, unit: '1', source: 'assumption: two clamped-loaded modes per link (issue 11: converge in one or two)'}
   mode_shape: {value: clamped_loaded, source: 'plate clamped to the drive''s output shaft, carrying the elbow assembly (README)'}
   modal_damping: {value: 0.0, unit: '1', source: config_2dslf.m B12 = 0 (neglected)}
   tip_body:
     mass: {value: 1.578, unit: kg, source: 'config_2dslf.m M12 (link 1 end-effector: elbow drive and motor)'}
-    inertia: {value: 0.06759437297180557, unit: kg m^2, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.170434272 (config_2dslf.m J12 = J12_cad - M12*0.079^2 (CAD, wrt Z1); assumption: read as the rotary inertia about the body''s centre of mass, the centre on the link-1 tip axis (offset 0)); tip_inertia1 value 0.0675944 +- 3.5e-05'}
+    inertia: {value: 0.06660074543740202, unit: kg m^2, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.170434272 (config_2dslf.m J12 = J12_cad - M12*0.079^2 (CAD, wrt Z1); assumption: read as the rotary inertia about the body''s centre of mass, the centre on the link-1 tip axis (offset 0)); tip_inertia1 value 0.0666007 +- 4.62e-05'}
     offset: {value: 0.0, unit: m, source: 'assumption: centre of mass on the link-1 tip axis (README: J about the link-1 tip axis)'}
 - length: {value: 0.20185, unit: m, source: config_2dslf.m L2 (distance from tip load to base strain gauge)}
   linear_density: {value: 0.265886565, unit: kg/m, source: 'assumption: steel 7850 kg/m^3 x X2 x T2 = 7850 x 0.0381 x 0.000889'}
-  flexural_rigidity: {value: 0.3999863143698914, unit: N m^2, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.4614123 (config_2dslf.m Me*X2*T2^3/12 (X2 = 1.5 in, T2 = 0.035 in); = Ks2_th*L2/3); ei_factor2 factor 0.866874 +- 0.000772'}
+  flexural_rigidity: {value: 0.4026617021728844, unit: N m^2, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.4614123 (config_2dslf.m Me*X2*T2^3/12 (X2 = 1.5 in, T2 = 0.035 in); = Ks2_th*L2/3); ei_factor2 factor 0.872672 +- 0.000908'}
   thickness: {value: 0.000889, unit: m, source: config_2dslf.m T2 = 0.035 in}
   n_modes: {value: 2, unit: '1', source: 'assumption: two clamped-loaded modes per link'}
   mode_shape: {value: clamped_loaded, source: 'plate clamped to the elbow drive''s output shaft, carrying the end block'}
-  modal_damping: {value: 0.029665969709453448, unit: '1', source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.2037 (config_2dslf.m B22 = 0.085608 N m s/rad (torque impulse test) as the damper of the lumped torsional model: zeta = B22/(2 sqrt(Ks2_th J22)), Ks2_th = 6.858 N m/rad, J22 = J22_meas = 0.0064387 kg m^2); damping2 value 0.029666 +- 3.81e-05'}
+  modal_damping: {value: 0.03070706336905256, unit: '1', source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.2037 (config_2dslf.m B22 = 0.085608 N m s/rad (torque impulse test) as the damper of the lumped torsional model: zeta = B22/(2 sqrt(Ks2_th J22)), Ks2_th = 6.858 N m/rad, J22 = J22_meas = 0.0064387 kg m^2); damping2 value 0.0307071 +- 2.89e-05'}
   tip_body:
     mass: {value: 0.157, unit: kg, source: config_2dslf.m M22 (link 2 end-effector block)}
     inertia: {value: 3.2472964e-05, unit: kg m^2, source: 'config_2dslf.m J22_meas - M22*L22^2 = M22*(a22^2 + b22^2)/12 (a22 = 44.5 mm, b22 = 22.4 mm): the block about its centre'}
@@ -32,9 +32,9 @@ links:
 joints:
 - mass: {value: 0.0, unit: kg, source: the shoulder drive is fixed to the base}
   hub_inertia: {value: 0.06353616, unit: kg m^2, source: config_2dslf.m J11 = Kg1^2*Jm1 + J1fix = 100^2*6.28e-6 + 0.00073616 (its comment 0.0109 is stale)}
-  viscous_friction: {value: 2.8264116791830576, unit: N m s/rad, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 4.0 (config_2dslf.m B11 (adjusted from open-loop step response, at the drive #1 output)); viscous1 value 2.82641 +- 0.00232'}
-  coulomb_friction: {value: 0.5221603422353686, unit: N m, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.0 (assumption: none documented); coulomb1 value 0.52216 +- 0.000396'}
-  coulomb_velocity: {value: 0.003036679560619815, unit: rad/s, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.01 (assumption: regularisation speed of the (zero) Coulomb term); coulomb_velocity1 factor 0.303668 +- 0.000265'}
+  viscous_friction: {value: 2.720840035869945, unit: N m s/rad, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 4.0 (config_2dslf.m B11 (adjusted from open-loop step response, at the drive #1 output)); viscous1 value 2.72084 +- 0.00172'}
+  coulomb_friction: {value: 0.5409915892532648, unit: N m, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.0 (assumption: none documented); coulomb1 value 0.540992 +- 0.000388'}
+  coulomb_velocity: {value: 0.00309978091826475, unit: rad/s, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.01 (assumption: regularisation speed of the (zero) Coulomb term); coulomb_velocity1 factor 0.309978 +- 0.000352'}
   motor:
     type: current
     gear_ratio: {value: 100.0, unit: '1', source: config_2dslf.m Kg1}
@@ -47,9 +47,9 @@ joints:
     command: current
 - mass: {value: 0.0, unit: kg, source: the elbow drive's mass is link 1's tip body}
   hub_inertia: {value: 0.00301955, unit: kg m^2, source: config_2dslf.m J21 = Kg2^2*Jm2 + J2fix = 50^2*1.03e-6 + 0.00044455}
-  viscous_friction: {value: 0.3255634149146, unit: N m s/rad, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 1.5 (config_2dslf.m B21 (adjusted from open-loop step response, at the drive #2 output)); viscous2 value 0.325563 +- 0.000306'}
-  coulomb_friction: {value: 0.2610986438496634, unit: N m, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.0 (assumption: none documented); coulomb2 value 0.261099 +- 0.000237'}
-  coulomb_velocity: {value: 0.0028988163517620963, unit: rad/s, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.01 (assumption: regularisation speed of the (zero) Coulomb term); coulomb_velocity2 factor 0.289882 +- 0.000374'}
+  viscous_friction: {value: 0.3178495273824796, unit: N m s/rad, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 1.5 (config_2dslf.m B21 (adjusted from open-loop step response, at the drive #2 output)); viscous2 value 0.31785 +- 0.000299'}
+  coulomb_friction: {value: 0.26499828261548364, unit: N m, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.0 (assumption: none documented); coulomb2 value 0.264998 +- 0.000247'}
+  coulomb_velocity: {value: 0.002925800544556221, unit: rad/s, source: identified by flexarm-identify from factory (psf) on 2026-12-20, note: 'documented: 0.01 (assumption: regularisation speed of the (zero) Coulomb term); coulomb_velocity2 factor 0.29258 +- 0.000317'}
   motor:
     type: current
     gear_ratio: {value: 50.0, unit: '1', source: config_2dslf.m Kg2}
