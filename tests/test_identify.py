@@ -290,6 +290,13 @@ def test_cli_smoke_on_a_shipped_recording(capsys, tmp_path):
         assert written["prefix"] == "fsf" and written["stages"] == val[folder]["stages"]
     assert val["validation_identified"]["stages"] != val["validation_documented"]["stages"]
     assert "Validation on `fsf` (identified on `psf`)" in (out / "summary.md").read_text()
+    # the docs' rounds table: one row per fit; the cost on the other run is the targets' scaled sum
+    from flexarm_payload.realarm.identify_report import rounds_table, validation_cost
+    for folder in ("validation_documented", "validation_identified"):
+        targets = val[folder]["targets"]
+        assert validation_cost(val[folder]) == pytest.approx(0.5 * sum((t["value"] / t["limit"]) ** 2 for t in targets))
+    row = rounds_table({"smoke": report}).splitlines()[2]
+    assert row.startswith("| `smoke`: psf → fsf | viscous2 | arm file | ")
 
 
 # ------------------------------------------------------------------------- scalar features, start values

@@ -112,5 +112,41 @@ def validation_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def validation_cost(validation: dict) -> float:
+    """½ Σ (metric / target)² over a validation's targets (the residual's scales): a fit's cost on
+    the run it was not fitted to. ``validation``: one of ``validation_documented`` /
+    ``validation_identified``."""
+    from .validate import TARGETS
+    cost = 0.0
+    for stage in validation["stages"]:
+        cost += (stage["hub_rms_error_deg"] / TARGETS["hub_rms_deg"]) ** 2
+        cost += (stage["deflection_rms_error_percent"] / TARGETS["deflection_rms_percent"]) ** 2
+        cost += (stage["current_rms_error_a"] / TARGETS["current_rms_a"]) ** 2
+    for target in validation["targets"]:
+        if "ring-down" in target["target"]:
+            cost += (target["value"] / target["limit"]) ** 2
+    return 0.5 * cost
+
+
+def rounds_table(reports: dict) -> str:
+    """Markdown: one row per fit (``reports``: fit name → its identify.json with a validation):
+    parameters, start, budget, own-run cost, targets met and cost on the other run."""
+    lines = ["| fit | parameters | start | evaluations / Jacobians | cost start → end (own run) | status | "
+             "targets met on the other run (arm file / identified) | cost on the other run (arm file / identified) |",
+             "|---|---|---|---|---|---|---|---|"]
+    kinds = ("validation_documented", "validation_identified")
+    for name, rep in reports.items():
+        val = rep["validation"]
+        met = [sum(t["pass"] for t in val[k]["targets"]) for k in kinds]
+        cost = [validation_cost(val[k]) for k in kinds]
+        start = ", ".join(f"{k} {v:g}" for k, v in rep["start"].items()) or "arm file"
+        lines.append(f"| `{name}`: {rep['feedback']} → {val['feedback']} | "
+                     f"{', '.join(p['name'] for p in rep['parameters'])} | {start} | "
+                     f"{rep['function_evaluations']} / {rep['jacobian_evaluations']} | "
+                     f"{rep['cost_before']:.4g} → {rep['cost_after']:.4g} | {rep['status']} | "
+                     f"{met[0]} / {met[1]} | {cost[0]:.4g} / {cost[1]:.4g} |")
+    return "\n".join(lines)
+
+
 def _pct(rel) -> str:
     return "—" if rel is None or not math.isfinite(rel) else f"{100 * rel:.2f} %"   # 10.03 % is not 10 %
