@@ -134,7 +134,8 @@ class KernelModel(NamedTuple):
     seq_start: np.ndarray    # (L+1,) int: link i's points in mass_bias order, seq_start[i]:seq_start[i+1]
     seq_zeta: np.ndarray     # (S, Z): its inertia points, gravity points, then its tip
     seq_w: np.ndarray        # (S,)
-    seq_kind: np.ndarray     # (S,) int: 0 inertia point, 1 gravity point, 2 link tip, 3 payload
+    seq_kind: np.ndarray     # (S,) int: 1 gravity point, 2 link tip, 3 payload
+    link_xi: np.ndarray      # (L, Z, Z): Ξ_i = Σ w ζ ζᵀ over link i's inertia points (its moments)
     motor: motor.MotorLimits  # (nj,) arrays: the joints' motor envelopes and command gains
     clamp: np.ndarray        # (1,) int: 1 = the integrator limits the torque to the envelope at every stage
     coulomb: np.ndarray      # (nj,) Coulomb friction torque τ_c of each joint
@@ -162,17 +163,15 @@ def plant_columns(angle, link_off, link_nm, n_dof: int) -> np.ndarray:
     return cols
 
 
-def point_sequence(pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, with_gravity=True):
-    """(seq_start, seq_zeta, seq_w, seq_kind) of KernelModel: per link its inertia points,
-    gravity points (none when gravity is 0: they would add only ±0 to h and to the
-    potential energy) and tip, then the payload slot, in the order _dynamics visits them."""
+def point_sequence(gp_start, gp_zeta, gp_w, tip_zeta, with_gravity=True):
+    """(seq_start, seq_zeta, seq_w, seq_kind) of KernelModel: per link its gravity points (none
+    when gravity is 0: they would add only ±0 to h and to the potential energy) and tip, then
+    the payload slot, in the order _dynamics visits them (the inertia points enter through
+    :func:`link_moments`)."""
     starts, zetas, ws, kinds = [0], [], [], []
     for i in range(tip_zeta.shape[0]):
-        for lo, hi, zz, ww, kind in ((pt_start[i], pt_start[i + 1], pt_zeta, pt_w, 0),
-                                     (gp_start[i], gp_start[i + 1] if with_gravity else gp_start[i],
-                                      gp_zeta, gp_w, 1)):
-            for p in range(lo, hi):
-                zetas.append(zz[p]); ws.append(ww[p]); kinds.append(kind)
+        for p in range(gp_start[i], gp_start[i + 1] if with_gravity else gp_start[i]):
+            zetas.append(gp_zeta[p]); ws.append(gp_w[p]); kinds.append(1)
         zetas.append(tip_zeta[i]); ws.append(0.0); kinds.append(2)
         if i == tip_zeta.shape[0] - 1:  # the payload (mass m_p at run time) at the last tip
             zetas.append(tip_zeta[i]); ws.append(0.0); kinds.append(3)
@@ -180,6 +179,16 @@ def point_sequence(pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, w
     return (np.array(starts, dtype=np.int64),
             np.ascontiguousarray(np.array(zetas, dtype=float).reshape(len(kinds), tip_zeta.shape[1])),
             np.array(ws, dtype=float), np.array(kinds, dtype=np.int64))
+
+
+def link_moments(pt_start, pt_zeta, pt_w) -> np.ndarray:
+    """(L, Z, Z): Ξ_i = Σ_p w_p ζ_p ζ_pᵀ over the inertia points p of link i (KernelModel.link_xi)."""
+    n_links, width = pt_start.shape[0] - 1, pt_zeta.shape[1]
+    xi = np.zeros((n_links, width, width))
+    for i in range(n_links):
+        z, w = pt_zeta[pt_start[i]:pt_start[i + 1]], pt_w[pt_start[i]:pt_start[i + 1]]
+        xi[i] = (z * w[:, None]).T @ z
+    return xi
 
 
 # The integrator's path (full=False) computes only what the RK4 step reads, with the
@@ -209,6 +218,71 @@ def _add_point(M, h, J, a, w, nc, full):
 
 
 @njit(cache=True, nogil=True, inline='always')
+def _add_link_inertia(ws, km, li, q, qd, c, s, om, full):
+    """M += Σ_p w JᵀJ, h += Σ_p w Jᵀa over link li's inertia points at once, from their moments
+    Ξ = Σ w ζζᵀ (km.link_xi; the lower triangle of M, both triangles when full).
+
+    A point ζ = [z0, px, φ...] of the link is at r = z0 O + px u + py v (u = R e_x, v = R e_y,
+    py = Σ_j q_j φ_j), so with w_p = px v − py u:
+    J_k = z0 JO_k + A_k w_p (k < off, A = km.angle[li]), J_{off+j} = φ_j v (the link's own
+    modes; JO and A vanish there), a = z0 aO − ω² (px u + py v) − 2 ω ẏ u. The sums over the
+    points are then moments of Ξ: Σ w z0 w_p = Ξ01 v − P0 u (P0 = Σ w z0 py), Σ w |w_p|² =
+    Ξ11 + Σ w py², Σ w φ_j w_p·v = Ξ1j, Σ w φ_j φ_k = Ξjk, ...
+    """
+    M, h, JO, aO, D = ws[0], ws[1], ws[3], ws[4], ws[5]  # D: scratch rows (J is rebuilt after)
+    xi = km.link_xi[li]
+    A = km.angle[li]
+    off = km.link_off[li]
+    nm = km.link_nm[li]
+    nc = km.cols[li]
+    nch = min(off, nc)  # the columns that move the link's frame (joints, modes of earlier links)
+    ux, uy, vx, vy = c, s, -s, c
+    va = vx * aO[0] + vy * aO[1]
+    p0 = 0.0  # Σ w z0 py
+    v0 = 0.0  # Σ w z0 ẏ
+    pyy = 0.0  # Σ w py²
+    pyv = 0.0  # Σ w py ẏ
+    for j in range(nm):  # the own modes: h, and M against each other
+        pm = 0.0  # Σ w φ_j py
+        for jj in range(nm):
+            pm += xi[2 + j, 2 + jj] * q[off + jj]
+        p0 += xi[0, 2 + j] * q[off + j]
+        v0 += xi[0, 2 + j] * qd[off + j]
+        pyy += q[off + j] * pm
+        pyv += qd[off + j] * pm
+        h[off + j] += xi[0, 2 + j] * va - om * om * pm
+        for jj in range(j + 1):
+            M[off + j, off + jj] += xi[2 + j, 2 + jj]
+            if full and jj < j:
+                M[off + jj, off + j] += xi[2 + j, 2 + jj]
+    wx = xi[0, 1] * vx - p0 * ux
+    wy = xi[0, 1] * vy - p0 * uy
+    qx = xi[0, 1] * ux + p0 * vx
+    qy = xi[0, 1] * uy + p0 * vy
+    sq = xi[1, 1] + pyy
+    wa = wx * aO[0] + wy * aO[1] + 2.0 * om * pyv
+    for k in range(nch):
+        D[0, k] = JO[0, k] * wx + JO[1, k] * wy  # JO_k · W
+        D[1, k] = JO[0, k] * vx + JO[1, k] * vy  # JO_k · v
+    for i in range(nch):  # the frame columns: h, M against each other and against the own modes
+        ai = A[i]
+        ja = JO[0, i]
+        jb = JO[1, i]
+        h[i] += (xi[0, 0] * (ja * aO[0] + jb * aO[1]) - om * om * (ja * qx + jb * qy)
+                 - 2.0 * om * v0 * (ja * ux + jb * uy) + ai * wa)
+        for k in range(i + 1):
+            m = xi[0, 0] * (ja * JO[0, k] + jb * JO[1, k]) + A[k] * D[0, i] + ai * D[0, k] + ai * A[k] * sq
+            M[i, k] += m
+            if full and k < i:
+                M[k, i] += m
+        for j in range(nm):
+            m = xi[0, 2 + j] * D[1, i] + ai * xi[1, 2 + j]
+            M[off + j, i] += m
+            if full:
+                M[i, off + j] += m
+
+
+@njit(cache=True, nogil=True, inline='always')
 def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
     """The one implementation of the dynamics; ws = (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3).
 
@@ -220,10 +294,10 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
     limit holds at every instant, not only at the sample; no allocation).
     Coulomb friction τ_c tanh(q̇/v_c) of the joints enters h in every mode.
 
-    Per link the points (km.seq_*) are visited in order: inertia points (kind 0:
-    M += w JᵀJ, h += w Jᵀa), gravity points (kind 1: h −= w Jᵀg), the link tip (kind 2:
-    the next link's origin); after the last tip the payload (kind 3: kinds 0 and 1 with
-    w = m_p at the tip).
+    Per link its inertia points enter at once through their moments (:func:`_add_link_inertia`:
+    M += Σ w JᵀJ, h += Σ w Jᵀa), then the points (km.seq_*) are visited in order: gravity
+    points (kind 1: h −= w Jᵀg), the link tip (kind 2: the next link's origin); after the
+    last tip the payload (kind 3: M += w JᵀJ, h += w Jᵀa and kind 1 with w = m_p at the tip).
     """
     M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3 = ws
     n = len(km.dims)  # = q.shape[0], known at compile time
@@ -265,6 +339,7 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                 off = km.link_off[li]
                 nm = km.link_nm[li]
                 nc = n if full else km.cols[li]
+                _add_link_inertia(ws, km, li, q, qd, c, s, om, full)
                 for p in range(km.seq_start[li], km.seq_start[li + 1]):
                     kind = km.seq_kind[p]
                     zeta = km.seq_zeta[p]
@@ -297,11 +372,8 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                         # a = ζ0 a_O − ω² R p + 2 ω R S ṗ, with ṗ = [0, ẇ]
                         a[0] = z0 * aO[0] - om * om * rpx - 2.0 * om * c * vy
                         a[1] = z0 * aO[1] - om * om * rpy - 2.0 * om * s * vy
-                    if kind == 0 or kind == 3:  # h += w Jᵀ a, M += w Jᵀ J
-                        if nc == n:  # (the last link: the loops unrolled)
-                            _add_point(M, h, J, a, w, n, full)
-                        else:
-                            _add_point(M, h, J, a, w, nc, full)
+                    if kind == 3:  # h += w Jᵀ a, M += w Jᵀ J (the last link: nc = n, the loops unrolled)
+                        _add_point(M, h, J, a, w, n, full)
                     if kind == 1 or kind == 3:  # V −= w g·r, h −= w Jᵀ g
                         if full:
                             potential -= w * (g[0] * r[0] + g[1] * r[1])
@@ -380,15 +452,23 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                     y[n + i] += hs / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
 
 
+@njit(cache=True, nogil=True, inline='always')
+def point_scratch(n):
+    """Scratch (O, JO, aO, J, a, r) of :func:`mass_bias_in` for n coordinates."""
+    return np.empty(2), np.empty((2, n)), np.empty(2), np.empty((2, n)), np.empty(2), np.empty(2)
+
+
+@njit(cache=True, nogil=True, inline='always')
+def mass_bias_in(q, qd, km, m_p, i_p, M, h, out, scratch):
+    """:func:`mass_bias` with the caller's :func:`point_scratch` (no allocation)."""
+    O, JO, aO, J, a, r = scratch
+    _dynamics(q, q, 1.0, 1, km, m_p, i_p, (M, h, O, JO, aO, J, a, r, J, q, qd, a, a), out, True, False)
+
+
 @njit(cache=True, nogil=True, error_model='numpy')
 def mass_bias(q, qd, km, m_p, i_p, M, h, out):
     """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy."""
-    n = q.shape[0]
-    J = np.empty((2, n))
-    a = np.empty(2)
-    _dynamics(q, q, 1.0, 1, km, m_p, i_p,
-              (M, h, np.empty(2), np.empty((2, n)), np.empty(2), J, a, np.empty(2), J, q, qd, a, a),
-              out, True, False)
+    mass_bias_in(q, qd, km, m_p, i_p, M, h, out, point_scratch(q.shape[0]))
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -410,6 +490,13 @@ def accel(q, qd, tau, km, m_p, i_p, qdd):
     ws[10][:] = qd
     _dynamics(q, tau, 1.0, 1, km, m_p, i_p, ws, ws[2], False, True)
     qdd[:] = ws[8][0]
+
+
+@njit(cache=True, nogil=True, inline='always')
+def rk4_step_in(y, tau, dt, substeps, km, m_p, i_p, ws):
+    """:func:`rk4_step` with the caller's work arrays ``ws`` (:func:`workspace`; they may
+    not alias y or τ)."""
+    _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, ws[2], False, False)
 
 
 @njit(cache=True, nogil=True, error_model='numpy')

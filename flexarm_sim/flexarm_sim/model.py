@@ -184,7 +184,8 @@ class FlexibleArm:
             cols=kernels.plant_columns(angle, offsets, self.modes_per_link, n),
             with_gravity=np.array([with_gravity], dtype=np.int64),
             **dict(zip(("seq_start", "seq_zeta", "seq_w", "seq_kind"), kernels.point_sequence(
-                pt_start, pt_zeta, pt_w, gp_start, gp_zeta, gp_w, tip_zeta, with_gravity))),
+                gp_start, gp_zeta, gp_w, tip_zeta, with_gravity))),
+            link_xi=kernels.link_moments(pt_start, pt_zeta, pt_w),
             motor=p.motor_limits(), clamp=np.ones(1, dtype=np.int64),
             coulomb=np.array([j.coulomb_friction for j in p.joints], dtype=float),
             coulomb_v=np.array([j.coulomb_velocity for j in p.joints], dtype=float),
