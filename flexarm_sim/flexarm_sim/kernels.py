@@ -99,17 +99,21 @@ def cholesky_solve(L, b, x):
 
 @njit(cache=True, nogil=True, inline='always')
 def cholesky_solve_n(L, b, x, n):
-    """:func:`cholesky_solve` with the size n given (as :func:`cholesky_factor_n`)."""
+    """:func:`cholesky_solve` with the size n given (as :func:`cholesky_factor_n`).
+
+    Each step multiplies by the pivot's reciprocal: 1/L_ii depends on L alone, so the
+    processor computes it ahead of the substitution chain (a multiply on the chain, not a
+    divide)."""
     for i in range(n):
         v = b[i]
         for k in range(i):
             v -= L[i, k] * x[k]
-        x[i] = v / L[i, i]
+        x[i] = v * (1.0 / L[i, i])
     for i in range(n - 1, -1, -1):
         v = x[i]
         for k in range(i + 1, n):
             v -= L[k, i] * x[k]
-        x[i] = v / L[i, i]
+        x[i] = v * (1.0 / L[i, i])
 
 
 class KernelModel(NamedTuple):
