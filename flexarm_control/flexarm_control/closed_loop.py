@@ -107,15 +107,14 @@ class PlantWorkspace(NamedTuple):
     y: np.ndarray            # (2 n_dof,) the state being integrated
     applied: np.ndarray      # (nj,) the clamped torque
     command: np.ndarray      # (nj,) the command as the graph's controller publishes it (torque or current)
-    dynamics: tuple          # the work arrays of the dynamics pass (kernels.workspace)
 
 
-@njit(cache=True, nogil=True, inline='always')
+@njit(cache=True, nogil=True)
 def _plant_workspace(n, nj):
-    return PlantWorkspace(np.empty(2 * n), np.empty(nj), np.empty(nj), kernels.workspace(n))
+    return PlantWorkspace(np.empty(2 * n), np.empty(nj), np.empty(nj))
 
 
-@njit(cache=True, nogil=True, inline='always')
+@njit(cache=True, nogil=True)
 def _plant_step(plant, x, u, ws, rec, k):
     """``Simulator.step`` after sample k: finite command → RK4 with the motor limit at every
     stage → finite state; x ← the new state, rec.tau[k] ← the applied torque (at the sample,
@@ -132,7 +131,7 @@ def _plant_step(plant, x, u, ws, rec, k):
     kernels.sample_torques(x, command, plant.km, applied)
     for i in range(2 * n):
         y[i] = x[i]
-    kernels.rk4_step_in(y, command, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p, ws.dynamics)
+    kernels.rk4_step(y, command, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p)
     for i in range(2 * n):
         if not np.isfinite(y[i]):
             return _BAD_STATE

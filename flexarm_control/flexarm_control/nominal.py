@@ -63,7 +63,6 @@ class NominalWorkspace(NamedTuple):
     x_f: np.ndarray    # (nf,) their solution
     b_n: np.ndarray    # (n,) right-hand side of the full forward dynamics (observer)
     x_n: np.ndarray    # (n,) its solution
-    scratch: tuple     # kernels.point_scratch(n) of the mass_bias passes
 
 
 @njit(cache=True, nogil=True)
@@ -74,7 +73,7 @@ def nominal_workspace(nj, nf):
                             np.empty((n, n)), np.empty(n), np.empty((nj, nj)), np.empty(nj),
                             np.empty((nj, nj)), np.empty((nj, nj)), np.empty(nj), np.empty(nj),
                             np.empty(3), np.empty((nf, nf)), np.empty(nf), np.empty(nf),
-                            np.empty(n), np.empty(n), kernels.point_scratch(n))
+                            np.empty(n), np.empty(n))
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -149,8 +148,8 @@ def model_eval(model, ws):
     q, qd, M, h, Mhat, Nhat = ws.q, ws.qd, ws.M, ws.h, ws.Mhat, ws.Nhat
     if model.use_range:
         M2, h2, A, B, Na, Nb = ws.M2, ws.h2, ws.A, ws.B, ws.Na, ws.Nb
-        kernels.mass_bias_in(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3, ws.scratch)
-        kernels.mass_bias_in(q, qd, model.km, model.m_hi, model.i_p, M2, h2, ws.out3, ws.scratch)
+        kernels.mass_bias(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3)
+        kernels.mass_bias(q, qd, model.km, model.m_hi, model.i_p, M2, h2, ws.out3)
         schur(M, h, A, Na, ws)
         schur(M2, h2, B, Nb, ws)
         G = _geomean(A, B)
@@ -164,7 +163,7 @@ def model_eval(model, ws):
             for k in range(n):
                 M[i, k] = 0.5 * (M[i, k] + M2[i, k])
     else:
-        kernels.mass_bias_in(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3, ws.scratch)
+        kernels.mass_bias(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3)
         schur(M, h, Mhat, Nhat, ws)
 
 

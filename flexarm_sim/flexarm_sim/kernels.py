@@ -456,23 +456,15 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                     y[n + i] += hs / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
 
 
-@njit(cache=True, nogil=True, inline='always')
-def point_scratch(n):
-    """Scratch (O, JO, aO, J, a, r) of :func:`mass_bias_in` for n coordinates."""
-    return np.empty(2), np.empty((2, n)), np.empty(2), np.empty((2, n)), np.empty(2), np.empty(2)
-
-
-@njit(cache=True, nogil=True, inline='always')
-def mass_bias_in(q, qd, km, m_p, i_p, M, h, out, scratch):
-    """:func:`mass_bias` with the caller's :func:`point_scratch` (no allocation)."""
-    O, JO, aO, J, a, r = scratch
-    _dynamics(q, q, 1.0, 1, km, m_p, i_p, (M, h, O, JO, aO, J, a, r, J, q, qd, a, a), out, True, False)
-
-
 @njit(cache=True, nogil=True, error_model='numpy')
 def mass_bias(q, qd, km, m_p, i_p, M, h, out):
     """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy."""
-    mass_bias_in(q, qd, km, m_p, i_p, M, h, out, point_scratch(q.shape[0]))
+    n = q.shape[0]
+    J = np.empty((2, n))
+    a = np.empty(2)
+    _dynamics(q, q, 1.0, 1, km, m_p, i_p,
+              (M, h, np.empty(2), np.empty((2, n)), np.empty(2), J, a, np.empty(2), J, q, qd, a, a),
+              out, True, False)
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -494,13 +486,6 @@ def accel(q, qd, tau, km, m_p, i_p, qdd):
     ws[10][:] = qd
     _dynamics(q, tau, 1.0, 1, km, m_p, i_p, ws, ws[2], False, True)
     qdd[:] = ws[8][0]
-
-
-@njit(cache=True, nogil=True, inline='always')
-def rk4_step_in(y, tau, dt, substeps, km, m_p, i_p, ws):
-    """:func:`rk4_step` with the caller's work arrays ``ws`` (:func:`workspace`; they may
-    not alias y or τ)."""
-    _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, ws[2], False, False)
 
 
 @njit(cache=True, nogil=True, error_model='numpy')
