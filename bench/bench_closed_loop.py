@@ -26,7 +26,7 @@ from flexarm_sim.simulator import DEFAULT_SUBSTEPS
 DURATION = 3.0
 DT = 1e-3
 SUBSTEPS = DEFAULT_SUBSTEPS  # 0: auto (4 for the Table 1 arm)
-REPEATS = 3
+REPEATS = 10  # best of: a 3 s trial takes tens of ms, and this VM's wall clock varies by tens of %
 BATCH_PAYLOADS = tuple(float(m) for m in np.linspace(0.0, 7.0, 8))
 
 
