@@ -84,17 +84,24 @@ def test_the_simulated_loop_follows_the_reference():
     assert np.all(np.abs(run.hub_angle[k] - rec.hub_reference[k]) < math.radians(2.0))
 
 
-def test_the_sampled_reference_is_the_waypoint_spline():
-    # the rig loop's precomputed reference samples are the spline's own values, at the samples and between
+def test_the_rig_controllers_reference_is_the_waypoint_spline():
+    # the rig's controller samples its reference once on the control grid (SampledReference): the
+    # spline's values at the samples (the recording's times are k dt to 2e-14 s), the spline itself
+    # between them
     from flexarm_control.trajectories.waypoints import WaypointTrajectory
+    from flexarm_sim import ArmParams, FlexibleArm
     rec = convert.read_recording(FACTORY, "psf")
     rec = rec.sliced(rec.t[0] + 3.0)
     times = rec.t - rec.t[0]
-    fast, spline = validate._sampled_reference(times, rec.hub_reference), WaypointTrajectory(times, rec.hub_reference)
-    for t in (times[0], times[1], times[700], times[-1], 0.5 * (times[3] + times[4]), times[-1] + 1.0):
-        for a, b in zip(fast.sample(float(t)), spline.sample(float(t))):
+    spline = WaypointTrajectory(times, rec.hub_reference)
+    controller = validate.rig_controller(FlexibleArm(ArmParams.from_yaml("quanser_2dsfl")), rec, "psf")
+    for t in (times[0], times[1], times[700], times[-1]):
+        for a, b in zip(controller.reference(float(t)), spline.sample(float(t))):
+            np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-12)
+    for t in (0.5 * (times[3] + times[4]), times[-1] + 1.0):
+        for a, b in zip(controller.reference(float(t)), spline.sample(float(t))):
             np.testing.assert_array_equal(a, b)
-    assert fast.duration == spline.duration
+    assert controller.reference.index(float(times[700])) == 700
 
 
 def test_a_slice_with_a_zero_deflection_signal_and_a_diverged_loop(tmp_path, capsys, monkeypatch):

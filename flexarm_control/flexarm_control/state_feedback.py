@@ -208,9 +208,11 @@ class StateFeedbackController:
         if any(d.type != "current" for d in drives):
             raise ValueError("state_feedback commands motor currents: every joint of the arm file needs "
                              "motor.type current")
+        from .controllers import SampledReference
         self.arm, self.trajectory, self.config = arm, trajectory, config
         self.dt = config.dt
         self.duration = trajectory.duration if duration is None else float(duration)
+        self.reference = SampledReference(trajectory, self.dt, self.duration)
         self.torque_per_amp = np.array([d.output_torque_constant for d in drives])
         spec = arm.params.sensors
         rows = stage_gauges(arm.params)
@@ -227,8 +229,7 @@ class StateFeedbackController:
 
     def step(self, t, q_r, qd_r, q_f_meas, gauges=None):
         from .controllers import StepResult
-        q_ref, qd_ref, _ = self.trajectory.sample(float(t))
-        q_ref, qd_ref = np.asarray(q_ref, dtype=float), np.asarray(qd_ref, dtype=float)
+        q_ref, qd_ref, _ = self.reference(float(t))
         q_f = np.zeros(self.arm.n_modes) if q_f_meas is None else np.asarray(q_f_meas, dtype=float)
         hub = np.asarray(q_r, dtype=float) + self._slopes @ q_f
         if gauges is None:

@@ -64,27 +64,6 @@ def _tip_angles(arm) -> np.ndarray:
     return out
 
 
-def _sampled_reference(times, positions):
-    """The waypoint trajectory through the logged references, its samples at the waypoints
-    computed once: the rig's loop asks for them one by one, which costs one spline evaluation
-    each otherwise. Same values (the spline's own, evaluated vectorised); other times fall back
-    to the spline."""
-    from flexarm_control.trajectories.waypoints import WaypointTrajectory
-
-    class SampledWaypoints(WaypointTrajectory):
-        def sample(self, t):
-            if np.ndim(t) == 0:
-                k = int(np.searchsorted(self._grid, t))
-                if k < self._grid.size and self._grid[k] == t:
-                    return self._at[0][k].copy(), self._at[1][k].copy(), self._at[2][k].copy()
-            return super().sample(t)
-
-    traj = SampledWaypoints(times, positions)
-    traj._grid = np.asarray(times, dtype=float) - float(times[0])
-    traj._at = WaypointTrajectory.sample(traj, traj._grid)
-    return traj
-
-
 def rig_controller(arm, recording: Recording, feedback: str = "fsf", **settings):
     """The ``state_feedback`` controller of the rig for ``arm`` (a FlexibleArm), following the
     recording's logged references (a waypoint table through them); ``settings``: further
@@ -93,7 +72,8 @@ def rig_controller(arm, recording: Recording, feedback: str = "fsf", **settings)
     values = with_defaults({"control_mode": "state_feedback", "control_period": recording.dt,
                             "state_feedback.feedback": feedback,
                             **{k.replace("__", "."): v for k, v in settings.items()}})
-    traj = _sampled_reference(recording.t - recording.t[0], recording.hub_reference)
+    from flexarm_control.trajectories.waypoints import WaypointTrajectory
+    traj = WaypointTrajectory(recording.t - recording.t[0], recording.hub_reference)
     return state_feedback_controller(values, arm, traj, traj.duration)
 
 
