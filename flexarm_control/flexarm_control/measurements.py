@@ -66,21 +66,20 @@ class Plausibility:
     """The plausibility bounds of an arm's samples (module doc)."""
 
     def __init__(self, arm):
-        self.rate_max = RATE_LIMIT * arm.params.motor_limits().no_load_speed
-        self.amplitude_max = np.repeat([link.length for link in arm.params.links], arm.modes_per_link)
         # the bounds as floats: a sample's few values are checked in Python, cheaper than numpy calls
-        self._bounds = (np.broadcast_to(self.rate_max, (arm.n_joints,)).tolist(), self.amplitude_max.tolist())
+        self.rate_max = np.broadcast_to(RATE_LIMIT * arm.params.motor_limits().no_load_speed,
+                                        (arm.n_joints,)).tolist()
+        self.amplitude_max = np.repeat([link.length for link in arm.params.links], arm.modes_per_link).tolist()
 
     def check(self, q_r, qd_r, q_f) -> None:
         """Refused unless the sample (joint angles, rates, modal amplitudes) is plausible."""
         angles, rates, amplitudes = (np.asarray(v, dtype=float).tolist() for v in (q_r, qd_r, q_f))
         if not all(map(math.isfinite, (*angles, *rates, *amplitudes))):
             raise Refused("non-finite samples", "NaN or inf in the measurement")
-        rate_max, amplitude_max = self._bounds
-        if any(abs(v) > bound for v, bound in zip(rates, rate_max)):
+        if any(abs(v) > bound for v, bound in zip(rates, self.rate_max)):
             raise Refused("implausible samples", f"joint rates {rates} rad/s beyond "
                                    f"{RATE_LIMIT:g} x the no-load speeds")
-        if any(abs(v) > bound for v, bound in zip(amplitudes, amplitude_max)):
+        if any(abs(v) > bound for v, bound in zip(amplitudes, self.amplitude_max)):
             raise Refused("implausible samples", f"modal amplitudes {amplitudes} beyond the "
                                    "link lengths")
 

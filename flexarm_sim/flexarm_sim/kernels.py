@@ -136,7 +136,7 @@ class KernelModel(NamedTuple):
     cols: np.ndarray         # (L,) int: points of links <= i only move q[:cols[i]] (plant_columns)
     with_gravity: np.ndarray  # (1,) int: any(gravity != 0) (else no gravity points in seq_*)
     seq_start: np.ndarray    # (L+1,) int: link i's points in mass_bias order, seq_start[i]:seq_start[i+1]
-    seq_zeta: np.ndarray     # (S, Z): its inertia points, gravity points, then its tip
+    seq_zeta: np.ndarray     # (S, Z): its gravity points, then its tip (inertia points: link_xi)
     seq_w: np.ndarray        # (S,)
     seq_kind: np.ndarray     # (S,) int: 1 gravity point, 2 link tip, 3 payload
     link_xi: np.ndarray      # (L, Z, Z): Ξ_i = Σ w ζ ζᵀ over link i's inertia points (its moments)
