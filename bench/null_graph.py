@@ -2,8 +2,8 @@
 
 A null plant publishes the plant node's per-sample topics (graph.PLANT_SAMPLE_TOPICS: clock,
 strain gauges, joint states, tip position), as CDR bytes of the demo arm's shapes, and answers
-every command with the next sample; a null controller takes the strain gauges in its joint-states
-callback and answers with the controller node's three topics (command, observer estimate,
+every command with the next sample; a null controller takes the joint states in a thread of its
+own and the strain gauges after them, and answers with the controller node's three topics (command, observer estimate,
 diagnostics), as the controller node does; the search's own recorder (search_node.TrialRecorder,
 in the benchmark process, not writing a bag) takes every trial topic. Same QoS, executors and
 raw CDR as the nodes; no physics, no control law, no bag writing, no reset between trials. The
@@ -17,6 +17,7 @@ Run a role as ``python bench/null_graph.py plant|controller [trials steps]``;
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from rclpy.node import Node  # noqa: E402
 from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock  # noqa: E402
 from flexarm_sim.graph import (CLOCK, COMMAND_QUEUE, CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS,  # noqa: E402
                                JOINT_STATES, OBSERVER_ESTIMATE, PLANT_SAMPLE_TOPICS, STRAIN_GAUGES,
-                               TIP_POSITION, TakenSubscription, publisher, run_node, subscription)
+                               TIP_POSITION, TakenSubscription, TakingThread, publisher, run_node, subscription)
 
 PERIOD_NS = 1_000_000
 N_JOINTS, N_STRAIN, N_ESTIMATE = 2, 4, 2  # the demo arm (mlcc_table1, 2 modes per link) and controller (1 per link)
@@ -97,10 +98,11 @@ class NullGraphController(Node):
         diagnostics = Float64MultiArrayCodec(1 + DIAGNOSTIC_ROWS * N_JOINTS)
         self.messages = (command.encode([0.0] * N_JOINTS), estimate.encode(0, [0.0] * N_ESTIMATE, [0.0] * N_ESTIMATE),
                          diagnostics.encode([0.0] * (1 + DIAGNOSTIC_ROWS * N_JOINTS)))
-        subscription(self, JOINT_STATES, self._on_joints, raw=True)
+        self.joints = TakenSubscription(self, JOINT_STATES)
+        self.taker = TakingThread(self, self.joints, self._on_joints, threading.Lock())
         self.get_logger().info(READY)
 
-    def _on_joints(self, _data: bytes):
+    def _on_joints(self, _data: bytes, _sent_ns: int):
         if self.strain.take() is None:
             self.strain.wait(50_000_000)
             self.strain.take()
@@ -108,6 +110,8 @@ class NullGraphController(Node):
             pub.publish(message)
 
     def destroy_node(self):
+        self.taker.stop()
+        self.joints.destroy()
         self.strain.destroy()
         super().destroy_node()
 

@@ -196,10 +196,11 @@ def search_in_process_and_through_the_graph(sections: dict, tmp_path: Path, env:
     local = run_search(config, tmp_path / "local", log=lambda _: None)
     out = tmp_path / "graph"
     args = ["--ros-args", "--params-file", str(params)]
-    with NodeProcess("flexarm-plant", *args, env=env, log_dir=tmp_path), \
-            NodeProcess("flexarm-controller", *args, env=env, log_dir=tmp_path):
+    with NodeProcess("flexarm-plant", *args, env=env, log_dir=tmp_path) as plant, \
+            NodeProcess("flexarm-controller", *args, env=env, log_dir=tmp_path) as controller:
         result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", env=env, timeout=600)
-    assert result.returncode == 0, result.stderr
+        node_logs = "".join(f"\n--- {node.cmd[0]} (last lines):\n{node.log()[-3000:]}" for node in (plant, controller))
+    assert result.returncode == 0, result.stderr + node_logs
     graph = json.loads((out / "results.json").read_text())
     assert graph["mlcc_closed_loop_kg"] == local["mlcc_closed_loop_kg"], (graph["trials"], result.stderr[-4000:])
     assert [(g["payload_kg"], g["passed"]) for g in graph["trials"]] == \

@@ -15,6 +15,16 @@ def test_a_trial_starts_at_stamp_0_and_takes_each_stamp_once():
     assert gate.accept(0)
 
 
+def test_in_lockstep_a_message_sent_before_the_reset_is_not_the_trials():
+    gate = LockstepGate()
+    earlier = gate.since_ns
+    gate.reset()
+    assert gate.since_ns > earlier
+    assert gate.sent_before(gate.since_ns - 1) and not gate.sent_before(gate.since_ns)
+    realtime = LockstepGate(from_zero=False)  # the first sample to arrive starts a realtime trial
+    assert not realtime.sent_before(realtime.since_ns - 10**9)
+
+
 def test_offer_gives_the_trial_time_and_take_marks_the_answer():
     gate = LockstepGate(from_zero=False)  # realtime: the trial starts at the first sample
     assert gate.offer(5_000) == 0 and gate.origin_ns == 5_000

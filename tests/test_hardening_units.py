@@ -2,6 +2,7 @@
 measurement rules, reference memory, memory per trial."""
 
 import gc
+import time
 import tracemalloc
 
 import numpy as np
@@ -111,8 +112,8 @@ def run_node_trial(node, n: int) -> None:
     joints = JointStateCodec(JOINTS, 2, 2, 2)
     assert node._on_reset(Trigger.Request(), Trigger.Response()).success
     for k in range(n):
-        node.latest_strain = strain.encode(k * 1_000_000, [0.0] * 4)  # as if taken in the joints callback
-        node._on_joints(joints.encode(k * 1_000_000, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
+        node.latest_strain = strain.encode(k * 1_000_000, [0.0] * 4)  # as if taken after the joint states
+        node._on_joints(joints.encode(k * 1_000_000, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]), time.time_ns())
 
 
 def resident_kb() -> int:

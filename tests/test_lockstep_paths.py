@@ -1,5 +1,5 @@
 """The graph search's faster paths (issue 10, graph speed): the controller takes a sample's strain
-message inside its joint-states callback, the recorder closes a trial's bag in the background."""
+message right after its joint states, the recorder closes a trial's bag in the background."""
 
 import shutil
 import time
@@ -28,15 +28,17 @@ def controller_and_probe():
     probe.close()
 
 
-def _answer(node, probe, stamp_ns: int, publish_strain: bool) -> float:
-    """Publish the strain of a sample over DDS (or not), then hand the controller its joint states
-    as the executor would: the wall seconds the callback took."""
+def _answer(node, probe, stamp_ns: int, publish_strain: bool, sent_ns: int | None = None) -> float:
+    """Publish the strain of a sample over DDS (or not), then hand the controller its joint states,
+    sent at ``sent_ns`` (default: now), as its taking thread would: the wall seconds the handler took."""
     strain, joints = JointStateCodec(MODES, 4), JointStateCodec(JOINTS, 2, 2, 2)
     if publish_strain:
         probe.pub.publish(strain.encode(stamp_ns, [0.0] * 4))
         time.sleep(0.2)  # delivered to the controller's strain subscription
     start = time.monotonic()
-    node._on_joints(joints.encode(stamp_ns, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
+    with node.lock:
+        node._on_joints(joints.encode(stamp_ns, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]),
+                        time.time_ns() if sent_ns is None else sent_ns)
     return time.monotonic() - start
 
 
@@ -59,6 +61,23 @@ def test_the_joint_states_callback_takes_its_samples_strain_and_answers(controll
     _answer(node, probe, 1_000_000, publish_strain=True)
     probe.wait_until(lambda: len(probe.messages[EFFORT_COMMANDS.name]) == 2, what="the answer to sample 1")
     assert node.gate.last_ns == 1_000_000
+
+
+def test_a_previous_trials_sample_0_delivered_after_the_reset_does_not_start_the_trial(controller_and_probe):
+    """The CI stall of 2026-12-20: a sample at stamp 0 sent before the controller's reset and
+    delivered after it (a reliable repair under load) was answered as the new trial's first, so
+    the plant's real sample 0 was refused as answered already and the trial stalled."""
+    from std_srvs.srv import Trigger
+
+    node, probe = controller_and_probe
+    probe.pub = publisher(probe.node, STRAIN_GAUGES)
+    probe.wait_until(lambda: probe.pub.get_subscription_count() >= 1, what="the controller's strain subscription")
+    assert node._on_reset(Trigger.Request(), Trigger.Response()).success
+    _answer(node, probe, 0, publish_strain=True, sent_ns=node.gate.since_ns - 1_000_000)
+    assert node.gate.last_ns is None and node.gate.origin_ns is None
+    _answer(node, probe, 0, publish_strain=True)
+    probe.wait_until(lambda: len(probe.messages[EFFORT_COMMANDS.name]) == 1, what="the answer to the real sample 0")
+    assert node.gate.last_ns == 0
 
 
 def test_the_recorder_closes_a_bag_in_the_background_and_reports_a_failed_close(tmp_path):

@@ -1,7 +1,8 @@
 """Controller node: SMC + observer (or tip tracking, open loop, computed torque) over ros2_control topics.
 
-Subscribes ``joint_states`` and ``strain_gauges`` (the latter taken from in the former's
-callback: one executor wake-up per sample; with the arm file's ``sensors:`` section
+Takes ``joint_states`` and ``strain_gauges`` in a thread of its own as they arrive
+(flexarm_sim.graph.TakingThread: a sample's joint states, then its strain, which the plant
+publishes first; resets and parameter changes wait for the sample in hand); with the arm file's ``sensors:`` section
 encoder and gauge readings, converted to the nominal model's coordinates by
 flexarm_control.measurements.convert before the plausibility checks); for every state sample
 (both topics with the same stamp, answered once) publishes the clamped torque
@@ -13,7 +14,8 @@ after ``run_duration`` are not answered: in lockstep that ends a trial.
 Refused, and logged per kind at most once a second with the count held back
 (flexarm_sim.refusals): malformed samples, samples whose names or sizes are wrong or
 whose values are implausible (flexarm_control.measurements), and samples stamped before the
-last one answered in the trial. Settings are checked by building their controller
+last one answered in the trial. In lockstep, samples sent before the last reset (a previous
+trial's, delivered late) are passed over silently (flexarm_sim.graph.LockstepGate). Settings are checked by building their controller
 when they are set; that controller (its waypoints file read then) takes over at the
 next reset, which builds nothing: a file deleted or changed afterwards does not
 matter until ``trajectory.file`` is set again. With ``use_sim_time`` the node clock
@@ -23,6 +25,8 @@ time is the stamp). Messages are taken and published as CDR bytes (flexarm_sim.c
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -31,8 +35,8 @@ from std_srvs.srv import Trigger
 from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, JointStateDecoder
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
                                OBSERVER_ESTIMATE, PAYLOAD_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate,
-                               TakenSubscription, cdr_stamp_ns, declare_settings, publisher, run_node,
-                               subscription)
+                               TakenSubscription, TakingThread, cdr_stamp_ns, declare_settings, publisher,
+                               run_node)
 from flexarm_sim.refusals import RefusalLog, Refused
 from flexarm_sim.sensors import gauge_names
 
@@ -90,13 +94,12 @@ class ControllerNode(Node):
             1 + len(PAYLOAD_ESTIMATE_FIELDS), ((",".join(PAYLOAD_ESTIMATE_FIELDS), len(PAYLOAD_ESTIMATE_FIELDS),
                                                 len(PAYLOAD_ESTIMATE_FIELDS)),), data_offset=1)
         self.pub_payload = publisher(self, PAYLOAD_ESTIMATE)  # always offered: recorders match it
-        subscription(self, JOINT_STATES, self._on_joints, raw=True)
-        # taken from in the joint-states callback: the plant publishes a sample's strain first, so
-        # one executor wake-up per sample
-        self.strain = TakenSubscription(self, STRAIN_GAUGES)
+        self.joints, self.strain = TakenSubscription(self, JOINT_STATES), TakenSubscription(self, STRAIN_GAUGES)
         self.create_service(Trigger, RESET, self._on_reset)
         self.latest_joints = self.latest_strain = None
         self.gate = self._new_gate()
+        self.lock = threading.Lock()  # held while a sample is answered, a reset or a parameter change applied
+        self.taker = TakingThread(self, self.joints, self._on_joints, self.lock)
         self.get_logger().info(
             f"controller ready: {self.values['control_mode']} on a {arm.n_modes}-mode nominal model, "
             f"trajectory {self.values['trajectory.type']}, run_duration {self.values['run_duration']} s")
@@ -111,22 +114,24 @@ class ControllerNode(Node):
             pending = build_controller(candidate)
         except (ValueError, OSError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        self.values, self.pending = with_defaults(candidate), pending
-        self.gate.from_zero = self._from_zero()  # applies to the trial waiting for its start
+        with self.lock:
+            self.values, self.pending = with_defaults(candidate), pending
+            self.gate.from_zero = self._from_zero()  # applies to the trial waiting for its start
         if any(p.name in _REBUILD_ON_RESET for p in params):
             self.get_logger().info("controller settings changed: they take effect at the next reset")
         return SetParametersResult(successful=True)
 
     def _on_reset(self, _request, response):
         clock_s = self.get_clock().now().nanoseconds * 1e-9
-        if self.pending is not None:
-            self.controller, self.pending = self.pending, None
-            self.conversion = conversion(self.controller.arm, self.values["control_period"])
-            self.command_gain = self.controller.arm.params.motor_limits().command_gain
-        self.controller.reset()
-        restart(self.conversion)
-        self.gate = self._new_gate()
-        self.latest_joints = self.latest_strain = None
+        with self.lock:
+            if self.pending is not None:
+                self.controller, self.pending = self.pending, None
+                self.conversion = conversion(self.controller.arm, self.values["control_period"])
+                self.command_gain = self.controller.arm.params.motor_limits().command_gain
+            self.controller.reset()
+            restart(self.conversion)
+            self.gate = self._new_gate()
+            self.latest_joints = self.latest_strain = None
         response.success = True
         response.message = (f"controller reset at node clock {clock_s:.3f} s: {self.values['control_mode']}, "
                             f"payload estimate {self.values['payload_estimate']} kg")
@@ -140,17 +145,19 @@ class ControllerNode(Node):
     def _new_gate(self) -> LockstepGate:
         return LockstepGate(from_zero=self._from_zero())
 
-    def _on_joints(self, msg: bytes):
-        """A sensor_msgs/JointState of the joints, as CDR bytes."""
+    def _on_joints(self, msg: bytes, sent_ns: int):
+        """A sensor_msgs/JointState of the joints, as CDR bytes, sent at ``sent_ns``."""
+        if self.gate.sent_before(sent_ns):
+            return  # a sample of before the reset, delivered late
         self.latest_joints = msg
         self._take_strain(msg)
         self._try_answer()
 
     def _take_strain(self, joints: bytes):
         """Take strain messages in arrival order until one has the stamp of ``joints`` (its
-        sample's strain, published before it, is normally there already; older ones are passed
-        over). If none has and the latest is older than ``joints``, wait for it up to
-        STRAIN_WAIT_NS once. (An unanswered lockstep sample is answered when the plant's
+        sample's strain, published before it, is normally there already; older ones and those
+        sent before the reset are passed over). If none has and the latest is older than
+        ``joints``, wait for it up to STRAIN_WAIT_NS once. (An unanswered lockstep sample is answered when the plant's
         heartbeat republishes it.)"""
         target = _stamp_or_none(joints)
         if target is None:
@@ -159,8 +166,11 @@ class ControllerNode(Node):
             if self.latest_strain is not None and _stamp_or_none(self.latest_strain) == target:
                 return
             while (taken := self.strain.take()) is not None:
-                self.latest_strain = taken
-                if _stamp_or_none(taken) == target:
+                data, sent_ns = taken
+                if self.gate.sent_before(sent_ns):
+                    continue
+                self.latest_strain = data
+                if _stamp_or_none(data) == target:
                     return
             latest = None if self.latest_strain is None else _stamp_or_none(self.latest_strain)
             if waited or (latest is not None and latest > target):
@@ -168,6 +178,8 @@ class ControllerNode(Node):
             self.strain.wait(STRAIN_WAIT_NS)
 
     def destroy_node(self):
+        self.taker.stop()
+        self.joints.destroy()
         self.strain.destroy()
         super().destroy_node()
 

@@ -91,7 +91,7 @@ class TrialRecorder:
         self.optional = ()  # the OPTIONAL_TRIAL_TOPICS of the trial being recorded
         self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
         self._trial = {}  # per stamped topic: the lockstep gate of the trial being recorded
-        self._since_ns = 0
+        self._started = LockstepGate()  # its reset: when the trial being recorded started
         # arrival times (recording or not) of the latest command, and of the latest message that
         # is news: a command, or a sample whose stamp differs from its topic's previous one
         # (a heartbeat republish is not news)
@@ -156,6 +156,10 @@ class TrialRecorder:
     def publisher_counts(self) -> dict:
         return {sub.topic_name: sub.get_publisher_count() for sub in self.subscriptions}
 
+    def latest_stamp(self, topic) -> int | None:
+        """The stamp (ns) of the latest sample seen on stamped ``topic``, recording or not."""
+        return self._news[topic.name].last_ns
+
     def matched(self) -> bool:
         """Every trial topic has a publisher matched with this recorder."""
         return all(self.publisher_counts().values())
@@ -167,7 +171,7 @@ class TrialRecorder:
             if topic is EFFORT_COMMANDS:
                 self.last_command = self.last_news
         with self._lock:
-            if self._writer is None or sent_ns < self._since_ns:
+            if self._writer is None or self._started.sent_before(sent_ns):
                 return  # not recording, or sent before this trial
             if topic in PLANT_OPTIONAL_TOPICS and topic not in self.optional:
                 return  # not a topic of this trial's bag
@@ -199,7 +203,7 @@ class TrialRecorder:
             self._trial = {topic.name: LockstepGate() for topic in TRIAL_TOPICS if topic.stamped}
             self.period_ns = period_ns
             self.optional = tuple(optional)
-            self._since_ns = time.time_ns()  # DDS source timestamps: the same system clock
+            self._started.reset()
             self._writer = writer
 
     def total(self) -> int:
@@ -397,10 +401,13 @@ class SearchNode(Node):
 
     def settle(self, timeout: float = 60.0):
         """Before the first trial: reset the controller until no command follows the reset and
-        nothing new arrives for a while (two plant heartbeats, at least 0.5 s). Plant and
-        controller start a trial by themselves at start-up (the plant republishes its unanswered
-        sample at t = 0 every heartbeat, and a controller waiting for t = 0 answers it); that
-        trial must end, and this node must have worked through its messages, before ours."""
+        nothing new arrives for a while (two plant heartbeats, at least 0.5 s), with the plant
+        past t = 0. Plant and controller start a trial by themselves at start-up (the plant
+        republishes its unanswered sample at t = 0 every heartbeat, and a controller waiting for
+        t = 0 answers it); that trial must end, and this node must have worked through its
+        messages, before ours. A plant still at t = 0 (a controller too slow to answer it yet)
+        would have its heartbeat answered between our controller reset and plant reset, and the
+        trial's own sample 0 refused as answered already."""
         quiet = max(0.5, 2.0 * self.heartbeat_period + 0.1)
         deadline = time.monotonic() + timeout
         while not self.recorder.matched():  # discovery: what is sent now reaches the recorder
@@ -417,7 +424,10 @@ class SearchNode(Node):
                                        "(is another search or controller driving the plant?)")
                 time.sleep(0.01)
             if self.recorder.last_command < reset_at:
-                return
+                if self.recorder.latest_stamp(JOINT_STATES) not in (None, 0):
+                    return
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"the controller did not answer the plant's sample at t = 0 within {timeout} s")
 
     def run(self) -> dict:
         config = self.configure()

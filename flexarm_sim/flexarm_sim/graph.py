@@ -30,6 +30,8 @@ import signal
 import struct
 import sys
 import threading
+import time
+import traceback
 from pathlib import Path
 from typing import NamedTuple
 
@@ -146,9 +148,9 @@ def subscription(node, topic: Topic, callback, qos: QoSProfile = RELIABLE, **kwa
 
 class TakenSubscription:
     """A subscription of ``node`` to ``topic`` that no executor waits on: its owner takes the
-    messages (CDR bytes) itself, e.g. the second input of a sample inside the callback of the
-    first, one executor wake-up per sample. It is the node's own (``ros2 node info`` lists it);
-    :meth:`destroy` it before the node."""
+    messages (CDR bytes, with the time they were sent) itself, e.g. in a :class:`TakingThread`,
+    or the second input of a sample right after the first. It is the node's own (``ros2 node
+    info`` lists it); :meth:`destroy` it before the node."""
 
     def __init__(self, node, topic: Topic, qos: QoSProfile = RELIABLE):
         check_is_valid_msg_type(topic.msg_type)
@@ -157,11 +159,12 @@ class TakenSubscription:
         self.msg_type, self.context = topic.msg_type, node.context
         self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
 
-    def take(self) -> bytes | None:
-        """The next message, or None."""
+    def take(self) -> tuple[bytes, int] | None:
+        """The next message and when it was sent (its DDS source timestamp: ns of the
+        publisher's system clock), or None."""
         with self.handle:
             taken = self.handle.take_message(self.msg_type, True)
-        return None if taken is None else taken[0]
+        return None if taken is None else (taken[0], taken[1]["source_timestamp"])
 
     def wait(self, timeout_ns: int) -> None:
         """Return when a message can be taken, or after ``timeout_ns``."""
@@ -172,6 +175,40 @@ class TakenSubscription:
 
     def destroy(self) -> None:
         self.handle.destroy_when_not_in_use()
+
+
+class TakingThread:
+    """A thread of ``node`` that takes the messages of ``subscription`` (a
+    :class:`TakenSubscription`) as they arrive and calls ``handler(data, sent_ns)`` for each
+    while holding ``lock``, which the node's callbacks on the same state (resets, parameters)
+    hold too. No executor stands between DDS and the handler, and the message's source
+    timestamp reaches it (the events executor hands out neither). An error in the handler is
+    logged with its traceback and the thread goes on with the next message. :meth:`stop` it
+    before destroying the subscription."""
+
+    #: the thread waits at most this long (ns) for a message before it looks at :meth:`stop`
+    WAIT_NS = 100_000_000
+
+    def __init__(self, node, subscription: TakenSubscription, handler, lock: threading.Lock):
+        self.node, self.subscription, self.handler, self.lock = node, subscription, handler, lock
+        self._running = True
+        self._thread = threading.Thread(target=self._run, name=f"take {subscription.handle.get_topic_name()}",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while self._running and self.node.context.ok():
+            self.subscription.wait(self.WAIT_NS)
+            while self._running and (taken := self.subscription.take()) is not None:
+                with self.lock:
+                    try:
+                        self.handler(*taken)
+                    except Exception:  # noqa: BLE001 - the node keeps running (module doc)
+                        self.node.get_logger().error(f"message not handled:\n{traceback.format_exc()}")
+
+    def stop(self) -> None:
+        self._running = False
+        self._thread.join()
 
 
 PLANT_RESET = service_name(PLANT_NODE, RESET)
@@ -186,7 +223,13 @@ class LockstepGate:
 
     After :meth:`reset` a trial starts at stamp 0 (``from_zero``; else at the first
     stamp offered); each stamp is taken once: the last taken stamp offered again (a
-    heartbeat republish) is refused. Plain Python: no DDS.
+    heartbeat republish) is refused. In lockstep (``from_zero``) a message sent before the
+    reset is not the trial's either (:meth:`sent_before`, which its users ask first): a
+    previous trial's sample at stamp 0 that DDS delivers late (a reliable repair under load)
+    would otherwise start the trial and make its real sample 0 "answered already". Sent times are
+    DDS source timestamps, the publisher's system clock, compared with this machine's: nodes
+    in lockstep on several machines need clocks that agree to well within RESET_SETTLE.
+    Plain Python: no DDS.
     """
 
     def __init__(self, from_zero: bool = True):
@@ -197,6 +240,12 @@ class LockstepGate:
         """Wait for a new trial."""
         self.origin_ns = None  # stamp of the trial's first sample; None: waiting for it
         self.last_ns = None  # the last stamp taken
+        self.since_ns = time.time_ns()  # the system clock at the reset
+
+    def sent_before(self, sent_ns: int) -> bool:
+        """Whether a message sent at ``sent_ns`` belongs to before the reset (lockstep only:
+        in realtime the trial starts at the first sample that arrives)."""
+        return self.from_zero and sent_ns < self.since_ns
 
     def offer(self, stamp_ns: int) -> int | None:
         """Trial time (ns) of a sample that may be taken, None if it may not. The first
