@@ -2,7 +2,7 @@
 
 A null plant publishes the plant node's per-sample topics (graph.PLANT_SAMPLE_TOPICS: clock,
 strain gauges, joint states, tip position), as CDR bytes of the demo arm's shapes, and answers
-every command with the next sample; a null controller takes the joint states in a thread of its
+every command (taken in a thread of its own) with the next sample; a null controller takes the joint states in a thread of its
 own and the strain gauges after them, and answers with the controller node's three topics (command, observer estimate,
 diagnostics), as the controller node does; the search's own recorder (search_node.TrialRecorder,
 in the benchmark process, not writing a bag) takes every trial topic. Same QoS, executors and
@@ -29,7 +29,7 @@ from rclpy.node import Node  # noqa: E402
 from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock  # noqa: E402
 from flexarm_sim.graph import (CLOCK, COMMAND_QUEUE, CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS,  # noqa: E402
                                JOINT_STATES, OBSERVER_ESTIMATE, PLANT_SAMPLE_TOPICS, STRAIN_GAUGES,
-                               TIP_POSITION, TakenSubscription, TakingThread, publisher, run_node, subscription)
+                               TIP_POSITION, TakenSubscription, TakingThread, publisher, run_node)
 
 PERIOD_NS = 1_000_000
 N_JOINTS, N_STRAIN, N_ESTIMATE = 2, 4, 2  # the demo arm (mlcc_table1, 2 modes per link) and controller (1 per link)
@@ -53,13 +53,24 @@ class NullGraphPlant(Node):
                        JOINT_STATES.name: lambda t: joints.encode(t, zeros, zeros, zeros),
                        TIP_POSITION.name: lambda t: tip.encode(t, 0.0, 0.0)}
         self.readers = {CLOCK.name: 1, STRAIN_GAUGES.name: 2, JOINT_STATES.name: 2, TIP_POSITION.name: 1}
-        self.commands = subscription(self, EFFORT_COMMANDS, self._on_command, COMMAND_QUEUE, raw=True)
+        self.commands = TakenSubscription(self, EFFORT_COMMANDS, COMMAND_QUEUE)
         self.step = self.done = 0
         self.start = None
+        self.lock = threading.Lock()
+        self.taker = TakingThread(self, self.commands, self._on_command, self.lock)
         self.timer = self.create_timer(0.1, self._start_when_matched)
         self.get_logger().info(READY)
 
+    def destroy_node(self):
+        self.taker.stop()
+        self.commands.destroy()
+        super().destroy_node()
+
     def _start_when_matched(self):
+        with self.lock:
+            self._start_if_matched()
+
+    def _start_if_matched(self):
         if all(pub.get_subscription_count() >= self.readers[pub.topic_name.lstrip("/")] for pub in self.pub) \
                 and self.commands.get_publisher_count() >= 1:
             self.timer.cancel()
@@ -72,7 +83,7 @@ class NullGraphPlant(Node):
         for topic, pub in zip(PLANT_SAMPLE_TOPICS, self.pub):
             pub.publish(self.encode[topic.name](t_ns))
 
-    def _on_command(self, _data: bytes):
+    def _on_command(self, _data: bytes, _sent_ns: int):
         if self.start is None:
             return
         self.step += 1

@@ -112,3 +112,31 @@ def test_the_recorder_closes_a_bag_in_the_background_and_reports_a_failed_close(
     finally:
         recorder.close()
         probe.close()
+
+
+def test_a_command_sent_before_the_plants_reset_is_not_applied_after_it():
+    """The plant's side of the same rule: a previous trial's command delivered after the plant's
+    reset would step the new trial from t = 0 with it, every later answer one period late."""
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    from flexarm_sim.cdr import Float64MultiArrayCodec
+    from flexarm_sim.plant_node import PlantNode
+
+    started = not rclpy.ok()
+    if started:
+        rclpy.init()
+    plant = PlantNode()
+    try:
+        assert plant._on_reset(Trigger.Request(), Trigger.Response()).success
+        command = Float64MultiArrayCodec(plant.base_arm.n_joints).encode([0.5] * plant.base_arm.n_joints)
+        with plant.lock:
+            plant._on_command(command, plant.trial.since_ns - 1_000_000)
+        assert plant.sim.step_count == 0
+        with plant.lock:
+            plant._on_command(command, time.time_ns())
+        assert plant.sim.step_count == 1
+    finally:
+        plant.destroy_node()
+        if started:
+            rclpy.try_shutdown()

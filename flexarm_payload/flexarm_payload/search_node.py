@@ -39,7 +39,6 @@ from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, GROUND_T
                                RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
                                cdr_stamp_ns, create_node, declare_settings, init, make_executor, service_name,
                                spin, subscription)
-from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
 from .bag import DEFAULT_REORDER_DEPTH, BagWriter, is_finished
 from .search import SearchConfig, run_search, trial_verdict
@@ -67,9 +66,9 @@ class TrialRecorder:
     time. A stamped topic is recorded from its sample at t = 0 on and each stamp once, so
     neither a sample of the previous trial nor a heartbeat republish of an unanswered sample
     (the plant's ``heartbeat_period``, when the controller lags) enters the bag; nor does any
-    message *sent* before the trial started (DDS source timestamp): commands sent before the
-    trial (the plant and controller's own start-up trial) were seen to reach this node after
-    the settle, and would shift the k-th rule. A trial whose messages do not match its steps
+    message *sent* before the trial started (DDS source timestamp, LockstepGate.sent_before):
+    commands sent before the trial (the plant and controller's own start-up trial) were seen to
+    reach this node seconds late, and would shift the k-th rule. A trial whose messages do not match its steps
     is refused (:meth:`check`), never written as a wrong bag.
 
     The subscriptions live on a node of their own that no executor spins: a thread of the
@@ -92,11 +91,7 @@ class TrialRecorder:
         self.messages = {topic.name: [] for topic in TRIAL_TOPICS}
         self._trial = {}  # per stamped topic: the lockstep gate of the trial being recorded
         self._started = LockstepGate()  # its reset: when the trial being recorded started
-        # arrival times (recording or not) of the latest command, and of the latest message that
-        # is news: a command, or a sample whose stamp differs from its topic's previous one
-        # (a heartbeat republish is not news)
-        self.last_command = self.last_news = time.monotonic()
-        self._news = {topic.name: LockstepGate(from_zero=False) for topic in TRIAL_TOPICS if topic.stamped}
+        self.latest_joint_stamp = None  # of the latest joint_states message, recording or not
         self.bag_names = {topic.name: topic.in_namespace(node.get_namespace()) for topic in TRIAL_TOPICS}
         self._node = Node(f"{node.get_name()}_recorder", namespace=node.get_namespace(), context=node.context)
         self.subscriptions = [subscription(self._node, topic, _never_called, STREAM, raw=True)
@@ -156,20 +151,14 @@ class TrialRecorder:
     def publisher_counts(self) -> dict:
         return {sub.topic_name: sub.get_publisher_count() for sub in self.subscriptions}
 
-    def latest_stamp(self, topic) -> int | None:
-        """The stamp (ns) of the latest sample seen on stamped ``topic``, recording or not."""
-        return self._news[topic.name].last_ns
-
     def matched(self) -> bool:
         """Every trial topic has a publisher matched with this recorder."""
         return all(self.publisher_counts().values())
 
     def _on_message(self, topic, data: bytes, sent_ns: int):
         t_ns = cdr_stamp_ns(data) if topic.stamped else None
-        if t_ns is None or self._news[topic.name].accept(t_ns):
-            self.last_news = time.monotonic()
-            if topic is EFFORT_COMMANDS:
-                self.last_command = self.last_news
+        if topic is JOINT_STATES:
+            self.latest_joint_stamp = t_ns
         with self._lock:
             if self._writer is None or self._started.sent_before(sent_ns):
                 return  # not recording, or sent before this trial
@@ -276,7 +265,7 @@ class SearchNode(Node):
         self.output_dir = Path(values["output_dir"])  # read-only: read once
         self.plant, self.controller = values["plant_node"], values["controller_node"]
         self.recorder = TrialRecorder(self)
-        self.period_ns = self.heartbeat_period = None  # from the plant, in configure()
+        self.period_ns = None  # from the plant, in configure()
         self.plant_ground_truth = False  # whether the plant publishes plant/ground_truth (configure())
         # clients made once, here: the search runs in the main thread while the executor spins
         self.parameter_clients = {node: AsyncParameterClient(self, node) for node in (self.plant, self.controller)}
@@ -326,14 +315,12 @@ class SearchNode(Node):
     # ------------------------------------------------------------ search
     def configure(self) -> SearchConfig:
         """SearchConfig from this node's parameters and the running plant's and controller's."""
-        plant = self.remote_parameters(self.plant, [*PLANT_CONFIG_SETTINGS, "mode", HEARTBEAT_PERIOD.name,
-                                                    "ground_truth"])
+        plant = self.remote_parameters(self.plant, [*PLANT_CONFIG_SETTINGS, "mode", "ground_truth"])
         if plant.get("mode") != "lockstep":
             raise ValueError("the search needs the plant in lockstep mode")
         controller = self.remote_parameters(self.controller, [s.name for s in CONTROLLER_SETTINGS])
         controller.pop("control_period", None)
         self.period_ns = int(round(plant["control_period"] * 1e9))
-        self.heartbeat_period = plant[HEARTBEAT_PERIOD.name]
         self.plant_ground_truth = bool(plant.get("ground_truth", False))
         values = {name: plant[name] for name in PLANT_CONFIG_SETTINGS}
         values.update({name: self.value(name) for name in CONFIG_SETTINGS})
@@ -400,34 +387,25 @@ class SearchNode(Node):
         return trial_verdict(config, payload, t, tip, q_ref, tau, qd)
 
     def settle(self, timeout: float = 60.0):
-        """Before the first trial: reset the controller until no command follows the reset and
-        nothing new arrives for a while (two plant heartbeats, at least 0.5 s), with the plant
-        past t = 0. Plant and controller start a trial by themselves at start-up (the plant
-        republishes its unanswered sample at t = 0 every heartbeat, and a controller waiting for
-        t = 0 answers it); that trial must end, and this node must have worked through its
-        messages, before ours. A plant still at t = 0 (a controller too slow to answer it yet)
-        would have its heartbeat answered between our controller reset and plant reset, and the
-        trial's own sample 0 refused as answered already."""
-        quiet = max(0.5, 2.0 * self.heartbeat_period + 0.1)
+        """Before the first trial: wait until every trial topic has a publisher matched with the
+        recorder and the plant is past t = 0. Plant and controller start a trial by themselves
+        at start-up (the plant republishes its unanswered sample at t = 0 every heartbeat, and a
+        controller waiting for t = 0 answers it); it may go on: our trial's resets end it, and
+        its messages, sent before them, count in neither node nor the recorder
+        (LockstepGate.sent_before). A plant still at t = 0 (its controller not yet answering)
+        would republish that sample after our controller reset: answered then, it would make
+        the trial's own sample 0 "answered already"."""
         deadline = time.monotonic() + timeout
         while not self.recorder.matched():  # discovery: what is sent now reaches the recorder
             if time.monotonic() > deadline:
                 raise RuntimeError(f"no publisher on some trial topic after {timeout} s "
                                    f"(publishers per topic: {self.recorder.publisher_counts()})")
             time.sleep(0.01)
-        while True:
-            self.reset(self.controller)
-            reset_at = time.monotonic()
-            while time.monotonic() - max(reset_at, self.recorder.last_news) < quiet:
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f"plant and controller still exchange samples after {timeout} s "
-                                       "(is another search or controller driving the plant?)")
-                time.sleep(0.01)
-            if self.recorder.last_command < reset_at:
-                if self.recorder.latest_stamp(JOINT_STATES) not in (None, 0):
-                    return
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f"the controller did not answer the plant's sample at t = 0 within {timeout} s")
+        while self.recorder.latest_joint_stamp in (None, 0):
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the plant's sample at t = 0 was not answered within {timeout} s "
+                                   "(is the controller running?)")
+            time.sleep(0.01)
 
     def run(self) -> dict:
         config = self.configure()

@@ -6,8 +6,11 @@ rates and the gauges' readings instead, flexarm_sim.sensors), ``tip_position``, 
 ``ground_truth`` setting the true state on ``plant/ground_truth`` and, in lockstep,
 ``clock`` (first: a sample's topics in the order of graph.PLANT_TOPIC_ORDER, the
 controller's inputs right after the clock, what only recorders take last); takes torques on
-``effort_controller/commands``. Lockstep: every accepted command advances the
-simulation by one control period and publishes the next sample; realtime: a
+``effort_controller/commands`` in a thread of its own as they arrive (graph.TakingThread; the
+timers, resets and parameter changes wait for the command in hand). Lockstep: every accepted
+command advances the simulation by one control period and publishes the next sample; a command
+sent before the last reset (a previous trial's, delivered late) is passed over silently
+(graph.LockstepGate.sent_before); realtime: a
 timer steps at the control rate, holding the last command, and a watchdog
 applies zero torque when commands stop.
 
@@ -23,6 +26,7 @@ without building message objects.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -33,8 +37,8 @@ from std_srvs.srv import Trigger
 
 from .cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock
 from .graph import (CLOCK, COMMAND_QUEUE, EFFORT_COMMANDS, GROUND_TRUTH, JOINT_STATES, PLANT_NODE,
-                    PLANT_TOPIC_ORDER, RESET, STRAIN_GAUGES, TIP_POSITION, declare_settings, publisher,
-                    run_node, subscription)
+                    PLANT_TOPIC_ORDER, RESET, STRAIN_GAUGES, TIP_POSITION, LockstepGate, TakenSubscription,
+                    TakingThread, declare_settings, publisher, run_node)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
 from .plant_settings import APPLIED_AT_RESET, ARM, PLANT_SETTINGS, validate_plant_settings
@@ -70,7 +74,7 @@ class PlantNode(Node):
         # only with the ground_truth setting; clock only in lockstep)
         self.pub = {t.name: publisher(self, t) for t in PLANT_TOPIC_ORDER if t is not CLOCK or self.mode == "lockstep"}
         self.ground_truth = values["ground_truth"]
-        subscription(self, EFFORT_COMMANDS, self._on_command, COMMAND_QUEUE, raw=True)
+        self.commands = TakenSubscription(self, EFFORT_COMMANDS, COMMAND_QUEUE)
         self.steady = RclClock(clock_type=ClockType.STEADY_TIME)
         self.refusals = RefusalLog(self.get_logger().warning)
         self.create_service(Trigger, RESET, self._on_reset)
@@ -79,6 +83,8 @@ class PlantNode(Node):
         self.command = np.zeros(self.base_arm.n_joints)
         self.last_command_ns = None
         self.watchdog_tripped = False
+        self.trial = LockstepGate(from_zero=self.mode == "lockstep")  # reset with the simulation
+        self.lock = threading.Lock()  # held while a command, a timer or a reset changes the simulation
         self.reset()
         if self.mode == "lockstep":
             # republish an unanswered sample so a controller that starts late still gets it
@@ -89,6 +95,7 @@ class PlantNode(Node):
             f"plant ready: arm {self.params.name!r} ({self.base_arm.n_joints} joints, "
             f"{self.base_arm.n_modes} modes), {self.mode} at {1e9 / self.period_ns:.0f} Hz, "
             f"payload {self.sim.arm.payload_mass} kg")
+        self.taker = TakingThread(self, self.commands, self._on_command, self.lock)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         candidate = {s.name: self.get_parameter(s.name).value for s in PLANT_SETTINGS}
@@ -112,18 +119,27 @@ class PlantNode(Node):
         self.rng = np.random.default_rng(get("noise_seed"))
         self.noise = (get("position_noise_std"), get("velocity_noise_std"), get("strain_noise_std"))
         self.command[:] = 0.0
+        self.trial.reset()
         self._publish_sample()
 
     def _on_reset(self, _request, response):
-        self.reset()
+        with self.lock:
+            self.reset()
         response.success = True
         response.message = (f"reset to t=0 with payload {self.sim.arm.payload_mass} kg, "
                             f"inertia {self.sim.arm.payload_inertia} kg m^2")
         self.get_logger().info(response.message)
         return response
 
-    def _on_command(self, msg: bytes):
-        """A std_msgs/Float64MultiArray command, as CDR bytes."""
+    def destroy_node(self):
+        self.taker.stop()
+        self.commands.destroy()
+        super().destroy_node()
+
+    def _on_command(self, msg: bytes, sent_ns: int):
+        """A std_msgs/Float64MultiArray command, as CDR bytes, sent at ``sent_ns``."""
+        if self.trial.sent_before(sent_ns):
+            return  # a command of before the reset, delivered late
         try:
             data = self.codecs[EFFORT_COMMANDS.name].decode(msg)
         except ValueError as exc:
@@ -152,10 +168,15 @@ class PlantNode(Node):
     def _heartbeat(self):
         now = self.steady.now().nanoseconds
         quiet_ns = self.get_parameter("heartbeat_period").value * 1e9
-        if self.last_command_ns is None or now - self.last_command_ns > quiet_ns:
-            self._publish_sample()
+        with self.lock:
+            if self.last_command_ns is None or now - self.last_command_ns > quiet_ns:
+                self._publish_sample()
 
     def _realtime_tick(self):
+        with self.lock:
+            self._realtime_step()
+
+    def _realtime_step(self):
         now = self.steady.now().nanoseconds
         timeout_ns = self.get_parameter("watchdog_timeout").value * 1e9
         stale = self.last_command_ns is None or now - self.last_command_ns > timeout_ns
