@@ -2,8 +2,8 @@
 
 Takes ``joint_states`` and ``strain_gauges`` in a thread of its own as they arrive
 (flexarm_sim.graph.TakingThread: a sample's joint states, then its strain, which the plant
-publishes first; resets and parameter changes wait for the sample in hand); with the arm file's ``sensors:`` section
-encoder and gauge readings, converted to the nominal model's coordinates by
+publishes first; resets and parameter changes wait for the sample in hand); with the arm
+file's ``sensors:`` section encoder and gauge readings, converted to the nominal model's coordinates by
 flexarm_control.measurements.convert before the plausibility checks); for every state sample
 (both topics with the same stamp, answered once) publishes the clamped torque
 (a current I = τ/Ktg for an arm file with ``motor.command: current``) on ``effort_controller/commands``, the observer estimate on
@@ -15,8 +15,8 @@ Refused, and logged per kind at most once a second with the count held back
 (flexarm_sim.refusals): malformed samples, samples whose names or sizes are wrong or
 whose values are implausible (flexarm_control.measurements), and samples stamped before the
 last one answered in the trial. In lockstep, samples sent before the last reset (a previous
-trial's, delivered late) are passed over silently (flexarm_sim.graph.LockstepGate). Settings are checked by building their controller
-when they are set; that controller (its waypoints file read then) takes over at the
+trial's, delivered late) are passed over silently (flexarm_sim.graph.LockstepGate). Settings
+are checked by building their controller when they are set; that controller (its waypoints file read then) takes over at the
 next reset, which builds nothing: a file deleted or changed afterwards does not
 matter until ``trajectory.file`` is set again. With ``use_sim_time`` the node clock
 follows the plant's ``clock``; the controller's work does not depend on it (trial
@@ -157,8 +157,8 @@ class ControllerNode(Node):
         """Take strain messages in arrival order until one has the stamp of ``joints`` (its
         sample's strain, published before it, is normally there already; older ones and those
         sent before the reset are passed over). If none has and the latest is older than
-        ``joints``, wait for it up to STRAIN_WAIT_NS once. (An unanswered lockstep sample is answered when the plant's
-        heartbeat republishes it.)"""
+        ``joints``, wait for it up to STRAIN_WAIT_NS once. (An unanswered lockstep sample is
+        answered when the plant's heartbeat republishes it.)"""
         target = _stamp_or_none(joints)
         if target is None:
             return  # malformed: _try_answer reports it

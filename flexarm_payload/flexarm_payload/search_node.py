@@ -68,8 +68,8 @@ class TrialRecorder:
     (the plant's ``heartbeat_period``, when the controller lags) enters the bag; nor does any
     message *sent* before the trial started (DDS source timestamp, LockstepGate.sent_before):
     commands sent before the trial (the plant and controller's own start-up trial) were seen to
-    reach this node seconds late, and would shift the k-th rule. A trial whose messages do not match its steps
-    is refused (:meth:`check`), never written as a wrong bag.
+    reach this node seconds late, and would shift the k-th rule. A trial whose messages do not
+    match its steps is refused (:meth:`check`), never written as a wrong bag.
 
     The subscriptions live on a node of their own that no executor spins: a thread of the
     recorder takes their messages directly, with their message info (the events executor

@@ -203,7 +203,7 @@ class TakingThread:
                 with self.lock:
                     try:
                         self.handler(*taken)
-                    except Exception:  # noqa: BLE001 - the node keeps running (module doc)
+                    except Exception:  # noqa: BLE001 - one bad message must not stop the node
                         self.node.get_logger().error(f"message not handled:\n{traceback.format_exc()}")
 
     def stop(self) -> None:
@@ -214,7 +214,8 @@ class TakingThread:
 PLANT_RESET = service_name(PLANT_NODE, RESET)
 CONTROLLER_RESET = service_name(CONTROLLER_NODE, RESET)
 #: after controller/reset, wait this long (s) before plant/reset: commands the controller sent
-#: before its reset reach the plant before the new trial's sample 0
+#: before its reset reach the plant before the new trial's sample 0 (later ones the plant passes
+#: over as sent before its reset; the wait is also the margin for clocks that disagree)
 RESET_SETTLE = 0.05
 
 
@@ -226,10 +227,10 @@ class LockstepGate:
     heartbeat republish) is refused. In lockstep (``from_zero``) a message sent before the
     reset is not the trial's either (:meth:`sent_before`, which its users ask first): a
     previous trial's sample at stamp 0 that DDS delivers late (a reliable repair under load)
-    would otherwise start the trial and make its real sample 0 "answered already". Sent times are
-    DDS source timestamps, the publisher's system clock, compared with this machine's: nodes
-    in lockstep on several machines need clocks that agree to well within RESET_SETTLE.
-    Plain Python: no DDS.
+    would otherwise start the trial and make its real sample 0 "answered already". Sent
+    times are DDS source timestamps, the publisher's system clock, compared with this
+    machine's: nodes in lockstep on several machines need clocks that agree to well within
+    RESET_SETTLE. Plain Python: no DDS.
     """
 
     def __init__(self, from_zero: bool = True):
