@@ -166,6 +166,11 @@ class TakenSubscription:
             taken = self.handle.take_message(self.msg_type, True)
         return None if taken is None else (taken[0], taken[1]["source_timestamp"])
 
+    def get_publisher_count(self) -> int:
+        """How many publishers are matched with it (as rclpy's Subscription says)."""
+        with self.handle:
+            return self.handle.get_publisher_count()
+
     def wait(self, timeout_ns: int) -> None:
         """Return when a message can be taken, or after ``timeout_ns``."""
         with self.context.handle, self.handle:
