@@ -196,3 +196,31 @@ def test_a_decoder_learns_the_shape_of_what_it_decodes():
         assert decoder.decode(data) == decode_joint_state(data)
     with pytest.raises(ValueError):
         decoder.decode(messages[0][:-3])
+
+
+def test_many_messages_of_one_shape_decode_at_once_as_they_do_one_by_one():
+    """decode_many (the search's verdict) gives the values decode gives per message, bit for bit."""
+    rng = np.random.default_rng(4)
+    joints = JointStateCodec(["joint1", "joint2"], 2, 2, 2, frame_id="base")
+    data = [joints.encode(k * 1_000_000 + 3 * 10**9 * (k % 2), *rng.standard_normal((3, 2))) for k in range(5)]
+    stamps, *fields = JointStateCodec.decode_many(data)
+    for k, message in enumerate(data):
+        t_ns, _, *one = joints.decode(message)
+        assert stamps[k] == t_ns and all(np.array_equal(f[k], v) for f, v in zip(fields, one))
+    truth = JointStateCodec(["joint1", "m1", "m2"], 3, 3)  # no effort: an empty field
+    assert JointStateCodec.decode_many([truth.encode(0, [1.0, 2, 3], [4.0, 5, 6])])[3].shape == (1, 0)
+    points = [PointStampedCodec("base").encode(k, *rng.standard_normal(3)) for k in range(4)]
+    stamps, xyz = PointStampedCodec.decode_many(points)
+    assert stamps.tolist() == [0, 1, 2, 3]
+    assert all(tuple(xyz[k]) == decode_point_stamped(p)[1:] for k, p in enumerate(points))
+    arrays = Float64MultiArrayCodec(4, (("a,b", 2, 4), ("x,y", 2, 2)), data_offset=1)
+    rows = [arrays.encode(rng.standard_normal(4)) for _ in range(3)]
+    assert np.array_equal(Float64MultiArrayCodec.decode_many(rows), [arrays.decode(r) for r in rows])
+
+
+def test_many_messages_of_different_shapes_are_a_value_error():
+    a, b = JointStateCodec(["joint1"], 1), JointStateCodec(["joint9"], 1)  # same size, other name
+    with pytest.raises(ValueError, match="different shapes"):
+        JointStateCodec.decode_many([a.encode(0, [1.0]), b.encode(1, [1.0])])
+    with pytest.raises(ValueError, match="different shapes"):
+        PointStampedCodec.decode_many([PointStampedCodec("base").encode(0, 0, 0), PointStampedCodec("tip").encode(0, 0, 0)])

@@ -33,7 +33,8 @@ from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
 
 from flexarm_control.settings import SETTINGS as CONTROLLER_SETTINGS
-from flexarm_sim.cdr import JointStateDecoder, decode_float64_multi_array, decode_point_stamped
+from flexarm_sim.cdr import (Float64MultiArrayCodec, JointStateCodec, PointStampedCodec,
+                             decode_float64_multi_array)
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS, GROUND_TRUTH, JOINT_STATES,
                                OPTIONAL_TRIAL_TOPICS, PAYLOAD_ESTIMATE, PLANT_OPTIONAL_TOPICS, PLANT_SAMPLE_TOPICS,
                                RESET, RESET_SETTLE, SEARCH_NODE, STREAM, TIP_POSITION, TRIAL_TOPICS, LockstepGate,
@@ -285,9 +286,20 @@ class SearchNode(Node):
             time.sleep(0.001)
         return future.result()
 
+    @staticmethod
+    def _ready_within(ready, timeout: float) -> bool:
+        """Whether ``ready()`` comes true within ``timeout`` s, asked every 10 ms (rclpy's
+        wait_for_service asks every 0.25 s: each wait at start-up cost up to that much)."""
+        deadline = time.monotonic() + timeout
+        while not ready():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.01)
+        return True
+
     def _parameter_client(self, node: str, timeout: float = 30.0) -> AsyncParameterClient:
         client = self.parameter_clients[node]
-        if not client.wait_for_services(timeout_sec=timeout):
+        if not self._ready_within(client.services_are_ready, timeout):
             raise RuntimeError(f"the parameter services of {node} are not available (is the node running?)")
         return client
 
@@ -306,7 +318,7 @@ class SearchNode(Node):
 
     def reset(self, node: str):
         client, name = self.reset_clients[node], service_name(node, RESET)
-        if not client.wait_for_service(timeout_sec=30.0):
+        if not self._ready_within(client.service_is_ready, 30.0):
             raise RuntimeError(f"service {name} is not available (is the node running?)")
         reply = self._result(client.call_async(Trigger.Request()), name)
         if not reply.success:
@@ -364,27 +376,19 @@ class SearchNode(Node):
         return self._verdict(config, payload, messages, n), (str(bag_path) if self.value("record_bags") else None)
 
     def _verdict(self, config, payload, messages, n):
-        # (stamp, names, position, velocity, effort), (stamp, x, y, z), data
-        decoder = JointStateDecoder()  # one shape: decoded fast after the first
-        joints = {t: decoder.decode(d) for t, d in messages[JOINT_STATES.name]}
-        tips = {t: decode_point_stamped(d) for t, d in messages[TIP_POSITION.name]}
-        diag = [decode_float64_multi_array(d) for _, d in messages[CONTROLLER_DIAGNOSTICS.name]]
-        stamps = [k * self.period_ns for k in range(n + 1)]
-        missing = [s for s in stamps if s not in joints or s not in tips]
-        if missing:
-            raise RuntimeError(f"trial lost samples at {missing[:5]} ns")
-        nj = len(joints[0][2])
-        by_time = {int(round(row[0] * 1e9 / self.period_ns)): np.asarray(row[1 + nj:1 + 2 * nj]) for row in diag}
-        t = np.arange(n) * self.period_ns * 1e-9
-        tip = np.array([tips[s][1:3] for s in stamps[:n]])
-        q_ref = np.array([by_time[k] for k in range(n)])
-        tau = np.array([joints[s][4] for s in stamps[1:]])  # applied over [t_k, t_k+1)
-        qd = np.array([joints[s][3] for s in stamps[:n]])
+        stamps = np.arange(n + 1, dtype=np.int64) * self.period_ns
+        _, _, qd, effort = _samples(messages[JOINT_STATES.name], stamps, JointStateCodec.decode_many)
+        _, tip = _samples(messages[TIP_POSITION.name], stamps, PointStampedCodec.decode_many)
+        diag = Float64MultiArrayCodec.decode_many([d for _, d in messages[CONTROLLER_DIAGNOSTICS.name]])
+        diag = diag[np.argsort(diag[:, 0], kind="stable")]  # data[0]: the sample time
+        if not np.array_equal(np.rint(diag[:, 0] * 1e9 / self.period_ns), np.arange(n)):
+            raise RuntimeError(f"the trial's diagnostics do not answer its samples 0 .. {n - 1}")
+        nj = qd.shape[1]
         if messages[GROUND_TRUTH.name]:  # the joint rates themselves (joint_states: the encoders' hub rates)
-            truth_decoder = JointStateDecoder()
-            truth = {t: truth_decoder.decode(d) for t, d in messages[GROUND_TRUTH.name]}
-            qd = np.array([np.asarray(truth[s][3])[:nj] for s in stamps[:n]])
-        return trial_verdict(config, payload, t, tip, q_ref, tau, qd)
+            qd = _samples(messages[GROUND_TRUTH.name], stamps, JointStateCodec.decode_many)[2][:, :nj]
+        t = np.arange(n) * self.period_ns * 1e-9
+        # the torque applied over [t_k, t_k+1) is in the sample at t_k+1
+        return trial_verdict(config, payload, t, tip[:n, :2], diag[:, 1 + nj:1 + 2 * nj], effort[1:], qd[:n])
 
     def settle(self, timeout: float = 60.0):
         """Before the first trial: wait until every trial topic has a publisher matched with the
@@ -417,6 +421,18 @@ class SearchNode(Node):
                              bag_ok=is_finished, log=self.get_logger().info)
         self.recorder.finish()  # the last trial's bag
         return summary
+
+
+def _samples(pairs, stamps: np.ndarray, decode_many) -> tuple:
+    """``decode_many`` of a stamped topic's (stamp, CDR bytes) pairs in stamp order; RuntimeError
+    unless their stamps are ``stamps``."""
+    pairs = sorted(pairs, key=lambda pair: pair[0])
+    got = [t for t, _ in pairs]
+    if got != stamps.tolist():
+        missing = sorted(set(stamps.tolist()) - set(got))
+        raise RuntimeError(f"trial lost samples at {missing[:5]} ns" if missing else
+                           f"the trial's samples are not stamped 0 .. {len(stamps) - 1} periods")
+    return decode_many([data for _, data in pairs])
 
 
 def main(args=None):

@@ -90,6 +90,29 @@ class _Codec:
             pos = offset + packer.size
         return values if data[pos:] == template[pos:] else None
 
+    def match_many(self, datas) -> list[np.ndarray] | None:
+        """The slots' values of many messages at once, one array per slot with row k from
+        message k (a stamp as int64 ns, n doubles as n columns of float64), or None unless every
+        message has exactly this layout's constant bytes."""
+        template = np.frombuffer(bytes(self._template), np.uint8)
+        if not datas or any(len(data) != template.size for data in datas):
+            return None
+        rows = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), template.size)
+        constant = np.ones(template.size, bool)
+        for offset, packer in self._slots:
+            constant[offset:offset + packer.size] = False
+        if not np.array_equal(rows[:, constant], np.broadcast_to(template[constant], (len(datas), constant.sum()))):
+            return None
+        values = []
+        for offset, packer in self._slots:
+            block = np.ascontiguousarray(rows[:, offset:offset + packer.size])
+            if packer.format == _STAMP.format:
+                values.append(block[:, :4].copy().view("<i4")[:, 0].astype(np.int64) * _NS
+                              + block[:, 4:].copy().view("<u4")[:, 0])
+            else:
+                values.append(block.view("<f8"))
+        return values
+
     def _encode(self, *groups) -> bytes:
         buf = self._template
         for (offset, packer), values in zip(self._slots, groups):
@@ -126,6 +149,17 @@ class JointStateCodec(_Codec):
         arrays = iter(arrays)
         return (sec * _NS + nanosec, self.names, *(next(arrays) if n else () for n in self.sizes))
 
+    @classmethod
+    def decode_many(cls, datas) -> tuple:
+        """(stamps, position, velocity, effort) of many JointStates of the first one's shape
+        as arrays (row k: message k; an empty field: no columns); ValueError if one is
+        malformed or of another shape."""
+        frame_id, (_, names, *arrays) = _read_joint_state(datas[0])
+        codec = cls(names, *map(len, arrays), frame_id=frame_id)
+        values = iter(_all_matched(codec, datas))
+        stamps = next(values)
+        return (stamps, *(next(values) if n else np.empty((len(datas), 0)) for n in codec.sizes))
+
 
 class JointStateDecoder:
     """Decodes JointStates fast when they keep the shape of the last one (a publisher's are of
@@ -157,6 +191,14 @@ class PointStampedCodec(_Codec):
     def encode(self, t_ns: int, x: float, y: float, z: float = 0.0) -> bytes:
         return self._encode(_split_ns(t_ns), (x, y, z))
 
+    @classmethod
+    def decode_many(cls, datas) -> tuple:
+        """(stamps, points (rows x, y, z)) of many PointStamped of the first one's frame;
+        ValueError if one is malformed or of another frame."""
+        reader = _Reader(datas[0])
+        reader.stamp_ns()
+        return tuple(_all_matched(cls(reader.string()), datas))
+
 
 class Float64MultiArrayCodec(_Codec):
     """std_msgs/Float64MultiArray of ``n`` values, layout ``dims`` ((label, size, stride), ...)."""
@@ -179,6 +221,25 @@ class Float64MultiArrayCodec(_Codec):
         """The values of a Float64MultiArray (any layout: the fixed one fast); ValueError if it is malformed."""
         values = self._match(data)
         return decode_float64_multi_array(data) if values is None else (values[0] if values else ())
+
+    @classmethod
+    def decode_many(cls, datas) -> np.ndarray:
+        """The values of many Float64MultiArrays of the first one's layout, one row each;
+        ValueError if one is malformed or of another layout."""
+        reader = _Reader(datas[0])
+        dims = [(reader.string(), reader.u32(), reader.u32()) for _ in range(reader.count())]
+        data_offset = reader.u32()
+        n = reader.count()
+        values = _all_matched(cls(n, dims, data_offset), datas)
+        return values[0] if n else np.empty((len(datas), 0))
+
+
+def _all_matched(codec: _Codec, datas) -> list[np.ndarray]:
+    """codec.match_many(datas); ValueError if a message is not of the codec's shape."""
+    values = codec.match_many(datas)
+    if values is None:
+        raise ValueError("messages of different shapes on one topic")
+    return values
 
 
 def encode_clock(t_ns: int) -> bytes:
