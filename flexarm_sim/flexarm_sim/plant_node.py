@@ -15,7 +15,9 @@ timer steps at the control rate, holding the last command, and a watchdog
 applies zero torque when commands stop.
 
 The heartbeat, watchdog and realtime timers, and the time of the last command
-they compare with, run on the steady clock, never on the node's clock: with
+they compare with, run on the steady clock (times read with ``time.monotonic_ns``, the
+CLOCK_MONOTONIC that rcl's steady clock reads, without building rclpy Time objects), never
+on the node's clock: with
 ``use_sim_time`` that clock only advances with the plant's own ``clock``, i.e.
 with commands. Refused commands (malformed ones too) are logged per kind of fault
 at most once a second, with the count held back (flexarm_sim.refusals).
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -153,7 +156,7 @@ class PlantNode(Node):
             self.refusals.report(exc.kind, f"command rejected: {exc}")
             return
         self.command = tau
-        self.last_command_ns = self.steady.now().nanoseconds
+        self.last_command_ns = time.monotonic_ns()
         if self.mode == "lockstep":
             self._advance()
 
@@ -166,7 +169,7 @@ class PlantNode(Node):
         self._publish_sample()
 
     def _heartbeat(self):
-        now = self.steady.now().nanoseconds
+        now = time.monotonic_ns()
         quiet_ns = self.get_parameter("heartbeat_period").value * 1e9
         with self.lock:
             if self.last_command_ns is None or now - self.last_command_ns > quiet_ns:
@@ -177,7 +180,7 @@ class PlantNode(Node):
             self._realtime_step()
 
     def _realtime_step(self):
-        now = self.steady.now().nanoseconds
+        now = time.monotonic_ns()
         timeout_ns = self.get_parameter("watchdog_timeout").value * 1e9
         stale = self.last_command_ns is None or now - self.last_command_ns > timeout_ns
         if stale and not self.watchdog_tripped:
