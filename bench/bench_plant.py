@@ -325,8 +325,11 @@ def echo_rtf(cmd: list[str], reset_service: str, ready: str, repeats: int = 2,
             ros.spin_until(lambda: state["pub"].get_subscription_count() > 0
                            and state["sub"].get_publisher_count() > 0, deadline, "DDS matching")
             for _ in range(repeats):
-                state.update(armed=True, expected=0, t0=None, t1=None)
+                # armed after the reset: a sample 0 sent before it (a heartbeat republish) would be
+                # answered with a command that the plant, reset, passes over as sent before its reset;
+                # the reset's own sample 0, if it came first, is republished within a heartbeat
                 ros.trigger(reset_service, deadline)
+                state.update(armed=True, expected=0, t0=None, t1=None)
                 ros.spin_until(lambda: state["t1"] is not None, deadline, "the end of the echo run")
                 rates.append(DURATION / (state["t1"] - state["t0"]))
                 if deadline.left() < 1.5 * DURATION / rates[-1] + 2.0:
