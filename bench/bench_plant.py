@@ -264,11 +264,20 @@ class RosClient:
             deadline.check(what)
             self.executor.spin_once(timeout_sec=0.05)
 
+    #: a Trigger call is sent again after this long (s) without an answer: a service's answer to a
+    #: client whose reply reader it has not matched yet is lost (service_is_ready sees requests only)
+    RETRY_S = 2.0
+
     def trigger(self, service: str, deadline: Deadline):
         client = self.clients[service]
         self.spin_until(lambda: client.service_is_ready(), deadline, f"service {service}")
-        future = client.call_async(self.Trigger.Request())
-        self.spin_until(future.done, deadline, f"an answer from {service}")
+        while True:
+            future = client.call_async(self.Trigger.Request())
+            retry = Deadline(min(self.RETRY_S, max(deadline.left(), 0.0)))
+            self.spin_until(lambda: future.done() or retry.left() <= 0, deadline, f"an answer from {service}")
+            if future.done():
+                break
+            client.remove_pending_request(future)
         if not future.result().success:
             raise RuntimeError(f"{service} refused: {future.result().message}")
 

@@ -106,11 +106,16 @@ def run() -> list[dict]:
     extra = dict(trials=len(graph_doc["trials"]), mlcc_kg=graph_doc["mlcc_closed_loop_kg"],
                  same_mlcc=graph_doc["mlcc_closed_loop_kg"] == doc["mlcc_closed_loop_kg"], cpu_s=cpu)
     out.append(result("search_graph_s", graph, "s", fast, "in-process search", higher_is_better=False, **extra))
-    out.append(result("search_graph_vs_round_trip_s", graph, "s", _round_trip_limit(extra["trials"], config.duration),
-                      "DDS round-trip limit (null plant, same trials)", higher_is_better=False, **extra))
-    out.append(result("search_graph_vs_message_floor_s", graph, "s",
-                      message_floor(extra["trials"], int(round(config.duration / config.control_period)) + 1),
-                      "message-pattern floor (null graph, same trials)", higher_is_better=False, **extra))
+    steps = int(round(config.duration / config.control_period)) + 1
+    for name, baseline, baseline_name in (
+            ("search_graph_vs_round_trip_s", lambda: _round_trip_limit(extra["trials"], config.duration),
+             "DDS round-trip limit (null plant, same trials)"),
+            ("search_graph_vs_message_floor_s", lambda: message_floor(extra["trials"], steps),
+             "message-pattern floor (null graph, same trials)")):
+        try:  # a failed baseline leaves its row without a ratio, not the module without its rows
+            out.append(result(name, graph, "s", baseline(), baseline_name, higher_is_better=False, **extra))
+        except Exception as exc:  # noqa: BLE001
+            out.append(result(name, graph, "s", None, baseline_name, higher_is_better=False, error=repr(exc), **extra))
     return out
 
 
