@@ -140,3 +140,38 @@ def test_a_command_sent_before_the_plants_reset_is_not_applied_after_it():
         plant.destroy_node()
         if started:
             rclpy.try_shutdown()
+
+
+def test_a_taking_thread_logs_a_failing_message_and_takes_the_next():
+    """graph.TakingThread: an error in the handler is logged and the thread goes on (the node
+    keeps running); every message reaches the handler with its source time, under the lock."""
+    import threading
+
+    from flexarm_sim.graph import TakenSubscription, TakingThread
+
+    probe = Probe("taking_thread_probe")
+    pub = publisher(probe.node, STRAIN_GAUGES)
+    subscription = TakenSubscription(probe.node, STRAIN_GAUGES)
+    lock, handled, errors = threading.Lock(), [], []
+    probe.node.get_logger().error = errors.append  # the thread logs through the node's logger
+
+    def handler(data: bytes, sent_ns: int):
+        assert lock.locked()
+        handled.append(sent_ns)
+        if len(handled) == 1:
+            raise RuntimeError("a bad message")
+
+    taker = TakingThread(probe.node, subscription, handler, lock)
+    try:
+        probe.wait_until(lambda: pub.get_subscription_count() >= 1, what="the taking subscription")
+        codec = JointStateCodec(MODES, 4)
+        before = time.time_ns()
+        for k in range(2):
+            pub.publish(codec.encode(k, [0.0] * 4))
+        probe.wait_until(lambda: len(handled) == 2, what="both messages handled")
+        assert all(before <= t <= time.time_ns() for t in handled)
+        assert len(errors) == 1 and "a bad message" in errors[0]
+    finally:
+        taker.stop()
+        subscription.destroy()
+        probe.close()

@@ -202,14 +202,19 @@ class TakingThread:
         self._thread.start()
 
     def _run(self):
-        while self._running and self.node.context.ok():
-            self.subscription.wait(self.WAIT_NS)
-            while self._running and (taken := self.subscription.take()) is not None:
-                with self.lock:
-                    try:
-                        self.handler(*taken)
-                    except Exception:  # noqa: BLE001 - one bad message must not stop the node
-                        self.node.get_logger().error(f"message not handled:\n{traceback.format_exc()}")
+        try:
+            while self._running and self.node.context.ok():
+                self.subscription.wait(self.WAIT_NS)
+                while self._running and (taken := self.subscription.take()) is not None:
+                    with self.lock:
+                        try:
+                            self.handler(*taken)
+                        except Exception:  # noqa: BLE001 - one bad message must not stop the node
+                            self.node.get_logger().error(f"message not handled:\n{traceback.format_exc()}")
+        except Exception:  # noqa: BLE001 - waiting or taking failed
+            if self._running and self.node.context.ok():
+                raise
+            # else the context was shut down under the thread: the process is stopping
 
     def stop(self) -> None:
         self._running = False
