@@ -53,17 +53,15 @@ class NullGraphPlant(Node):
                        JOINT_STATES.name: lambda t: joints.encode(t, zeros, zeros, zeros),
                        TIP_POSITION.name: lambda t: tip.encode(t, 0.0, 0.0)}
         self.readers = {CLOCK.name: 1, STRAIN_GAUGES.name: 2, JOINT_STATES.name: 2, TIP_POSITION.name: 1}
-        self.commands = TakenSubscription(self, EFFORT_COMMANDS, COMMAND_QUEUE)
         self.step = self.done = 0
         self.start = None
         self.lock = threading.Lock()
-        self.taker = TakingThread(self, self.commands, self._on_command, self.lock)
+        self.taker = TakingThread(self, EFFORT_COMMANDS, self._on_command, self.lock, COMMAND_QUEUE)
         self.timer = self.create_timer(0.1, self._start_when_matched)
         self.get_logger().info(READY)
 
     def destroy_node(self):
         self.taker.stop()
-        self.commands.destroy()
         super().destroy_node()
 
     def _start_when_matched(self):
@@ -72,7 +70,7 @@ class NullGraphPlant(Node):
 
     def _start_if_matched(self):
         if all(pub.get_subscription_count() >= self.readers[pub.topic_name.lstrip("/")] for pub in self.pub) \
-                and self.commands.get_publisher_count() >= 1:
+                and self.taker.subscription.get_publisher_count() >= 1:
             self.timer.cancel()
             time.sleep(1.0)  # let the matching settle on the readers' side too
             self.start = time.perf_counter()
@@ -109,8 +107,7 @@ class NullGraphController(Node):
         diagnostics = Float64MultiArrayCodec(1 + DIAGNOSTIC_ROWS * N_JOINTS)
         self.messages = (command.encode([0.0] * N_JOINTS), estimate.encode(0, [0.0] * N_ESTIMATE, [0.0] * N_ESTIMATE),
                          diagnostics.encode([0.0] * (1 + DIAGNOSTIC_ROWS * N_JOINTS)))
-        self.joints = TakenSubscription(self, JOINT_STATES)
-        self.taker = TakingThread(self, self.joints, self._on_joints, threading.Lock())
+        self.taker = TakingThread(self, JOINT_STATES, self._on_joints, threading.Lock())
         self.get_logger().info(READY)
 
     def _on_joints(self, _data: bytes, _sent_ns: int):
@@ -122,7 +119,6 @@ class NullGraphController(Node):
 
     def destroy_node(self):
         self.taker.stop()
-        self.joints.destroy()
         self.strain.destroy()
         super().destroy_node()
 

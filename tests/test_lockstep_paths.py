@@ -147,11 +147,10 @@ def test_a_taking_thread_logs_a_failing_message_and_takes_the_next():
     keeps running); every message reaches the handler with its source time, under the lock."""
     import threading
 
-    from flexarm_sim.graph import TakenSubscription, TakingThread
+    from flexarm_sim.graph import TakingThread
 
     probe = Probe("taking_thread_probe")
     pub = publisher(probe.node, STRAIN_GAUGES)
-    subscription = TakenSubscription(probe.node, STRAIN_GAUGES)
     lock, handled, errors = threading.Lock(), [], []
     probe.node.get_logger().error = errors.append  # the thread logs through the node's logger
 
@@ -161,7 +160,7 @@ def test_a_taking_thread_logs_a_failing_message_and_takes_the_next():
         if len(handled) == 1:
             raise RuntimeError("a bad message")
 
-    taker = TakingThread(probe.node, subscription, handler, lock)
+    taker = TakingThread(probe.node, STRAIN_GAUGES, handler, lock)
     try:
         probe.wait_until(lambda: pub.get_subscription_count() >= 1, what="the taking subscription")
         codec = JointStateCodec(MODES, 4)
@@ -173,5 +172,4 @@ def test_a_taking_thread_logs_a_failing_message_and_takes_the_next():
         assert len(errors) == 1 and "a bad message" in errors[0]
     finally:
         taker.stop()
-        subscription.destroy()
         probe.close()

@@ -94,12 +94,12 @@ class ControllerNode(Node):
             1 + len(PAYLOAD_ESTIMATE_FIELDS), ((",".join(PAYLOAD_ESTIMATE_FIELDS), len(PAYLOAD_ESTIMATE_FIELDS),
                                                 len(PAYLOAD_ESTIMATE_FIELDS)),), data_offset=1)
         self.pub_payload = publisher(self, PAYLOAD_ESTIMATE)  # always offered: recorders match it
-        self.joints, self.strain = TakenSubscription(self, JOINT_STATES), TakenSubscription(self, STRAIN_GAUGES)
+        self.strain = TakenSubscription(self, STRAIN_GAUGES)  # taken from after a sample's joint states
         self.create_service(Trigger, RESET, self._on_reset)
         self.latest_joints = self.latest_strain = None
         self.gate = self._new_gate()
         self.lock = threading.Lock()  # held while a sample is answered, a reset or a parameter change applied
-        self.taker = TakingThread(self, self.joints, self._on_joints, self.lock)
+        self.taker = TakingThread(self, JOINT_STATES, self._on_joints, self.lock)
         self.get_logger().info(
             f"controller ready: {self.values['control_mode']} on a {arm.n_modes}-mode nominal model, "
             f"trajectory {self.values['trajectory.type']}, run_duration {self.values['run_duration']} s")
@@ -179,7 +179,6 @@ class ControllerNode(Node):
 
     def destroy_node(self):
         self.taker.stop()
-        self.joints.destroy()
         self.strain.destroy()
         super().destroy_node()
 

@@ -278,24 +278,20 @@ class SearchNode(Node):
 
     # ---------------------------------------------------------- services
     @staticmethod
-    def _result(future, what: str, timeout: float = 30.0):
-        deadline = time.monotonic() + timeout
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"{what} did not answer within {timeout} s")
-            time.sleep(0.001)
-        return future.result()
-
-    @staticmethod
-    def _ready_within(ready, timeout: float) -> bool:
-        """Whether ``ready()`` comes true within ``timeout`` s, asked every 10 ms (rclpy's
+    def _ready_within(ready, timeout: float, poll: float = 0.01) -> bool:
+        """Whether ``ready()`` comes true within ``timeout`` s, asked every ``poll`` s (rclpy's
         wait_for_service asks every 0.25 s: each wait at start-up cost up to that much)."""
         deadline = time.monotonic() + timeout
         while not ready():
             if time.monotonic() > deadline:
                 return False
-            time.sleep(0.01)
+            time.sleep(poll)
         return True
+
+    def _result(self, future, what: str, timeout: float = 30.0):
+        if not self._ready_within(future.done, timeout, poll=0.001):
+            raise RuntimeError(f"{what} did not answer within {timeout} s")
+        return future.result()
 
     def _parameter_client(self, node: str, timeout: float = 30.0) -> AsyncParameterClient:
         client = self.parameter_clients[node]

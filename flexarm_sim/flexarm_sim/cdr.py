@@ -150,12 +150,18 @@ class JointStateCodec(_Codec):
         return (sec * _NS + nanosec, self.names, *(next(arrays) if n else () for n in self.sizes))
 
     @classmethod
+    def shape_of(cls, data: bytes) -> tuple["JointStateCodec", tuple]:
+        """The codec of the shape of JointState ``data``, and the message decoded field by field;
+        ValueError if it is malformed."""
+        frame_id, decoded = _read_joint_state(data)
+        return cls(decoded[1], *map(len, decoded[2:]), frame_id=frame_id), decoded
+
+    @classmethod
     def decode_many(cls, datas) -> tuple:
         """(stamps, position, velocity, effort) of many JointStates of the first one's shape
         as arrays (row k: message k; an empty field: no columns); ValueError if one is
         malformed or of another shape."""
-        frame_id, (_, names, *arrays) = _read_joint_state(datas[0])
-        codec = cls(names, *map(len, arrays), frame_id=frame_id)
+        codec, _ = cls.shape_of(datas[0])
         values = iter(_all_matched(codec, datas))
         stamps = next(values)
         return (stamps, *(next(values) if n else np.empty((len(datas), 0)) for n in codec.sizes))
@@ -174,8 +180,7 @@ class JointStateDecoder:
             values = self._codec._match(data)
             if values is not None:
                 return self._codec._values(values)
-        frame_id, decoded = _read_joint_state(data)
-        self._codec = JointStateCodec(decoded[1], *map(len, decoded[2:]), frame_id=frame_id)
+        self._codec, decoded = JointStateCodec.shape_of(data)
         return decoded
 
 

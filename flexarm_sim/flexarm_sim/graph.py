@@ -183,22 +183,21 @@ class TakenSubscription:
 
 
 class TakingThread:
-    """A thread of ``node`` that takes the messages of ``subscription`` (a
-    :class:`TakenSubscription`) as they arrive and calls ``handler(data, sent_ns)`` for each
-    while holding ``lock``, which the node's callbacks on the same state (resets, parameters)
-    hold too. No executor stands between DDS and the handler, and the message's source
-    timestamp reaches it (the events executor hands out neither). An error in the handler is
-    logged with its traceback and the thread goes on with the next message. :meth:`stop` it
-    before destroying the subscription."""
+    """A :class:`TakenSubscription` of ``node`` to ``topic`` and a thread that takes its messages
+    as they arrive and calls ``handler(data, sent_ns)`` for each while holding ``lock``, which the
+    node's callbacks on the same state (resets, parameters) hold too. No executor stands between
+    DDS and the handler, and the message's source timestamp reaches it (the events executor hands
+    out neither). An error in the handler is logged with its traceback and the thread goes on
+    with the next message. :meth:`stop` (which destroys the subscription) before the node."""
 
     #: the thread waits at most this long (ns) for a message before it looks at :meth:`stop`
     WAIT_NS = 100_000_000
 
-    def __init__(self, node, subscription: TakenSubscription, handler, lock: threading.Lock):
-        self.node, self.subscription, self.handler, self.lock = node, subscription, handler, lock
+    def __init__(self, node, topic: Topic, handler, lock: threading.Lock, qos: QoSProfile = RELIABLE):
+        self.node, self.handler, self.lock = node, handler, lock
+        self.subscription = TakenSubscription(node, topic, qos)
         self._running = True
-        self._thread = threading.Thread(target=self._run, name=f"take {subscription.handle.get_topic_name()}",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._run, name=f"take {topic.name}", daemon=True)
         self._thread.start()
 
     def _run(self):
@@ -217,8 +216,10 @@ class TakingThread:
             # else the context was shut down under the thread: the process is stopping
 
     def stop(self) -> None:
+        """Stop the thread, then destroy the subscription."""
         self._running = False
         self._thread.join()
+        self.subscription.destroy()
 
 
 PLANT_RESET = service_name(PLANT_NODE, RESET)

@@ -40,8 +40,8 @@ from std_srvs.srv import Trigger
 
 from .cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock
 from .graph import (CLOCK, COMMAND_QUEUE, EFFORT_COMMANDS, GROUND_TRUTH, JOINT_STATES, PLANT_NODE,
-                    PLANT_TOPIC_ORDER, RESET, STRAIN_GAUGES, TIP_POSITION, LockstepGate, TakenSubscription,
-                    TakingThread, declare_settings, publisher, run_node)
+                    PLANT_TOPIC_ORDER, RESET, STRAIN_GAUGES, TIP_POSITION, LockstepGate, TakingThread,
+                    declare_settings, publisher, run_node)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
 from .plant_settings import APPLIED_AT_RESET, ARM, PLANT_SETTINGS, validate_plant_settings
@@ -77,7 +77,6 @@ class PlantNode(Node):
         # only with the ground_truth setting; clock only in lockstep)
         self.pub = {t.name: publisher(self, t) for t in PLANT_TOPIC_ORDER if t is not CLOCK or self.mode == "lockstep"}
         self.ground_truth = values["ground_truth"]
-        self.commands = TakenSubscription(self, EFFORT_COMMANDS, COMMAND_QUEUE)
         self.steady = RclClock(clock_type=ClockType.STEADY_TIME)
         self.refusals = RefusalLog(self.get_logger().warning)
         self.create_service(Trigger, RESET, self._on_reset)
@@ -94,11 +93,11 @@ class PlantNode(Node):
             self.create_timer(values["heartbeat_period"], self._heartbeat, clock=self.steady)
         else:
             self.create_timer(self.period_ns * 1e-9, self._realtime_tick, clock=self.steady)
+        self.taker = TakingThread(self, EFFORT_COMMANDS, self._on_command, self.lock, COMMAND_QUEUE)
         self.get_logger().info(
             f"plant ready: arm {self.params.name!r} ({self.base_arm.n_joints} joints, "
             f"{self.base_arm.n_modes} modes), {self.mode} at {1e9 / self.period_ns:.0f} Hz, "
             f"payload {self.sim.arm.payload_mass} kg")
-        self.taker = TakingThread(self, self.commands, self._on_command, self.lock)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         candidate = {s.name: self.get_parameter(s.name).value for s in PLANT_SETTINGS}
@@ -136,7 +135,6 @@ class PlantNode(Node):
 
     def destroy_node(self):
         self.taker.stop()
-        self.commands.destroy()
         super().destroy_node()
 
     def _on_command(self, msg: bytes, sent_ns: int):
@@ -176,19 +174,16 @@ class PlantNode(Node):
                 self._publish_sample()
 
     def _realtime_tick(self):
-        with self.lock:
-            self._realtime_step()
-
-    def _realtime_step(self):
         now = time.monotonic_ns()
         timeout_ns = self.get_parameter("watchdog_timeout").value * 1e9
-        stale = self.last_command_ns is None or now - self.last_command_ns > timeout_ns
-        if stale and not self.watchdog_tripped:
-            self.get_logger().warning("watchdog: no command within the timeout, applying zero torque")
-        self.watchdog_tripped = stale
-        if stale:
-            self.command = np.zeros(self.sim.arm.n_joints)
-        self._advance()
+        with self.lock:
+            stale = self.last_command_ns is None or now - self.last_command_ns > timeout_ns
+            if stale and not self.watchdog_tripped:
+                self.get_logger().warning("watchdog: no command within the timeout, applying zero torque")
+            self.watchdog_tripped = stale
+            if stale:
+                self.command = np.zeros(self.sim.arm.n_joints)
+            self._advance()
 
     # ------------------------------------------------------------ messages
     def _publish_sample(self):
