@@ -9,6 +9,7 @@ import pytest
 
 from flexarm_sim import ArmParams, FlexibleArm, JointParams
 from flexarm_sim.params import ParameterError
+from flexarm_sim import simulator
 from flexarm_sim.plant_settings import validate_plant_settings
 from flexarm_sim.simulator import (AUTO_SUBSTEPS, MIN_AUTO_SUBSTEPS, SimulationError, Simulator, auto_substeps,
                                    linearised_spectral_radius)
@@ -44,6 +45,22 @@ def test_stiff_arms_get_more_substeps_independent_of_payload():
     stiff = _table1(1e4)
     assert auto_substeps(stiff.with_payload(5.0, 0.2), 1e-3) == counts[2]
     assert abs(auto_substeps(stiff, 5e-4) - counts[2] / 2) <= 1
+
+
+def test_the_spectral_radius_is_computed_once_for_an_arm_and_its_payload_twins(monkeypatch):
+    calls = []
+
+    def counted(arm):
+        calls.append(arm)
+        return linearised_spectral_radius(arm)
+
+    monkeypatch.setattr(simulator, "linearised_spectral_radius", counted)
+    arm = _table1(100.0)
+    n = auto_substeps(arm, 1e-3)
+    twin = arm.with_payload(3.0, 0.1)
+    assert auto_substeps(twin, 2e-3) == auto_substeps(arm, 2e-3) and Simulator(twin, 1e-3).substeps == n
+    assert calls == [arm]
+    assert auto_substeps(_table1(100.0), 1e-3) == n and len(calls) == 2  # another arm: its own
 
 
 def test_a_stiff_damping_eigenvalue_counts_too():

@@ -84,7 +84,7 @@ class Sensing(NamedTuple):
     q_f: np.ndarray
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def _measure(sg, x):
     """sg.q_r, sg.qd_r, sg.q_f ← what the controller node would take from the plant at state x:
     the readings (``sensors.read_sensors``) converted (``measurements.convert``), the same
@@ -102,19 +102,25 @@ def _measure(sg, x):
         sg.q_f[j] = x[nj + sg.sel[j]]
 
 
-class PlantWorkspace(NamedTuple):
-    """Scratch of :func:`_plant_step`."""
+class TrialWorkspace(NamedTuple):
+    """The work arrays of a trial, allocated once by the trial kernel: the per-sample code
+    allocates nothing (it is compiled without numba's runtime, ``jit_cache.NO_RUNTIME``)."""
     y: np.ndarray            # (2 n_dof,) the state being integrated
     applied: np.ndarray      # (nj,) the clamped torque
     command: np.ndarray      # (nj,) the command as the graph's controller publishes it (torque or current)
+    u: np.ndarray            # (nj,) the open-loop controller's clamped torque
+    saturated: np.ndarray    # (nj,) bool: where it is clamped
+    no_s: np.ndarray         # (nj,) zeros: s of a controller without a sliding surface
+    no_modes: np.ndarray     # (nf,) zeros: modal estimates of a controller without an observer
 
 
 @njit(cache=True, nogil=True)
-def _plant_workspace(n, nj):
-    return PlantWorkspace(np.empty(2 * n), np.empty(nj), np.empty(nj))
+def _trial_workspace(n, nj, nf):
+    return TrialWorkspace(np.empty(2 * n), np.empty(nj), np.empty(nj), np.empty(nj),
+                          np.empty(nj, np.bool_), np.zeros(nj), np.zeros(nf))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def _plant_step(plant, x, u, ws, rec, k):
     """``Simulator.step`` after sample k: finite command → RK4 with the motor limit at every
     stage → finite state; x ← the new state, rec.tau[k] ← the applied torque (at the sample,
@@ -126,12 +132,13 @@ def _plant_step(plant, x, u, ws, rec, k):
             return _BAD_COMMAND
     applied, y = ws.applied, ws.y
     command = ws.command  # the controller node's conversion: I = τ/Ktg for a current-commanded arm
+    km = plant.km
     for i in range(nj):
-        command[i] = u[i] / plant.km.motor.command_gain[i]
-    kernels.sample_torques(x, command, plant.km, applied)
+        command[i] = u[i] / km.motor.command_gain[i]
+    kernels.sample_torques(x, command, km, applied)
     for i in range(2 * n):
         y[i] = x[i]
-    kernels.rk4_step(y, command, plant.dt, plant.substeps, plant.km, plant.m_p, plant.i_p)
+    kernels.rk4_step(y, command, plant.dt, plant.substeps, km, plant.m_p, plant.i_p)
     for i in range(2 * n):
         if not np.isfinite(y[i]):
             return _BAD_STATE
@@ -143,7 +150,7 @@ def _plant_step(plant, x, u, ws, rec, k):
     return _OK
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def _record_sample(k, x, plant, rec, u, u_raw, s, saturated, x1, x2):
     """Row k of the record: plant state and tip at t_k, the controller's output and estimates."""
     n = x.shape[0] // 2
@@ -163,79 +170,88 @@ def _record_sample(k, x, plant, rec, u, u_raw, s, saturated, x1, x2):
         QDFH[k, j] = x2[j]
 
 
+# One sample of each trial kernel (measure → control → record → plant step; no plant step
+# after the last sample) and its loop, which allocates the sample's work arrays once.
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
+def _smc_sample(plant, x, k, nsteps, control, state, law_ws, ref, sg, rec, ws):
+    _measure(sg, x)
+    law.control_step(control, state, law_ws, sg.q_r, sg.qd_r, sg.q_f, ref, k)
+    _record_sample(k, x, plant, rec, state.u, state.u_raw, state.s, state.saturated,
+                   state.x1, state.x2)
+    return _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
+
+
 @njit(cache=True, nogil=True)
 def _smc_trial(plant, x, nsteps, control, state, ref, sg, rec):
     """The closed loop with :func:`law.control_step` for samples 0..nsteps; returns (status, k)."""
-    n = x.shape[0] // 2
-    nj = ref.q.shape[1]
-    ws = _plant_workspace(n, nj)
+    nj, nf = ref.q.shape[1], rec.q_f_hat.shape[1]
+    ws = _trial_workspace(x.shape[0] // 2, nj, nf)
     law_ws = nominal.nominal_workspace(nj, sg.q_f.shape[0])
     for k in range(nsteps + 1):
-        _measure(sg, x)
-        law.control_step(control, state, law_ws, sg.q_r, sg.qd_r, sg.q_f, ref, k)
-        _record_sample(k, x, plant, rec, state.u, state.u_raw, state.s, state.saturated,
-                       state.x1, state.x2)
-        status = _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
+        status = _smc_sample(plant, x, k, nsteps, control, state, law_ws, ref, sg, rec, ws)
         if status != _OK:
             return status, k
     return _OK, nsteps
+
+
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
+def _tip_tracking_sample(plant, x, k, nsteps, control, state, ref, sg, rec, ws):
+    _measure(sg, x)
+    tip_tracking.tip_tracking_step(control, state, sg.q_r, sg.qd_r, ref, k)
+    _record_sample(k, x, plant, rec, state.u, state.u_raw, ws.no_s, state.saturated,
+                   ws.no_modes, ws.no_modes)
+    return _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
 
 
 @njit(cache=True, nogil=True)
 def _tip_tracking_trial(plant, x, nsteps, control, state, ref, sg, rec):
     """The closed loop with :func:`tip_tracking.tip_tracking_step`; returns (status, k)."""
-    n = x.shape[0] // 2
-    nj = ref.q.shape[1]
-    ws = _plant_workspace(n, nj)
-    zero = np.zeros(nj)
-    no_modes = np.zeros(rec.q_f_hat.shape[1])
+    ws = _trial_workspace(x.shape[0] // 2, ref.q.shape[1], rec.q_f_hat.shape[1])
     for k in range(nsteps + 1):
-        _measure(sg, x)
-        tip_tracking.tip_tracking_step(control, state, sg.q_r, sg.qd_r, ref, k)
-        _record_sample(k, x, plant, rec, state.u, state.u_raw, zero, state.saturated, no_modes, no_modes)
-        status = _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
+        status = _tip_tracking_sample(plant, x, k, nsteps, control, state, ref, sg, rec, ws)
         if status != _OK:
             return status, k
     return _OK, nsteps
+
+
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
+def _open_loop_sample(plant, x, k, nsteps, utab, limits, sg, rec, ws):
+    _measure(sg, x)
+    kernels.clamp_torques(utab[k], sg.qd_r, limits, ws.u, ws.saturated)
+    _record_sample(k, x, plant, rec, ws.u, utab[k], ws.no_s, ws.saturated, ws.no_modes, ws.no_modes)
+    return _plant_step(plant, x, ws.u, ws, rec, k) if k < nsteps else _OK
 
 
 @njit(cache=True, nogil=True)
 def _open_loop_trial(plant, x, nsteps, utab, limits, sg, rec):
     """The loop for a torque table (one row per sample) clamped at the measured q̇_r."""
-    n = x.shape[0] // 2
-    nj = utab.shape[1]
-    ws = _plant_workspace(n, nj)
-    u = np.empty(nj)
-    sat = np.empty(nj, np.bool_)
-    zero = np.zeros(nj)
-    no_modes = np.zeros(rec.q_f_hat.shape[1])
+    ws = _trial_workspace(x.shape[0] // 2, utab.shape[1], rec.q_f_hat.shape[1])
     for k in range(nsteps + 1):
-        _measure(sg, x)
-        kernels.clamp_torques(utab[k], sg.qd_r, limits, u, sat)
-        _record_sample(k, x, plant, rec, u, utab[k], zero, sat, no_modes, no_modes)
-        status = _plant_step(plant, x, u, ws, rec, k) if k < nsteps else _OK
+        status = _open_loop_sample(plant, x, k, nsteps, utab, limits, sg, rec, ws)
         if status != _OK:
             return status, k
     return _OK, nsteps
+
+
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
+def _identified_sample(plant, x, k, nsteps, control, state, ident, tables, sg, rec, est, ws):
+    law_, istate = ident
+    _measure(sg, x)
+    tip_tracking.identified_step(control, law_, istate, state, sg.q_r, sg.qd_r, sg.q_f, tables, k)
+    for j in range(3):
+        est[k, j] = istate.out[j]
+    _record_sample(k, x, plant, rec, state.u, state.u_raw, ws.no_s, state.saturated,
+                   ws.no_modes, ws.no_modes)
+    return _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
 
 
 @njit(cache=True, nogil=True)
 def _identified_trial(plant, x, nsteps, control, state, ident, tables, sg, rec, est):
     """The closed loop with :func:`tip_tracking.identified_step` (what the controller is given:
     ``sg``); est[k] ← (m̂, σ_m, payload in use) after sample k; returns (status, k)."""
-    n = x.shape[0] // 2
-    nj = state.u.shape[0]
-    ws = _plant_workspace(n, nj)
-    zero = np.zeros(nj)
-    no_modes = np.zeros(rec.q_f_hat.shape[1])
-    law_, istate = ident
+    ws = _trial_workspace(x.shape[0] // 2, state.u.shape[0], rec.q_f_hat.shape[1])
     for k in range(nsteps + 1):
-        _measure(sg, x)
-        tip_tracking.identified_step(control, law_, istate, state, sg.q_r, sg.qd_r, sg.q_f, tables, k)
-        for j in range(3):
-            est[k, j] = istate.out[j]
-        _record_sample(k, x, plant, rec, state.u, state.u_raw, zero, state.saturated, no_modes, no_modes)
-        status = _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
+        status = _identified_sample(plant, x, k, nsteps, control, state, ident, tables, sg, rec, est, ws)
         if status != _OK:
             return status, k
     return _OK, nsteps
@@ -298,9 +314,7 @@ def _raise(status, k, u):
 
 def _run_python_controller(plant, x, nsteps, controller, sg, rec):
     """The loop skeleton of the compiled trials with ``controller.step`` in Python."""
-    n = x.shape[0] // 2
-    nj = plant.nj
-    ws = _plant_workspace(n, nj)
+    ws = _trial_workspace(x.shape[0] // 2, plant.nj, rec.q_f_hat.shape[1])
     for k in range(nsteps + 1):
         _measure(sg, x)
         r = controller.step(k * plant.dt, sg.q_r.copy(), sg.qd_r.copy(), sg.q_f.copy())

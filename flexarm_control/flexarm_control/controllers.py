@@ -220,6 +220,7 @@ class ClosedLoopController:
                               motor_limits(arm_ctrl), self.dt)
         o = self.observer
         self.state = controller_state(self.smc.phi, o.x1, o.x2, o.fhat)
+        self._workspace = self.smc.model.workspace()
         self.reset()
 
     def reset(self, qd_f_hat=None):
@@ -241,7 +242,7 @@ class ClosedLoopController:
             q_f = q_f[self.measured_selection]
         ref, k = self.reference.row(t)
         st = self.state
-        control_sample(self.law, st, np.ascontiguousarray(q_r, dtype=float),
+        control_sample(self.law, st, self._workspace, np.ascontiguousarray(q_r, dtype=float),
                      np.ascontiguousarray(qd_r, dtype=float), np.ascontiguousarray(q_f), ref, k)
         return StepResult(st.u.copy(), st.u_raw.copy(), st.s.copy(), st.saturated.copy(),
                           st.x2.copy(), st.x1.copy(), ref.q[k], ref.qd[k])

@@ -230,10 +230,10 @@ def control_step(law, state, ws, q_r, qd_r, q_f, ref, k):
 
 
 @njit(cache=True, nogil=True)
-def control_sample(law, state, q_r, qd_r, q_f, ref, k):
-    """:func:`control_step` with a workspace of its own (the per-sample entry from Python)."""
-    control_step(law, state, nominal.nominal_workspace(q_r.shape[0], q_f.shape[0]),
-                 q_r, qd_r, q_f, ref, k)
+def control_sample(law, state, ws, q_r, qd_r, q_f, ref, k):
+    """:func:`control_step` as a call from Python (the controller node's per-sample entry; ws: a
+    :class:`~flexarm_control.nominal.NominalWorkspace` the caller keeps)."""
+    control_step(law, state, ws, q_r, qd_r, q_f, ref, k)
 
 
 jit_cache.refresh_on_change(__name__, depends_on=(kernels, nominal, observer))

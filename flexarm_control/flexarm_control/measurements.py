@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from flexarm_sim import jit_cache
 from flexarm_sim.refusals import Refused
 
 #: joint rates up to this multiple of the motor's no-load speed are plausible
@@ -143,7 +144,7 @@ def restart(conv: ConversionData) -> None:
     conv.started[0] = False
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def convert(conv, pos, vel, strain, q_r, qd_r, q_f):
     """q_r, q̇_r, q_f ← the model's coordinates from encoder angles, hub rates and gauge readings.
 

@@ -25,6 +25,8 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 from numba import njit
 
+from flexarm_sim import jit_cache
+
 __all__ = ["PayloadTemplates", "IdentifierSums", "PayloadEstimate", "templates_on_grid", "identifier_sums",
            "accumulate", "estimate", "PayloadIdentifier"]
 
@@ -76,7 +78,7 @@ def identifier_sums(n_grid: int) -> IdentifierSums:
     return IdentifierSums(np.zeros(n_grid), np.zeros(n_grid - 1), np.zeros(n_grid), np.zeros(2))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def accumulate(templates, sums, k, measured):
     """Add sample k's measured amplitudes ``measured`` (nf,) to the fit. Samples beyond the
     templates' end, or with a non-finite amplitude, are left out."""
@@ -110,7 +112,7 @@ def accumulate(templates, sums, k, measured):
             sums.gram_next[g] += fn
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def estimate(templates, sums):
     """(m̂, σ_m, residual RMS, samples) of the fit so far: the best point of each grid interval
     (a quadratic in the interpolation fraction), the best interval overall."""

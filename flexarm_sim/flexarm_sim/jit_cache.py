@@ -6,6 +6,15 @@ so an edit to the other module would leave a stale cache behind. Every module wi
 compiled kernels that call another module's compiled (or inlined) code calls
 :func:`refresh_on_change` once, at the end of its import, naming the modules it
 calls into. This is the one place that touches numba's cache internals.
+
+It also holds the runtime options :data:`NO_RUNTIME` and :data:`WITH_RUNTIME` (numba's
+private ``_nrt`` flag): numba's runtime (NRT) counts the references of every array a compiled
+function is given, copies out of a tuple or creates, with atomic operations, at every call of
+a function that is not inlined (a KernelModel alone holds some thirty arrays). Compiled code
+that runs once per sample or more and allocates nothing is compiled without the runtime
+(``NO_RUNTIME``); its callers allocate the work arrays it uses. numba passes a caller's
+runtime flag on to the callees it compiles for it, so compiled code that allocates and can be
+called from such code asks for the runtime (``WITH_RUNTIME``).
 """
 
 from __future__ import annotations
@@ -15,6 +24,11 @@ import os
 import sys
 
 from numba.core.registry import CPUDispatcher
+
+#: options of compiled code that allocates nothing (see the module docstring)
+NO_RUNTIME = {"_nrt": False}
+#: options of compiled code that allocates and may be called from NO_RUNTIME code
+WITH_RUNTIME = {"_nrt": True}
 
 #: module name -> digest of its source and of the digests of what it depends on
 _DIGESTS: dict[str, str] = {}

@@ -456,14 +456,17 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                     y[n + i] += hs / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.WITH_RUNTIME)
 def mass_bias(q, qd, km, m_p, i_p, M, h, out):
     """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy."""
-    n = q.shape[0]
-    J = np.empty((2, n))
-    a = np.empty(2)
+    mass_bias_into(q, qd, km, m_p, i_p, M, h, out, workspace(q.shape[0]))
+
+
+@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.NO_RUNTIME)
+def mass_bias_into(q, qd, km, m_p, i_p, M, h, out, ws):
+    """:func:`mass_bias` with the work arrays ``ws`` of :func:`workspace` (allocates nothing)."""
     _dynamics(q, q, 1.0, 1, km, m_p, i_p,
-              (M, h, np.empty(2), np.empty((2, n)), np.empty(2), J, a, np.empty(2), J, q, qd, a, a),
+              (M, h, ws[2], ws[3], ws[4], ws[5], ws[6], ws[7], ws[8], q, qd, ws[11], ws[12]),
               out, True, False)
 
 
@@ -477,7 +480,7 @@ def workspace(n):
             np.empty(n), np.empty(n), np.empty(n))
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.WITH_RUNTIME)
 def accel(q, qd, tau, km, m_p, i_p, qdd):
     """Forward dynamics: q̈ = M⁻¹ (B τ − h), τ acting on the joint coordinates."""
     n = q.shape[0]
@@ -488,7 +491,7 @@ def accel(q, qd, tau, km, m_p, i_p, qdd):
     qdd[:] = ws[8][0]
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.WITH_RUNTIME)
 def rk4_step(y, tau, dt, substeps, km, m_p, i_p):
     """Advance the state y = [q, q̇] in place by dt with ``substeps`` classical RK4
     steps, τ held. The work arrays are allocated here, once per call: a workspace passed
@@ -498,7 +501,7 @@ def rk4_step(y, tau, dt, substeps, km, m_p, i_p):
     _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, ws[2], False, False)
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.WITH_RUNTIME)
 def rk4(x, tau, dt, substeps, km, m_p, i_p):
     """Advance the state x = [q, q̇] by dt with ``substeps`` classical RK4 steps, τ held."""
     y = x.copy()
@@ -506,7 +509,7 @@ def rk4(x, tau, dt, substeps, km, m_p, i_p):
     return y
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def tip_position(q, km, out):
     """End-effector position (kinematics only): out[0:2] = r of the last link's tip, as
     ``mass_bias`` computes it (the tip chain r = ζ0 O + R p only)."""

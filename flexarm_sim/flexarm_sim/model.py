@@ -10,6 +10,8 @@ mass and rotary inertia at the tip, lumped joint masses and hub inertias
 
 from __future__ import annotations
 
+from typing import Any, Callable
+
 import numpy as np
 
 from . import kernels
@@ -74,6 +76,7 @@ class FlexibleArm:
         self.payload_mass = params.payload.mass
         self.payload_inertia = params.payload.inertia
         self._km = self._build_kernel_model()
+        self._payload_free: dict = {}  # shared with every with_payload twin (see payload_free)
 
     # ------------------------------------------------------------ structure
     @property
@@ -97,6 +100,13 @@ class FlexibleArm:
 
     def joint_names(self) -> list[str]:
         return [f"joint{i + 1}" for i in range(self.n_joints)]
+
+    def payload_free(self, name: str, compute: Callable[["FlexibleArm"], Any]) -> Any:
+        """``compute(self)``, computed once for this arm and every :meth:`with_payload` twin of it
+        (a figure that does not depend on the payload, e.g. the substep rule's spectral radius)."""
+        if name not in self._payload_free:
+            self._payload_free[name] = compute(self)
+        return self._payload_free[name]
 
     def with_payload(self, mass: float, inertia: float = 0.0) -> "FlexibleArm":
         """The same arm carrying another payload (shares the compiled model)."""

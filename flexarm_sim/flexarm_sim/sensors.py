@@ -35,6 +35,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from . import jit_cache
 from .modes import mode_shapes
 
 
@@ -217,7 +218,7 @@ class SensorMap:
         return pos, vel, strain
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def read_sensors(sd, q, qd, pos, vel, strain):
     """pos, vel, strain ← the readings of state (q, q̇) (SensorData ``sd``): plain loops in index
     order, so the plant node and the in-process loop get the same bits."""

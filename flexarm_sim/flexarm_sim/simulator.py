@@ -66,7 +66,8 @@ def auto_substeps(arm: FlexibleArm, control_period: float) -> int:
     by at most a few per cent per step; the slower, physical modes are accurate), and at least
     :data:`MIN_AUTO_SUBSTEPS`. Independent of the payload (see the spectral radius)."""
     bound = RK4_STABILITY_LIMIT / AUTO_SUBSTEPS_MARGIN
-    needed = int(np.ceil(float(control_period) * linearised_spectral_radius(arm) / bound))
+    radius = arm.payload_free("linearised_spectral_radius", linearised_spectral_radius)
+    needed = int(np.ceil(float(control_period) * radius / bound))
     return max(MIN_AUTO_SUBSTEPS, needed)
 
 
