@@ -137,6 +137,16 @@ def _geomean(A, B):
     return 0.5 * (G + G.T)
 
 
+@njit(cache=True, nogil=True, **jit_cache.WITH_RUNTIME)
+def _geomean_into(A, B, out):
+    """out ← A # B (:func:`_geomean`), returning nothing: called from code compiled without
+    numba's runtime, a returned array would never be released."""
+    G = _geomean(A, B)
+    for i in range(out.shape[0]):
+        for k in range(out.shape[1]):
+            out[i, k] = G[i, k]
+
+
 def geometric_mean_spd(A, B) -> np.ndarray:
     """Matrix geometric mean A # B = A^{1/2} (A^{-1/2} B A^{-1/2})^{1/2} A^{1/2} of SPD A, B (eq. 23)."""
     return _geomean(np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(B, dtype=float))
@@ -153,12 +163,10 @@ def model_eval(model, ws):
         kernels.mass_bias_into(q, qd, model.km, model.m_hi, model.i_p, M2, h2, ws.out3, ws.dyn)
         schur(M, h, A, Na, ws)
         schur(M2, h2, B, Nb, ws)
-        G = _geomean(A, B)
+        _geomean_into(A, B, Mhat)
         nj, n = Mhat.shape[0], M.shape[0]
         for i in range(nj):
             Nhat[i] = 0.5 * (Na[i] + Nb[i])
-            for k in range(nj):
-                Mhat[i, k] = G[i, k]
         for i in range(n):
             h[i] = 0.5 * (h[i] + h2[i])
             for k in range(n):

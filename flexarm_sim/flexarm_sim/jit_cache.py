@@ -14,7 +14,8 @@ a function that is not inlined (a KernelModel alone holds some thirty arrays). C
 that runs once per sample or more and allocates nothing is compiled without the runtime
 (``NO_RUNTIME``); its callers allocate the work arrays it uses. numba passes a caller's
 runtime flag on to the callees it compiles for it, so compiled code that allocates and can be
-called from such code asks for the runtime (``WITH_RUNTIME``).
+called from such code asks for the runtime (``WITH_RUNTIME``) and returns no array (the caller
+would never release it: it fills one it is given).
 """
 
 from __future__ import annotations
