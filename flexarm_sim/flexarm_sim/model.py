@@ -10,7 +10,7 @@ mass and rotary inertia at the tip, lumped joint masses and hub inertias
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Hashable
 
 import numpy as np
 
@@ -101,12 +101,13 @@ class FlexibleArm:
     def joint_names(self) -> list[str]:
         return [f"joint{i + 1}" for i in range(self.n_joints)]
 
-    def payload_free(self, name: str, compute: Callable[["FlexibleArm"], Any]) -> Any:
+    def payload_free(self, key: Hashable, compute: Callable[["FlexibleArm"], Any]) -> Any:
         """``compute(self)``, computed once for this arm and every :meth:`with_payload` twin of it
-        (a figure that does not depend on the payload, e.g. the substep rule's spectral radius)."""
-        if name not in self._payload_free:
-            self._payload_free[name] = compute(self)
-        return self._payload_free[name]
+        (what does not depend on the payload: the substep rule's spectral radius, the mode shapes
+        at a sensor's position)."""
+        if key not in self._payload_free:
+            self._payload_free[key] = compute(self)
+        return self._payload_free[key]
 
     def with_payload(self, mass: float, inertia: float = 0.0) -> "FlexibleArm":
         """The same arm carrying another payload (shares the compiled model)."""
@@ -277,11 +278,7 @@ class FlexibleArm:
         lm = self.links[link]
         off = self.mode_offsets()[link]
         if np.ndim(x) == 0:  # a sensor's position, asked every sample: clamped_loaded shapes cost a root search
-            cache = self.__dict__.setdefault("_shapes_at", {})
-            key = (link, float(x))
-            if key not in cache:
-                cache[key] = lm.shapes(x)
-            shapes = cache[key][derivative]
+            shapes = self.payload_free(("mode shapes at", link, float(x)), lambda _arm: lm.shapes(x))[derivative]
         else:
             shapes = lm.shapes(x)[derivative]
         return q[off:off + lm.n_modes] @ shapes
