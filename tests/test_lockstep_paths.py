@@ -114,6 +114,41 @@ def test_the_recorder_closes_a_bag_in_the_background_and_reports_a_failed_close(
         probe.close()
 
 
+def test_a_trial_stopped_without_closing_is_closed_at_close_bag_or_finish(tmp_path):
+    """stop(close=False) (the search judges the trial first): the bag stays unfinished until
+    close_bag(), and finish() closes one that close_bag() was not asked for."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+
+    from flexarm_payload.bag import is_finished, read_bag
+    from flexarm_payload.search_node import TrialRecorder
+    from flexarm_sim.graph import JOINT_STATES, stamp
+
+    probe = Probe("recorder_stop_probe")
+    recorder = TrialRecorder(probe.node)
+    try:
+        pub = probe.node.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, STREAM)
+        probe.wait_for_subscribers(pub)
+        for name in ("judged_first", "never_asked"):
+            recorder.start(tmp_path / name, {}, 1_000_000, n_steps=1)
+            for t_ms in (0, 1):
+                pub.publish(JointState(header=Header(stamp=stamp(t_ms * 1_000_000)), position=[float(t_ms)]))
+            probe.wait_until(lambda: recorder.counts()[JOINT_STATES.name] == 2, what="two samples")
+            messages = recorder.stop(close=False)
+            assert [t for t, _ in messages[JOINT_STATES.name]] == [0, 1_000_000]
+            time.sleep(0.2)
+            assert not is_finished(tmp_path / name)  # not closed behind the caller's back
+            if name == "judged_first":
+                recorder.close_bag()
+                recorder.finish()
+        recorder.finish()
+        for name in ("judged_first", "never_asked"):
+            assert [m.t_ns for m in read_bag(tmp_path / name) if m.topic == "/joint_states"] == [0, 1_000_000]
+    finally:
+        recorder.close()
+        probe.close()
+
+
 def test_a_command_sent_before_the_plants_reset_is_not_applied_after_it():
     """The plant's side of the same rule: a previous trial's command delivered after the plant's
     reset would step the new trial from t = 0 with it, every later answer one period late."""

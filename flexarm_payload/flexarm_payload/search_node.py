@@ -99,6 +99,7 @@ class TrialRecorder:
                               for topic in TRIAL_TOPICS]
         self.failure = None  # what stopped the recorder's thread, if anything did
         self._closing = self._close_failure = None  # the thread closing the last trial's bag, its error
+        self._stopped = None  # the writer of a trial stopped with close=False, until close_bag()
         self._running = True
         self._thread = threading.Thread(target=self._take_messages, name="recorder", daemon=True)
         self._thread.start()
@@ -219,16 +220,26 @@ class TrialRecorder:
         if wrong:
             raise RuntimeError(f"the trial's messages do not match its {n} steps: {wrong}")
 
-    def stop(self):
+    def stop(self, close: bool = True):
         """Stop recording and return the trial's messages. The bag is closed in the background
         (the writer's held messages go to the file while the next trial runs); :meth:`finish`
-        waits for it, and the next stop() does."""
+        waits for it, and the next stop() does. With ``close=False`` the closing starts at
+        :meth:`close_bag`: a caller that works on the messages first (the verdict) then does not
+        share the process's interpreter lock with the writing."""
         with self._lock:
             writer, self._writer = self._writer, None
         self.finish()
-        self._closing = threading.Thread(target=self._close_bag, args=(writer,), name="bag-close", daemon=True)
-        self._closing.start()
+        self._stopped = writer
+        if close:
+            self.close_bag()
         return self.messages
+
+    def close_bag(self) -> None:
+        """Start closing the stopped trial's bag in the background (see :meth:`stop`)."""
+        writer, self._stopped = self._stopped, None
+        if writer is not None:
+            self._closing = threading.Thread(target=self._close_bag, args=(writer,), name="bag-close", daemon=True)
+            self._closing.start()
 
     def _close_bag(self, writer):
         try:
@@ -239,6 +250,7 @@ class TrialRecorder:
     def finish(self) -> None:
         """Wait until the last stopped trial's bag is closed; RuntimeError if closing it failed
         (the bag is then left as ``.partial``)."""
+        self.close_bag()
         if self._closing is not None:
             self._closing.join()
             self._closing = None
@@ -362,14 +374,18 @@ class SearchNode(Node):
                                        f"{self.recorder.counts()} of {n + 1} samples")
                 time.sleep(0.005)
             self.recorder.check(n)
-            messages = self.recorder.stop()
+            messages = self.recorder.stop(close=False)
         except BaseException:
             self.recorder.abort()  # leaves <bag>.partial, never mistaken for a finished bag
             raise
+        try:
+            verdict = self._verdict(config, payload, messages, n)
+        finally:
+            self.recorder.close_bag()
         if not self.value("record_bags"):
             self.recorder.finish()
             shutil.rmtree(bag_path, ignore_errors=True)
-        return self._verdict(config, payload, messages, n), (str(bag_path) if self.value("record_bags") else None)
+        return verdict, (str(bag_path) if self.value("record_bags") else None)
 
     def _verdict(self, config, payload, messages, n):
         stamps = np.arange(n + 1, dtype=np.int64) * self.period_ns
