@@ -50,7 +50,14 @@ def wait_for_sample(probe, stamp):
 
 
 def run_trial(probe):
-    return run_lockstep_trial(probe, DURATION)
+    """A lockstep trial; returns once the probe has its last sample, all its commands and its
+    last tip position (the last joint states can reach the probe before the others)."""
+    samples = run_lockstep_trial(probe, DURATION)
+    n = int(round(DURATION / 1e-3))
+    probe.wait_until(lambda: len(probe.messages[EFFORT_COMMANDS.name]) >= n and any(
+        stamp_ns(m.header.stamp) == n * 1_000_000 for m in probe.messages[TIP_POSITION.name]),
+        what="the trial's commands and last tip position")
+    return samples
 
 
 def test_closed_loop_over_dds_equals_the_in_process_loop(graph, probe):

@@ -42,7 +42,7 @@ from .law import mode_selection
 
 __all__ = ["run_closed_loop", "run_closed_loop_batch", "is_compiled", "PlantData", "TrialRecord"]
 
-_OK, _BAD_COMMAND, _BAD_STATE = 0, 1, 2
+_OK, _BAD_COMMAND, _BAD_STATE = kernels.STEP_OK, kernels.STEP_BAD_COMMAND, kernels.STEP_BAD_STATE
 
 
 class PlantData(NamedTuple):
@@ -122,32 +122,19 @@ def _trial_workspace(n, nj, nf):
 
 @njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def _plant_step(plant, x, u, ws, rec, k):
-    """``Simulator.step`` after sample k: finite command → RK4 with the motor limit at every
-    stage → finite state; x ← the new state, rec.tau[k] ← the applied torque (at the sample,
-    :func:`kernels.sample_torques`). Returns a status."""
-    n = x.shape[0] // 2
-    nj = u.shape[0]
-    for i in range(nj):
-        if not np.isfinite(u[i]):
-            return _BAD_COMMAND
-    applied, y = ws.applied, ws.y
-    command = ws.command  # the controller node's conversion: I = τ/Ktg for a current-commanded arm
-    km = plant.km
-    for i in range(nj):
+    """``Simulator.step`` after sample k (:func:`kernels.step_period` of the command the
+    controller node would publish for torque u); x ← the new state, rec.tau[k] ← the applied
+    torque. Returns step_period's status."""
+    command, km = ws.command, plant.km
+    for i in range(u.shape[0]):  # the controller node's conversion: I = τ/Ktg for a current-commanded arm
         command[i] = u[i] / km.motor.command_gain[i]
-    kernels.sample_torques(x, command, km, applied)
-    for i in range(2 * n):
-        y[i] = x[i]
-    kernels.rk4_step(y, command, plant.dt, plant.substeps, km, plant.m_p, plant.i_p)
-    for i in range(2 * n):
-        if not np.isfinite(y[i]):
-            return _BAD_STATE
-    for i in range(2 * n):
-        x[i] = y[i]
-    TAU = rec.tau
-    for i in range(nj):
-        TAU[k, i] = applied[i]
-    return _OK
+    status = kernels.step_period(x, command, plant.dt, plant.substeps, km, plant.m_p, plant.i_p, ws.y, ws.applied)
+    if status == _OK:
+        for i in range(x.shape[0]):
+            x[i] = ws.y[i]
+        for i in range(u.shape[0]):
+            rec.tau[k, i] = ws.applied[i]
+    return status
 
 
 @njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)

@@ -311,12 +311,18 @@ class SearchNode(Node):
             raise RuntimeError(f"the parameter services of {node} are not available (is the node running?)")
         return client
 
-    def remote_parameters(self, node: str, names) -> dict:
-        """The values of parameters ``names`` of ``node`` (those it has)."""
-        names = list(names)
-        reply = self._result(self._parameter_client(node).get_parameters(names), f"{node}/get_parameters")
-        return {name: parameter_value_to_python(value) for name, value in zip(names, reply.values)
-                if value.type != ParameterType.PARAMETER_NOT_SET}  # not set: the node has no such parameter
+    def remote_parameters(self, wanted: dict) -> dict:
+        """Per node of ``wanted`` (node name → parameter names) the values of those parameters it
+        has. The requests go out together once every node's services are there, so the nodes'
+        discovery and answers overlap (a new process waits up to seconds for either)."""
+        clients = {node: self._parameter_client(node) for node in wanted}
+        futures = {node: clients[node].get_parameters(list(names)) for node, names in wanted.items()}
+        values = {}
+        for node, names in wanted.items():
+            reply = self._result(futures[node], f"{node}/get_parameters")
+            values[node] = {name: parameter_value_to_python(value) for name, value in zip(names, reply.values)
+                            if value.type != ParameterType.PARAMETER_NOT_SET}  # not set: the node has no such parameter
+        return values
 
     def set_remote(self, node: str, name: str, value: float):
         future = self._parameter_client(node).set_parameters([Parameter(name, value=float(value))])
@@ -335,10 +341,11 @@ class SearchNode(Node):
     # ------------------------------------------------------------ search
     def configure(self) -> SearchConfig:
         """SearchConfig from this node's parameters and the running plant's and controller's."""
-        plant = self.remote_parameters(self.plant, [*PLANT_CONFIG_SETTINGS, "mode", "ground_truth"])
+        remote = self.remote_parameters({self.plant: [*PLANT_CONFIG_SETTINGS, "mode", "ground_truth"],
+                                         self.controller: [s.name for s in CONTROLLER_SETTINGS]})
+        plant, controller = remote[self.plant], remote[self.controller]
         if plant.get("mode") != "lockstep":
             raise ValueError("the search needs the plant in lockstep mode")
-        controller = self.remote_parameters(self.controller, [s.name for s in CONTROLLER_SETTINGS])
         controller.pop("control_period", None)
         self.period_ns = int(round(plant["control_period"] * 1e9))
         self.plant_ground_truth = bool(plant.get("ground_truth", False))

@@ -501,6 +501,29 @@ def rk4_step(y, tau, dt, substeps, km, m_p, i_p):
     _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, ws[2], False, False)
 
 
+#: what :func:`step_period` returns
+STEP_OK, STEP_BAD_COMMAND, STEP_BAD_STATE = 0, 1, 2
+
+
+@njit(cache=True, nogil=True, inline='always', error_model='numpy', **jit_cache.NO_RUNTIME)
+def step_period(x, command, dt, substeps, km, m_p, i_p, y, applied):
+    """One control period of the plant under a held command (``Simulator.step`` and the
+    in-process closed loop): a non-finite command → STEP_BAD_COMMAND, nothing done; else
+    applied ← the torque at the sample (:func:`sample_torques`), y ← x advanced by dt
+    (:func:`rk4_step`), and STEP_BAD_STATE if y is not finite, else STEP_OK."""
+    for i in range(command.shape[0]):
+        if not np.isfinite(command[i]):
+            return STEP_BAD_COMMAND
+    sample_torques(x, command, km, applied)
+    for i in range(x.shape[0]):
+        y[i] = x[i]
+    rk4_step(y, command, dt, substeps, km, m_p, i_p)
+    for i in range(y.shape[0]):
+        if not np.isfinite(y[i]):
+            return STEP_BAD_STATE
+    return STEP_OK
+
+
 @njit(cache=True, nogil=True, error_model='numpy', **jit_cache.WITH_RUNTIME)
 def rk4(x, tau, dt, substeps, km, m_p, i_p):
     """Advance the state x = [q, q̇] by dt with ``substeps`` classical RK4 steps, τ held."""

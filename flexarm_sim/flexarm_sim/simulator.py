@@ -167,9 +167,17 @@ class Simulator:
         """Advance one control period under the held command; returns the applied torque
         (the torque at the start of the period; within it the limit follows the joint speed)."""
         command = validate_command(tau_command, self.arm.n_joints)
-        applied = self.envelope_clamp(command)
-        new_state = self._integrate(self.state, command)
-        if not np.all(np.isfinite(new_state)):
+        if self.integrator == "rk4":
+            arm = self.arm
+            new_state, applied = np.empty_like(self.state), np.empty(arm.n_joints)
+            finite = kernels.step_period(self.state, command, self.control_period, self.substeps, self._km,
+                                         arm.payload_mass, arm.payload_inertia, new_state,
+                                         applied) == kernels.STEP_OK
+        else:
+            applied = self.envelope_clamp(command)
+            new_state = self._dop853(self.state, command)
+            finite = bool(np.all(np.isfinite(new_state)))
+        if not finite:
             raise SimulationError(f"non-finite state after step {self.step_count}; "
                                   "reduce the control period or raise substeps")
         self.state = new_state
@@ -201,11 +209,8 @@ class Simulator:
             self.applied_torque = applied[-1].copy()
         return states, applied
 
-    def _integrate(self, state, command):
+    def _dop853(self, state, command):
         arm = self.arm
-        if self.integrator == "rk4":
-            return kernels.rk4(state, command, self.control_period, self.substeps, self._km,
-                               arm.payload_mass, arm.payload_inertia)
         n, nj = arm.n_dof, arm.n_joints
         tau_of = (lambda qd: clamp_torque(self.limits.command_gain * command, qd[:nj], self.limits)) \
             if self.apply_envelope else (lambda qd: self.limits.command_gain * command)
