@@ -80,73 +80,80 @@ def test_a_previous_trials_sample_0_delivered_after_the_reset_does_not_start_the
     assert node.gate.last_ns == 0
 
 
-def test_the_recorder_closes_a_bag_in_the_background_and_reports_a_failed_close(tmp_path):
+@pytest.fixture
+def recorder_and_joints():
+    """A TrialRecorder and a publisher of joint states matched with it; ``publish(t_ms)`` sends a sample."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Header
 
-    from flexarm_payload.bag import is_finished, read_bag
     from flexarm_payload.search_node import TrialRecorder
     from flexarm_sim.graph import JOINT_STATES, stamp
 
-    probe = Probe("recorder_close_probe")
+    probe = Probe("recorder_probe")
     recorder = TrialRecorder(probe.node)
     try:
         pub = probe.node.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, STREAM)
         probe.wait_for_subscribers(pub)
-        for name in ("first", "second"):
-            recorder.start(tmp_path / name, {}, 1_000_000, n_steps=2)
-            for t_ms in (0, 2, 1):  # out of order: the bag is written sorted when it is closed
-                pub.publish(JointState(header=Header(stamp=stamp(t_ms * 1_000_000)), position=[float(t_ms)]))
-            probe.wait_until(lambda: recorder.counts()[JOINT_STATES.name] == 3, what="three samples")
-            if name == "second":
-                shutil.rmtree(tmp_path / "second.partial")  # closing it must fail
-            recorder.stop()
-        # the first bag was closed by the second stop() at the latest
-        assert is_finished(tmp_path / "first")
-        assert [m.t_ns for m in read_bag(tmp_path / "first") if m.topic == "/joint_states"] == [0, 1_000_000,
-                                                                                                 2_000_000]
-        with pytest.raises(RuntimeError, match="closing a trial's bag failed"):
-            recorder.finish()
-        recorder.finish()  # reported once
-        assert not is_finished(tmp_path / "second")
+
+        def publish(t_ms):
+            pub.publish(JointState(header=Header(stamp=stamp(t_ms * 1_000_000)), position=[float(t_ms)]))
+
+        def wait_for(count):
+            probe.wait_until(lambda: recorder.counts()[JOINT_STATES.name] == count, what=f"{count} samples")
+
+        yield recorder, publish, wait_for
     finally:
         recorder.close()
         probe.close()
 
 
-def test_a_trial_stopped_without_closing_is_closed_at_close_bag_or_finish(tmp_path):
+def _joint_stamps(bag):
+    from flexarm_payload.bag import read_bag
+    return [m.t_ns for m in read_bag(bag) if m.topic == "/joint_states"]
+
+
+def test_the_recorder_closes_a_bag_in_the_background_and_reports_a_failed_close(tmp_path, recorder_and_joints):
+    from flexarm_payload.bag import is_finished
+
+    recorder, publish, wait_for = recorder_and_joints
+    for name in ("first", "second"):
+        recorder.start(tmp_path / name, {}, 1_000_000, n_steps=2)
+        for t_ms in (0, 2, 1):  # out of order: the bag is written sorted when it is closed
+            publish(t_ms)
+        wait_for(3)
+        if name == "second":
+            shutil.rmtree(tmp_path / "second.partial")  # closing it must fail
+        recorder.stop()
+    # the first bag was closed by the second stop() at the latest
+    assert is_finished(tmp_path / "first")
+    assert _joint_stamps(tmp_path / "first") == [0, 1_000_000, 2_000_000]
+    with pytest.raises(RuntimeError, match="closing a trial's bag failed"):
+        recorder.finish()
+    recorder.finish()  # reported once
+    assert not is_finished(tmp_path / "second")
+
+
+def test_a_trial_stopped_without_closing_is_closed_at_close_bag_or_finish(tmp_path, recorder_and_joints):
     """stop(close=False) (the search judges the trial first): the bag stays unfinished until
     close_bag(), and finish() closes one that close_bag() was not asked for."""
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Header
+    from flexarm_payload.bag import is_finished
+    from flexarm_sim.graph import JOINT_STATES
 
-    from flexarm_payload.bag import is_finished, read_bag
-    from flexarm_payload.search_node import TrialRecorder
-    from flexarm_sim.graph import JOINT_STATES, stamp
-
-    probe = Probe("recorder_stop_probe")
-    recorder = TrialRecorder(probe.node)
-    try:
-        pub = probe.node.create_publisher(JOINT_STATES.msg_type, JOINT_STATES.name, STREAM)
-        probe.wait_for_subscribers(pub)
-        for name in ("judged_first", "never_asked"):
-            recorder.start(tmp_path / name, {}, 1_000_000, n_steps=1)
-            for t_ms in (0, 1):
-                pub.publish(JointState(header=Header(stamp=stamp(t_ms * 1_000_000)), position=[float(t_ms)]))
-            probe.wait_until(lambda: recorder.counts()[JOINT_STATES.name] == 2, what="two samples")
-            messages = recorder.stop(close=False)
-            assert [t for t, _ in messages[JOINT_STATES.name]] == [0, 1_000_000]
-            time.sleep(0.2)
-            assert not is_finished(tmp_path / name)  # not closed behind the caller's back
-            if name == "judged_first":
-                recorder.close_bag()
-                recorder.finish()
-        recorder.finish()
-        for name in ("judged_first", "never_asked"):
-            assert [m.t_ns for m in read_bag(tmp_path / name) if m.topic == "/joint_states"] == [0, 1_000_000]
-    finally:
-        recorder.close()
-        probe.close()
+    recorder, publish, wait_for = recorder_and_joints
+    for name in ("judged_first", "never_asked"):
+        recorder.start(tmp_path / name, {}, 1_000_000, n_steps=1)
+        publish(0)
+        publish(1)
+        wait_for(2)
+        messages = recorder.stop(close=False)
+        assert [t for t, _ in messages[JOINT_STATES.name]] == [0, 1_000_000]
+        time.sleep(0.2)
+        assert not is_finished(tmp_path / name)  # not closed behind the caller's back
+        if name == "judged_first":
+            recorder.close_bag()
+            recorder.finish()
+    recorder.finish()
+    assert _joint_stamps(tmp_path / "judged_first") == _joint_stamps(tmp_path / "never_asked") == [0, 1_000_000]
 
 
 def test_a_command_sent_before_the_plants_reset_is_not_applied_after_it():
