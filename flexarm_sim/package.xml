@@ -21,6 +21,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-casadi</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
   <!-- python3-* keys without a rosdep rule on a distribution (numba, casadi, mcap, rosbags, dask,
        pyarrow on some): pip install -r requirements.txt, which pins every one -->
 

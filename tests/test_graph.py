@@ -55,3 +55,26 @@ def test_names_and_types_on_the_wire():
     assert [t.name for t in TRIAL_TOPICS] == [
         "clock", "joint_states", "strain_gauges", "tip_position", "effort_controller/commands",
         "observer/estimate", "controller/diagnostics", "controller/payload_estimate", "plant/ground_truth"]
+
+
+def test_a_node_process_leaves_no_blas_worker_spinning(ros_env):
+    """graph.init (every node's start) limits BLAS to one thread: without it, each controller
+    rebuilt for a new payload (every search trial) left OpenBLAS's idle worker spinning for
+    about 0.1 s of CPU, a core taken from the lockstep loop on a 2-core machine."""
+    import subprocess
+    import sys
+
+    script = "\n".join([
+        "import time",
+        "from flexarm_sim import graph",
+        "graph.init([])",
+        "from flexarm_control.settings import build_controller",
+        "build_controller({})",
+        "build_controller({'payload_estimate': 1.0})",
+        "before = time.process_time()",
+        "time.sleep(0.3)",
+        "print(time.process_time() - before)",
+    ])
+    done = subprocess.run([sys.executable, "-c", script], env=ros_env, capture_output=True, text=True,
+                          timeout=300, check=True)
+    assert float(done.stdout.split()[-1]) < 0.02  # CPU s of the whole process while its main thread sleeps

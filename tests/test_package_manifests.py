@@ -13,7 +13,8 @@ PACKAGES = ("flexarm_sim", "flexarm_control", "flexarm_payload")
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml", "numba": "python3-numba",
                "casadi": "python3-casadi", "matplotlib": "python3-matplotlib", "mcap": "python3-mcap",
                "mcap_ros2": "python3-mcap", "rosbags": "python3-rosbags", "dask": "python3-dask",
-               "distributed": "python3-distributed", "pyarrow": "python3-pyarrow"}
+               "distributed": "python3-distributed", "pyarrow": "python3-pyarrow",
+               "threadpoolctl": "python3-threadpoolctl"}
 
 
 def imported_modules(package: str) -> set:

@@ -50,6 +50,7 @@ from rclpy.type_support import check_is_valid_msg_type
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from threadpoolctl import threadpool_limits
 
 from .parameter_table import Setting, defaults
 
@@ -412,11 +413,18 @@ class _Signals:
             raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
+#: BLAS threads of a node process. The nodes' linear algebra is on matrices of a few rows (a
+#: controller or plant rebuilt at a reset), where extra threads gain nothing, and OpenBLAS's idle
+#: worker threads spin after each call, taking a core from the lockstep loop.
+NODE_BLAS_THREADS = 1
+
+
 def init(args=None) -> str | None:
     """rclpy.init for a flexarm process; returns a line for the node's log, or None.
 
     Discovery stays on this machine unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise
-    (it is set to LOCALHOST when unset, before rcl reads it). rclpy's signal handlers are not
+    (it is set to LOCALHOST when unset, before rcl reads it). BLAS runs in the calling thread
+    only (:data:`NODE_BLAS_THREADS`). rclpy's signal handlers are not
     installed: SIGINT and SIGTERM end :func:`spin` in the main thread, or raise
     KeyboardInterrupt there when it does something else (the search), so that the process stops
     its executor and destroys its node while the context is still valid (rclpy's own handler
@@ -427,6 +435,7 @@ def init(args=None) -> str | None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DEFAULT_DISCOVERY_RANGE
         note = (f"ROS_AUTOMATIC_DISCOVERY_RANGE not set: using {DEFAULT_DISCOVERY_RANGE} discovery "
                 "(set it to SUBNET to reach other machines)")
+    threadpool_limits(NODE_BLAS_THREADS, user_api="blas")
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, _Signals.handle)
