@@ -51,7 +51,8 @@ def test_rk4_step_matches_numpy_rk4_of_the_reference_dynamics(name):
     for q, qd in random_states(arm, 3, rng):
         tau = rng.normal(0.0, 20.0, arm.n_joints)
         x = np.concatenate([q, qd])
-        y = kernels.rk4(x, tau, dt, substeps, km, m_p, i_p)
+        y = x.copy()
+        kernels.rk4_step(y, tau, dt, substeps, km, m_p, i_p)
 
         def f(s):
             return np.concatenate([s[n:], _reference_accel(km, m_p, i_p, s[:n], s[n:], tau)])

@@ -185,8 +185,8 @@ def test_apply_envelope_false_still_means_no_clamp():
     sim.reset()
     tau = np.array([500.0, -300.0])
     assert np.array_equal(sim.step(tau), tau)
-    y = kernels.rk4(np.zeros(2 * arm.n_dof), tau, 1e-3, 4,
-                    arm.kernel_model._replace(clamp=np.zeros(1, dtype=np.int64)), 0.0, 0.0)
+    y = np.zeros(2 * arm.n_dof)
+    kernels.rk4_step(y, tau, 1e-3, 4, arm.kernel_model._replace(clamp=np.zeros(1, dtype=np.int64)), 0.0, 0.0)
     assert np.array_equal(sim.state, y)
 
 

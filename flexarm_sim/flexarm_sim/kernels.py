@@ -524,14 +524,6 @@ def step_period(x, command, dt, substeps, km, m_p, i_p, y, applied):
     return STEP_OK
 
 
-@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.WITH_RUNTIME)
-def rk4(x, tau, dt, substeps, km, m_p, i_p):
-    """Advance the state x = [q, q̇] by dt with ``substeps`` classical RK4 steps, τ held."""
-    y = x.copy()
-    rk4_step(y, tau, dt, substeps, km, m_p, i_p)
-    return y
-
-
 @njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def tip_position(q, km, out):
     """End-effector position (kinematics only): out[0:2] = r of the last link's tip, as
