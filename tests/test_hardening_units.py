@@ -71,8 +71,9 @@ def test_the_reference_of_a_long_run_duration_is_not_sampled_up_front():
     tracemalloc.stop()
     assert peak < 10_000_000
     short = SampledReference(traj, 1e-3, duration=5.0)  # sampled up front before the fix, too
-    t = np.arange(5001) * 1e-3
-    assert all(np.array_equal(a, b) for a, b in zip(long.at_times(t), short.at_times(t)))
+    for t in (0.0, 1.0, 2.0, 2.001, 2.5, 5.0):
+        (a, i), (b, j) = long.row(t), short.row(t)
+        assert all(np.array_equal(x[i], y[j]) for x, y in zip(a, b))
     end = long.row(999_999.0)
     assert end[0].q[end[1]].tolist() == traj.q_end.tolist() and not end[0].ff_on[end[1]]
     # the controller node's path: run_duration up to 1e12 s is allowed

@@ -62,6 +62,25 @@ def test_ik_fk_round_trip(elbow, lengths):
                                np.stack([x, y], -1), atol=1e-12)
 
 
+@pytest.mark.parametrize('n', [1, 2, 3, 5])
+def test_planar_fk_is_the_sum_over_links_for_any_batch_shape_and_per_row_lengths(n):
+    rng = np.random.default_rng(n)
+    for shape in ((n,), (7, n), (3, 4, n)):
+        q = rng.normal(size=shape) * 2.0
+        for lengths in (rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, shape)):
+            expected = np.empty(shape[:-1] + (2,))
+            for idx in np.ndindex(shape[:-1]):
+                L = lengths[idx] if lengths.ndim > 1 else lengths
+                phi = np.cumsum(q[idx])
+                expected[idx] = (sum(L[i] * math.cos(phi[i]) for i in range(n)),
+                                 sum(L[i] * math.sin(phi[i]) for i in range(n)))
+            tip = planar_fk(q, lengths)
+            assert tip.shape == shape[:-1] + (2,) and tip.flags.c_contiguous
+            np.testing.assert_allclose(tip, expected, rtol=0, atol=1e-14)
+    with pytest.raises(ValueError, match='one link length per joint'):
+        planar_fk(np.zeros(n + 1), np.ones(n))
+
+
 def test_elbow_convention_at_yao_start():
     assert planar_2link_ik(1.0, 1.0, 1.0, 1.0, 'down') == pytest.approx((0.0, math.pi / 2))
     assert planar_2link_ik(1.0, 1.0, 1.0, 1.0, 'up') == pytest.approx((math.pi / 2, -math.pi / 2))

@@ -32,7 +32,6 @@ from numba import njit
 
 from flexarm_sim import FlexibleArm, jit_cache, kernels
 from flexarm_sim import sensors
-from flexarm_sim.kinematics import planar_fk
 from flexarm_sim.simulator import DEFAULT_SUBSTEPS, SimulationError, Simulator
 
 from . import law, measurements, nominal, observer, tip_tracking
@@ -162,7 +161,7 @@ def _record_sample(k, x, plant, rec, u, u_raw, s, saturated, x1, x2):
 @njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def _smc_sample(plant, x, k, nsteps, control, state, law_ws, ref, sg, rec, ws):
     _measure(sg, x)
-    law.control_step(control, state, law_ws, sg.q_r, sg.qd_r, sg.q_f, ref, k)
+    law.control_step(control, state, law_ws, sg.q_r, sg.qd_r, sg.q_f, ref, min(k, ref.q.shape[0] - 1))
     _record_sample(k, x, plant, rec, state.u, state.u_raw, state.s, state.saturated,
                    state.x1, state.x2)
     return _plant_step(plant, x, state.u, ws, rec, k) if k < nsteps else _OK
@@ -170,7 +169,9 @@ def _smc_sample(plant, x, k, nsteps, control, state, law_ws, ref, sg, rec, ws):
 
 @njit(cache=True, nogil=True)
 def _smc_trial(plant, x, nsteps, control, state, ref, sg, rec):
-    """The closed loop with :func:`law.control_step` for samples 0..nsteps; returns (status, k)."""
+    """The closed loop with :func:`law.control_step` for samples 0..nsteps; returns (status, k).
+    ref: the controller's reference grid (``SampledReference.grid``: sample k uses row k, the
+    last row from there on, as ``SampledReference.row``)."""
     nj, nf = ref.q.shape[1], rec.q_f_hat.shape[1]
     ws = _trial_workspace(x.shape[0] // 2, nj, nf)
     law_ws = nominal.nominal_workspace(nj, sg.q_f.shape[0])
@@ -349,8 +350,8 @@ def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period
     est = None
     sg = _sensing(plant_arm, controller, dt)
     if kind is ClosedLoopController:
-        ref = controller.reference.at_times(t)
-        status, k = _smc_trial(plant, x, nsteps, controller.law, controller.state, ref, sg, rec)
+        status, k = _smc_trial(plant, x, nsteps, controller.law, controller.state,
+                               controller.reference.grid, sg, rec)
     elif kind is TipTrackingController and controller.identification is not None:
         idn = controller.identification
         est = np.full((rows, 3), np.nan)
@@ -371,7 +372,7 @@ def run_closed_loop(plant_arm: FlexibleArm, controller, duration, control_period
            "tip": rec.tip}
     if est is not None:
         out["payload_estimate"] = est  # m̂, σ_m, payload in use after each sample
-    out["tip_ref"] = planar_fk(traj.sample(t)[0], [lp.length for lp in plant_arm.params.links])
+    out["tip_ref"] = traj.tip_path(t, [lp.length for lp in plant_arm.params.links])
     out["tip_error"] = np.linalg.norm(out["tip"] - out["tip_ref"], axis=1)
     return out
 

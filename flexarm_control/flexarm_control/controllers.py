@@ -114,19 +114,6 @@ class SampledReference:
             ff, on = self.grid.ff[:1], False
         return Reference(q, qd, qdd, ff, np.array([on])), 0
 
-    def at_times(self, t) -> Reference:
-        """The reference at every time of ``t`` (what :meth:`row` gives, one row per time)."""
-        g = self.grid
-        kk = np.round(t / self.dt).astype(np.int64)
-        ok = (kk >= 0) & (kk < self.rows)
-        kk_c = np.where(ok, np.minimum(kk, g.q.shape[0] - 1), 0)
-        ok &= np.abs(t - kk * self.dt) <= 1e-9 * np.maximum(1.0, np.abs(t))
-        out = Reference(*(np.ascontiguousarray(a[kk_c]) for a in g))
-        for k in np.nonzero(~ok)[0]:
-            ref, j = self.row(float(t[k]))
-            for dst, src in zip(out, ref):
-                dst[k] = src[j]
-        return out
 
 
 class SlidingModeController:

@@ -119,8 +119,8 @@ class Simulator:
         self.integrator = integrator
         self.rtol, self.atol = rtol, atol
         self.apply_envelope = apply_envelope
-        self.limits = arm.params.motor_limits()
         km = arm.kernel_model
+        self.limits = km.motor  # the motors the kernel integrates with
         self._km = km if apply_envelope else km._replace(clamp=np.zeros(1, dtype=np.int64))
         self.reset()
 
