@@ -219,7 +219,7 @@ def control_step(law, state, ws, q_r, qd_r, q_f, ref, k):
     smc_law(law.gains, state, ws.Mhat, ws.Nhat, q_r, qd_r, q_f, x2, ref, k)
     kernels.clamp_torques(state.u_raw, qd_r, law.motor, u, state.saturated)
     if nf > 0 and observer_on:
-        observer.flex_accel(ws.M, ws.h, u, fhat, ws)
+        observer.flex_accel(ws.M, ws.h, u, fhat, ws, law.model.km)
     g = law.gains
     if g.varying_phi:
         phi, lam, phi_min, k_phi, qdd_ref, dt = state.phi, g.lam, g.phi_min, g.k_phi, ref.qdd, law.dt

@@ -78,10 +78,11 @@ def nominal_workspace(nj, nf):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def schur(M, h, Mbar, Nbar, ws):
-    """Eq. 4: M̄ = M_rr − M_rf M_ff⁻¹ M_fr, N̄ = N_r − M_rf M_ff⁻¹ N_f (Cholesky of M_ff)."""
-    nj = Mbar.shape[0]
-    nf = M.shape[0] - nj
+def schur(M, h, Mbar, Nbar, ws, km):
+    """Eq. 4: M̄ = M_rr − M_rf M_ff⁻¹ M_fr, N̄ = N_r − M_rf M_ff⁻¹ N_f (Cholesky of M_ff); the
+    sizes from the model's kernel model ``km``, known at compile time (the loops unrolled)."""
+    nj = len(km.joint_dims)
+    nf = len(km.dims) - nj
     for i in range(nj):
         Nbar[i] = h[i]
         for k in range(nj):
@@ -92,11 +93,11 @@ def schur(M, h, Mbar, Nbar, ws):
     for i in range(nf):
         for k in range(nf):
             Mff[i, k] = M[nj + i, nj + k]
-    kernels.cholesky_factor(Mff)
+    kernels.cholesky_factor_n(Mff, nf)
     for c in range(nj + 1):  # columns of M_fr, then N_f
         for i in range(nf):
             b[i] = M[nj + i, c] if c < nj else h[nj + i]
-        kernels.cholesky_solve(Mff, b, x)
+        kernels.cholesky_solve_n(Mff, b, x, nf)
         for i in range(nj):
             acc = 0.0
             for k in range(nf):
@@ -161,8 +162,8 @@ def model_eval(model, ws):
         M2, h2, A, B, Na, Nb = ws.M2, ws.h2, ws.A, ws.B, ws.Na, ws.Nb
         kernels.mass_bias_into(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3, ws.dyn)
         kernels.mass_bias_into(q, qd, model.km, model.m_hi, model.i_p, M2, h2, ws.out3, ws.dyn)
-        schur(M, h, A, Na, ws)
-        schur(M2, h2, B, Nb, ws)
+        schur(M, h, A, Na, ws, model.km)
+        schur(M2, h2, B, Nb, ws, model.km)
         _geomean_into(A, B, Mhat)
         nj, n = Mhat.shape[0], M.shape[0]
         for i in range(nj):
@@ -173,7 +174,7 @@ def model_eval(model, ws):
                 M[i, k] = 0.5 * (M[i, k] + M2[i, k])
     else:
         kernels.mass_bias_into(q, qd, model.km, model.m_lo, model.i_p, M, h, ws.out3, ws.dyn)
-        schur(M, h, Mhat, Nhat, ws)
+        schur(M, h, Mhat, Nhat, ws, model.km)
 
 
 class NominalModel:

@@ -56,19 +56,20 @@ class ObserverGains(NamedTuple):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def flex_accel(M, h, u, out, ws):
-    """f̂ of eq. 34: the flexible block of M⁻¹([u; 0] − h) (equal to the Schur form of eq. 33).
+def flex_accel(M, h, u, out, ws, km):
+    """f̂ of eq. 34: the flexible block of M⁻¹([u; 0] − h) (equal to the Schur form of eq. 33);
+    the sizes from the model's kernel model ``km``, known at compile time.
 
     M is overwritten by its Cholesky factor (lower triangle)."""
-    n = M.shape[0]
-    nj = u.shape[0]
+    n = len(km.dims)
+    nj = len(km.joint_dims)
     b, x = ws.b_n, ws.x_n
     for i in range(n):
         b[i] = -h[i]
     for i in range(nj):
         b[i] += u[i]
-    kernels.cholesky_factor(M)
-    kernels.cholesky_solve(M, b, x)
+    kernels.cholesky_factor_n(M, n)
+    kernels.cholesky_solve_n(M, b, x, n)
     for i in range(n - nj):
         out[i] = x[nj + i]
 
@@ -118,7 +119,7 @@ class SlidingModeObserver:
         ws = self._ws
         _, _, M, h = self.model.evaluate(np.concatenate([q_r, q_f]), np.concatenate([qd_r, self.x2]), ws)
         out = np.empty(self.model.nf)
-        flex_accel(M, h, np.ascontiguousarray(u, float), out, ws)
+        flex_accel(M, h, np.ascontiguousarray(u, float), out, ws, self.model.data.km)
         return out
 
     def update(self, q_f_meas):

@@ -146,6 +146,7 @@ class KernelModel(NamedTuple):
     coulomb_v: np.ndarray    # (nj,) its regularisation speed v_c (τ_c tanh(q̇/v_c))
     with_coulomb: np.ndarray  # (1,) int: any(coulomb != 0) (else no friction term)
     dims: tuple              # (0,) * n: len(dims) = n as a compile-time constant (sizes the loops)
+    joint_dims: tuple        # (0,) * n_joints: the joints' count as a compile-time constant
 
 
 def plant_columns(angle, link_off, link_nm, n_dof: int) -> np.ndarray:

@@ -201,7 +201,7 @@ class FlexibleArm:
             coulomb=np.array([j.coulomb_friction for j in p.joints], dtype=float),
             coulomb_v=np.array([j.coulomb_velocity for j in p.joints], dtype=float),
             with_coulomb=np.array([any(j.coulomb_friction > 0.0 for j in p.joints)], dtype=np.int64),
-            dims=(0,) * n)
+            dims=(0,) * n, joint_dims=(0,) * self.n_joints)
 
     @property
     def kernel_model(self) -> kernels.KernelModel:
