@@ -155,21 +155,27 @@ def test_compiled_trials_release_everything_they_allocate():
     """Each trial kernel's sample is compiled without numba's runtime (jit_cache.NO_RUNTIME), so
     nothing it calls may leave an allocation to it: an array returned into it would never be
     released, one per sample (as eq. 23's geometric mean once did). numba's allocation counters
-    over a trial of each compiled kind: every allocation is freed."""
+    over a trial of each compiled kind: every allocation is freed. And the samples allocate
+    nothing (the plant step's work arrays are on its stack), except eq. 23's geometric mean:
+    a trial three times as long allocates as often."""
     from numba.core.runtime import _nrt_python, rtsys
     _nrt_python.memsys_enable_stats()
     arm = plant(1.0)
     tt = {"control_mode": "tip_tracking"}
-    for settings in ({"payload_estimate": 0.5, "payload_max": 2.0},   # M̂ of a payload range (eq. 23)
-                     {"payload_estimate": 1.0}, tt,
-                     dict(tt, **{"identification.enabled": True, "identification.points": 3}),
-                     {"control_mode": "open_loop"}):
+    for settings, per_sample in (({"payload_estimate": 0.5, "payload_max": 2.0}, True),   # M̂ of a payload range (eq. 23)
+                                 ({"payload_estimate": 1.0}, False), (tt, False),
+                                 (dict(tt, **{"identification.enabled": True, "identification.points": 3}), False),
+                                 ({"control_mode": "open_loop"}, False)):
         c = build_controller(settings)
         assert closed_loop.is_compiled(c)
         closed_loop.run_closed_loop(arm, c, 0.01, DT)   # compiled before counting
-        before = rtsys.get_allocation_stats()
-        closed_loop.run_closed_loop(arm, c, 0.2, DT)
-        after = rtsys.get_allocation_stats()
-        allocated, freed = after.alloc - before.alloc, after.free - before.free
-        assert allocated == freed > 0, settings
-        assert after.mi_alloc - before.mi_alloc == after.mi_free - before.mi_free, settings
+        counts = []
+        for duration in (0.1, 0.3):
+            before = rtsys.get_allocation_stats()
+            closed_loop.run_closed_loop(arm, c, duration, DT)
+            after = rtsys.get_allocation_stats()
+            allocated, freed = after.alloc - before.alloc, after.free - before.free
+            assert allocated == freed > 0, settings
+            assert after.mi_alloc - before.mi_alloc == after.mi_free - before.mi_free, settings
+            counts.append(allocated)
+        assert (counts[1] > counts[0]) == per_sample, (settings, counts)

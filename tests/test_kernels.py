@@ -59,3 +59,23 @@ def test_rk4_step_matches_numpy_rk4_of_the_reference_dynamics(name):
 
         z = rk4_reference(f, x, dt, substeps)
         assert np.max(np.abs(y - z)) <= 1e-12 * max(1.0, np.max(np.abs(z)))
+
+
+def test_stack_arrays_have_the_shape_asked_for_and_are_c_contiguous():
+    from numba import njit
+    from flexarm_sim.jit_cache import stack_array
+
+    @njit
+    def fill(dims):
+        a = stack_array(dims, "2,n")
+        b = stack_array(dims, "n")
+        for i in range(a.shape[0]):
+            for k in range(a.shape[1]):
+                a[i, k] = 10 * i + k
+        for k in range(b.shape[0]):
+            b[k] = a[1, k]
+        return a.shape, a.strides, a.flags.c_contiguous, b.sum()
+
+    shape, strides, contiguous, total = fill((0,) * 3)
+    assert shape == (2, 3) and strides == (24, 8) and contiguous
+    assert total == 10 + 11 + 12

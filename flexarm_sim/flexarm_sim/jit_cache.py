@@ -16,20 +16,56 @@ that runs once per sample or more and allocates nothing is compiled without the 
 runtime flag on to the callees it compiles for it, so compiled code that allocates and can be
 called from such code asks for the runtime (``WITH_RUNTIME``) and returns no array (the caller
 would never release it: it fills one it is given).
+
+:func:`stack_array` gives compiled code a work array of a size known at compile time on its own
+stack: no allocation and no reference counts, and the compiler knows it aliases nothing.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import sys
 
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
 from numba.core.registry import CPUDispatcher
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 #: options of compiled code that allocates nothing (see the module docstring)
 NO_RUNTIME = {"_nrt": False}
 #: options of compiled code that allocates and may be called from NO_RUNTIME code
 WITH_RUNTIME = {"_nrt": True}
+
+
+
+@intrinsic
+def stack_array(typingctx, dims, shape):
+    """A float64 C-contiguous array on the stack of the compiled function that calls this (the
+    function it is inlined into), uninitialised; ``shape`` a literal string of comma-separated
+    sizes, ``n`` standing for ``len(dims)`` (a homogeneous tuple, whose length numba knows when it
+    compiles), e.g. ``stack_array(km.dims, "2,n")``. It lives until that function returns: it must
+    not be returned or stored (it has no numba runtime record, so nothing counts its references).
+    The stack slot is reserved once, at the function's entry, however often the call runs."""
+    if not (isinstance(dims, types.UniTuple) and isinstance(shape, types.StringLiteral)):
+        return None
+    sizes = tuple(dims.count if size.strip() == "n" else int(size) for size in shape.literal_value.split(","))
+    array_type = types.Array(types.float64, len(sizes), "C")
+
+    def codegen(context, builder, signature, args):
+        def intp(value):
+            return context.get_constant(types.intp, value)
+        data = cgutils.alloca_once(builder, ir.DoubleType(), size=intp(math.prod(sizes)))
+        array = make_array(array_type)(context, builder)
+        populate_array(array, data=data, shape=[intp(size) for size in sizes],
+                       strides=[intp(8 * math.prod(sizes[i + 1:])) for i in range(len(sizes))],
+                       itemsize=intp(8), meminfo=None)
+        return array._getvalue()
+    return array_type(dims, shape), codegen
+
 
 #: module name -> digest of its source and of the digests of what it depends on
 _DIGESTS: dict[str, str] = {}

@@ -457,48 +457,57 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
                     y[n + i] += hs / 6.0 * (kk[0, i] + 2.0 * kk[1, i] + 2.0 * kk[2, i] + kk[3, i])
 
 
-@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.WITH_RUNTIME)
-def mass_bias(q, qd, km, m_p, i_p, M, h, out):
-    """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy."""
-    mass_bias_into(q, qd, km, m_p, i_p, M, h, out, workspace(q.shape[0]))
-
-
 @njit(cache=True, nogil=True, error_model='numpy', **jit_cache.NO_RUNTIME)
-def mass_bias_into(q, qd, km, m_p, i_p, M, h, out, ws):
-    """:func:`mass_bias` with the work arrays ``ws`` of :func:`workspace` (allocates nothing)."""
-    _dynamics(q, q, 1.0, 1, km, m_p, i_p,
-              (M, h, ws[2], ws[3], ws[4], ws[5], ws[6], ws[7], ws[8], q, qd, ws[11], ws[12]),
-              out, True, False)
+def mass_bias(q, qd, km, m_p, i_p, M, h, out):
+    """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy. The pass runs
+    on work arrays of its own (:func:`workspace`, where the compiler knows that nothing aliases
+    them), and its results are copied out."""
+    n = len(km.dims)
+    ws = workspace(km.dims)
+    for i in range(n):
+        ws[9][i] = q[i]
+        ws[10][i] = qd[i]
+    tip_energy = jit_cache.stack_array(km.dims, "3")
+    _dynamics(ws[9], ws[9], 1.0, 1, km, m_p, i_p, ws, tip_energy, True, False)
+    for i in range(n):
+        h[i] = ws[1][i]
+        for k in range(n):
+            M[i, k] = ws[0][i, k]
+    for i in range(3):
+        out[i] = tip_energy[i]
 
 
 @njit(cache=True, nogil=True, inline='always')
-def workspace(n):
-    """Work arrays (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3) of the dynamics pass for n
-    coordinates (inlined: allocated in the caller, where the compiler sees that they are
-    fresh and alias nothing)."""
-    return (np.empty((n, n)), np.empty(n), np.empty(2), np.empty((2, n)), np.empty(2),
-            np.empty((2, n)), np.empty(2), np.empty(2), np.empty((4, n)), np.empty(n),
-            np.empty(n), np.empty(n), np.empty(n))
+def workspace(dims):
+    """Work arrays (M, h, O, JO, aO, J, a, r, kk, q, qd, v2, v3) of the dynamics pass for
+    n = len(dims) coordinates (``km.dims``), on the stack of the compiled function this is
+    inlined into (``jit_cache.stack_array``: no allocation, no reference counts, and the
+    compiler sees that they alias nothing). They live until that function returns."""
+    stack = jit_cache.stack_array
+    return (stack(dims, "n,n"), stack(dims, "n"), stack(dims, "2"), stack(dims, "2,n"), stack(dims, "2"),
+            stack(dims, "2,n"), stack(dims, "2"), stack(dims, "2"), stack(dims, "4,n"), stack(dims, "n"),
+            stack(dims, "n"), stack(dims, "n"), stack(dims, "n"))
 
 
-@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.WITH_RUNTIME)
+@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.NO_RUNTIME)
 def accel(q, qd, tau, km, m_p, i_p, qdd):
     """Forward dynamics: q̈ = M⁻¹ (B τ − h), τ acting on the joint coordinates."""
-    n = q.shape[0]
-    ws = workspace(n)
-    ws[9][:] = q
-    ws[10][:] = qd
+    ws = workspace(km.dims)
+    for i in range(q.shape[0]):
+        ws[9][i] = q[i]
+        ws[10][i] = qd[i]
     _dynamics(q, tau, 1.0, 1, km, m_p, i_p, ws, ws[2], False, True)
-    qdd[:] = ws[8][0]
+    for i in range(q.shape[0]):
+        qdd[i] = ws[8][0, i]
 
 
-@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.WITH_RUNTIME)
+@njit(cache=True, nogil=True, error_model='numpy', **jit_cache.NO_RUNTIME)
 def rk4_step(y, tau, dt, substeps, km, m_p, i_p):
     """Advance the state y = [q, q̇] in place by dt with ``substeps`` classical RK4
-    steps, τ held. The work arrays are allocated here, once per call: a workspace passed
-    in from outside could alias y or τ as far as the compiler knows, which keeps it from
-    holding values in registers across the stores of the pass (slower than the allocation)."""
-    ws = workspace(len(km.dims))
+    steps, τ held. The work arrays are this call's own, on its stack (:func:`workspace`): a
+    workspace passed in from outside could alias y or τ as far as the compiler knows, which
+    keeps it from holding values in registers across the stores of the pass."""
+    ws = workspace(km.dims)
     _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, ws[2], False, False)
 
 
