@@ -115,7 +115,6 @@ class SampledReference:
         return Reference(q, qd, qdd, ff, np.array([on])), 0
 
 
-
 class SlidingModeController:
     """MLCC eq. 8 + 27: u = M̂[q̈_ref − λ(ė_r + Λ'ė_f) − K sat(s/Φ)] + N̂ (see flexarm_control.law);
     with feed-forward torques, u = τ_ff + M̂[−λ(ė_r + Λ'ė_f) − K sat(s/Φ)] (:meth:`control`).

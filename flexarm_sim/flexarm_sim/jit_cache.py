@@ -28,7 +28,6 @@ import math
 import os
 import sys
 
-from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.core.registry import CPUDispatcher
@@ -39,7 +38,6 @@ from numba.np.arrayobj import make_array, populate_array
 NO_RUNTIME = {"_nrt": False}
 #: options of compiled code that allocates and may be called from NO_RUNTIME code
 WITH_RUNTIME = {"_nrt": True}
-
 
 
 @intrinsic
@@ -58,7 +56,7 @@ def stack_array(typingctx, dims, shape):
     def codegen(context, builder, signature, args):
         def intp(value):
             return context.get_constant(types.intp, value)
-        data = cgutils.alloca_once(builder, ir.DoubleType(), size=intp(math.prod(sizes)))
+        data = cgutils.alloca_once(builder, context.get_value_type(types.float64), size=intp(math.prod(sizes)))
         array = make_array(array_type)(context, builder)
         populate_array(array, data=data, shape=[intp(size) for size in sizes],
                        strides=[intp(8 * math.prod(sizes[i + 1:])) for i in range(len(sizes))],

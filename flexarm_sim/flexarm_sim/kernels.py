@@ -580,4 +580,4 @@ def rollout(x0, commands, dt, substeps, km, m_p, i_p, states, applied):
         states[k + 1] = x
 
 
-jit_cache.refresh_on_change(__name__, depends_on=(motor,))
+jit_cache.refresh_on_change(__name__, depends_on=(motor, jit_cache))  # jit_cache: stack_array

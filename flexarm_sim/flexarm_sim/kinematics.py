@@ -22,7 +22,7 @@ def planar_fk(q, lengths) -> np.ndarray:
             f'{L.size} lengths given')
     out = np.empty(q.shape[:-1] + (2,))
     x, y = out[..., 0], out[..., 1]
-    phi = q[..., 0].copy()  # q_1 + .. + q_i, one joint at a time (contiguous columns: 2.5x faster)
+    phi = q[..., 0].copy()  # q_1 + .. + q_i, one joint at a time (contiguous columns: faster)
     np.multiply(L[..., 0], np.cos(phi), out=x)
     np.multiply(L[..., 0], np.sin(phi), out=y)
     for i in range(1, q.shape[-1]):
