@@ -461,20 +461,22 @@ def _dynamics(y, tau, dt, substeps, km, m_p, i_p, ws, out, full, accel_only):
 def mass_bias(q, qd, km, m_p, i_p, M, h, out):
     """Fill M(q) and h(q, q̇); out[0:2] = tip position, out[2] = potential energy. The pass runs
     on work arrays of its own (:func:`workspace`, where the compiler knows that nothing aliases
-    them), and its results are copied out."""
-    n = len(km.dims)
+    them), and M, h are copied out."""
     ws = workspace(km.dims)
-    for i in range(n):
+    _own_state(ws, q, qd)
+    _dynamics(ws[9], ws[9], 1.0, 1, km, m_p, i_p, ws, out, True, False)
+    for i in range(q.shape[0]):
+        h[i] = ws[1][i]
+        for k in range(q.shape[0]):
+            M[i, k] = ws[0][i, k]
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _own_state(ws, q, qd):
+    """The pass's q, q̇ (ws[9], ws[10]) ← q, q̇."""
+    for i in range(q.shape[0]):
         ws[9][i] = q[i]
         ws[10][i] = qd[i]
-    tip_energy = jit_cache.stack_array(km.dims, "3")
-    _dynamics(ws[9], ws[9], 1.0, 1, km, m_p, i_p, ws, tip_energy, True, False)
-    for i in range(n):
-        h[i] = ws[1][i]
-        for k in range(n):
-            M[i, k] = ws[0][i, k]
-    for i in range(3):
-        out[i] = tip_energy[i]
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -493,10 +495,8 @@ def workspace(dims):
 def accel(q, qd, tau, km, m_p, i_p, qdd):
     """Forward dynamics: q̈ = M⁻¹ (B τ − h), τ acting on the joint coordinates."""
     ws = workspace(km.dims)
-    for i in range(q.shape[0]):
-        ws[9][i] = q[i]
-        ws[10][i] = qd[i]
-    _dynamics(q, tau, 1.0, 1, km, m_p, i_p, ws, ws[2], False, True)
+    _own_state(ws, q, qd)
+    _dynamics(ws[9], tau, 1.0, 1, km, m_p, i_p, ws, ws[2], False, True)
     for i in range(q.shape[0]):
         qdd[i] = ws[8][0, i]
 
