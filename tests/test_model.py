@@ -9,7 +9,7 @@ from scipy.optimize import brentq
 
 from flexarm_sim import ArmParams, FlexibleArm, JointParams, LinkParams, PayloadParams
 from flexarm_sim.modes import clamped_free_roots
-from flexarm_sim.simulator import Simulator
+from flexarm_sim.simulator import SimulationError, Simulator
 
 G = 9.81
 
@@ -255,6 +255,18 @@ def test_strain_needs_thickness_and_follows_curvature():
         FlexibleArm(params).strain(q, 0, 0.5)
 
 
+def test_a_step_to_a_non_finite_state_leaves_the_simulator_as_it_was():
+    arm = FlexibleArm(ArmParams.from_yaml("mlcc_table1"))
+    sim = Simulator(arm, 1e-3, apply_envelope=False)
+    sim.step([1.0, -1.0])
+    state, tip = sim.state.copy(), sim.tip_position
+    with pytest.raises(SimulationError):
+        sim.step([1e308, 1e308])  # finite, but the state it drives to is not (no motor limit)
+    assert np.array_equal(sim.state, state) and np.array_equal(sim.tip_position, tip) and sim.step_count == 1
+    sim.step([1.0, -1.0])  # and it goes on from there
+    assert sim.step_count == 2 and np.all(np.isfinite(sim.state))
+
+
 def test_compiled_run_equals_stepping_and_clamps_like_the_motor():
     arm = FlexibleArm(ArmParams.from_yaml("mlcc_table1").with_payload(2.0))
     taus = np.random.default_rng(5).uniform(-90, 90, size=(300, 2))
@@ -264,10 +276,12 @@ def test_compiled_run_equals_stepping_and_clamps_like_the_motor():
     for tau in taus:
         applied.append(stepped.step(tau))
         states.append(stepped.state.copy())
+        assert np.array_equal(stepped.tip_position, arm.tip_position(stepped.q))  # the tip of each new state
     run = Simulator(arm, 1e-3)
     run_states, run_applied = run.run(taus)
     assert np.array_equal(run_states, np.array(states)) and np.array_equal(run_applied, np.array(applied))
     assert run.step_count == 300 and np.array_equal(run.state, stepped.state)
+    assert np.array_equal(run.tip_position, stepped.tip_position)
     assert np.any(run_applied != taus)  # the envelope was active
     with pytest.raises(ValueError, match="finite"):
         run.run(np.full((2, 2), np.nan))

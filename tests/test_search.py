@@ -2,6 +2,7 @@
 
 import json
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -178,6 +179,49 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
         mcap = next((out / "trials").glob("*/*.mcap"))
         check = subprocess.run([str(doctor), "doctor", str(mcap)], capture_output=True, text=True)
         assert check.returncode == 0, check.stdout + check.stderr
+
+
+@pytest.mark.ros
+def test_graph_search_starts_when_the_start_up_trial_stalled_at_t0(params_file, ros_env, tmp_path):
+    """A controller that answered a sample at t = 0 whose command the plant never got (at
+    start-up: its command publisher had not matched the plant's subscription yet) leaves the
+    plant at t = 0 for good: the heartbeat's republish of the sample is answered already. Here
+    the controller answers a probe's sample at t = 0 before the plant runs. The search resets
+    the two and runs its trials."""
+    from flexarm_sim import FlexibleArm
+    from flexarm_sim.cdr import JointStateCodec
+    from flexarm_sim.graph import EFFORT_COMMANDS, STRAIN_GAUGES, publisher
+    from flexarm_sim.params import ArmParams
+
+    arm = FlexibleArm(ArmParams.from_yaml(SHORT["plant"]["arm"]))
+    n = arm.n_joints
+    args = ["--ros-args", "--params-file", str(params_file)]
+    probe = Probe("stall_probe")
+    try:
+        probe.subscribe(EFFORT_COMMANDS)
+        probe.subscribe(JOINT_STATES)
+        joints, strain = publisher(probe.node, JOINT_STATES), publisher(probe.node, STRAIN_GAUGES)
+        with NodeProcess("flexarm-controller", *args, env=ros_env, log_dir=tmp_path):
+            probe.wait_for_subscribers(joints)
+            probe.wait_for_subscribers(strain)
+            probe.wait_until(lambda: probe.node.count_publishers(EFFORT_COMMANDS.name) > 0, what="the controller")
+            time.sleep(0.5)  # let the controller's readers match the probe's publishers too
+            strain.publish(JointStateCodec(arm.mode_names(), arm.n_modes).encode(0, np.zeros(arm.n_modes)))
+            joints.publish(JointStateCodec(arm.joint_names(), n, n, n).encode(0, *np.zeros((3, n))))
+            probe.wait_until(lambda: len(probe.messages[EFFORT_COMMANDS.name]) == 1, what="the answer to sample 0")
+            probe.node.destroy_publisher(joints)
+            probe.node.destroy_publisher(strain)
+            with NodeProcess("flexarm-plant", *args, env=ros_env, log_dir=tmp_path):
+                probe.wait_until(lambda: len(probe.messages[JOINT_STATES.name]) >= 3, timeout=20, what="heartbeats")
+                assert probe.count(EFFORT_COMMANDS.name) == 1  # stalled: sample 0 is answered already
+                out = tmp_path / "out"
+                result = run_to_exit("flexarm-search", *args, "-p", f"output_dir:={out}", "-p", "record_bags:=false",
+                                     env=ros_env, timeout=600)
+        assert result.returncode == 0, result.stderr[-3000:]
+        assert "still at t = 0" in result.stderr
+        assert json.loads((out / "results.json").read_text())["mlcc_closed_loop_kg"] is not None
+    finally:
+        probe.close()
 
 
 @pytest.mark.ros

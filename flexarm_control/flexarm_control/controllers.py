@@ -17,7 +17,7 @@ from flexarm_sim.prescribed import prescribed_motion
 
 from .defaults import (DEFAULT_K, DEFAULT_LAMBDA, DEFAULT_LAMBDA_P, DEFAULT_OBSERVER_GAINS,
                        DEFAULT_PHI, SWITCHING)
-from .law import (ControlLaw, Reference, SmcGains, control_sample, controller_state,
+from .law import (ControlLaw, Reference, SmcGains, control_sample, control_samples, controller_state,
                   lambda_prime_matrix, mode_selection, smc_law)
 from .nominal import NominalModel
 from .observer import SlidingModeObserver
@@ -207,6 +207,11 @@ class ClosedLoopController:
         o = self.observer
         self.state = controller_state(self.smc.phi, o.x1, o.x2, o.fhat)
         self._workspace = self.smc.model.workspace()
+        # the samples on the reference grid go through one control_samples generator: its inputs
+        nj, nf = arm_ctrl.n_joints, arm_ctrl.n_modes
+        self._sample = (np.zeros(nj), np.zeros(nj), np.zeros(nf), np.zeros(1, dtype=np.int64))
+        self._on_grid = control_samples(self.law, self.state, self._workspace, *self._sample[:3],
+                                        self.reference.grid, self._sample[3])
         self.reset()
 
     def reset(self, qd_f_hat=None):
@@ -228,8 +233,13 @@ class ClosedLoopController:
             q_f = q_f[self.measured_selection]
         ref, k = self.reference.row(t)
         st = self.state
-        control_sample(self.law, st, self._workspace, np.ascontiguousarray(q_r, dtype=float),
-                     np.ascontiguousarray(qd_r, dtype=float), np.ascontiguousarray(q_f), ref, k)
+        if ref is self.reference.grid:
+            sample_q_r, sample_qd_r, sample_q_f, row = self._sample
+            sample_q_r[:], sample_qd_r[:], sample_q_f[:], row[0] = q_r, qd_r, q_f, k
+            next(self._on_grid)
+        else:  # off the grid: a reference row of its own
+            control_sample(self.law, st, self._workspace, np.ascontiguousarray(q_r, dtype=float),
+                           np.ascontiguousarray(qd_r, dtype=float), np.ascontiguousarray(q_f), ref, k)
         return StepResult(st.u.copy(), st.u_raw.copy(), st.s.copy(), st.saturated.copy(),
                           st.x2.copy(), st.x1.copy(), ref.q[k], ref.qd[k])
 

@@ -231,9 +231,20 @@ def control_step(law, state, ws, q_r, qd_r, q_f, ref, k):
 
 @njit(cache=True, nogil=True)
 def control_sample(law, state, ws, q_r, qd_r, q_f, ref, k):
-    """:func:`control_step` as a call from Python (the controller node's per-sample entry; ws: a
+    """:func:`control_step` as one call from Python, for any reference (ws: a
     :class:`~flexarm_control.nominal.NominalWorkspace` the caller keeps)."""
     control_step(law, state, ws, q_r, qd_r, q_f, ref, k)
+
+
+@njit(cache=True, nogil=True)
+def control_samples(law, state, ws, q_r, qd_r, q_f, ref, k):
+    """:func:`control_step` once per ``next()``, a generator: before each ``next()`` the caller
+    writes the sample into q_r, qd_r, q_f and its row of ``ref`` into k[0]. The arguments are
+    typed and unboxed once, when the generator is made; :func:`control_sample` does that at every
+    call, for the law's, state's and workspace's many arrays several times the law's own time."""
+    while True:
+        control_step(law, state, ws, q_r, qd_r, q_f, ref, k[0])
+        yield True
 
 
 jit_cache.refresh_on_change(__name__, depends_on=(kernels, nominal, observer))

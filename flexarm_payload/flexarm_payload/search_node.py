@@ -46,6 +46,11 @@ from .search import SearchConfig, run_search, trial_verdict
 from .search_settings import CONFIG_SETTINGS, PLANT_CONFIG_SETTINGS, SEARCH_SETTINGS, validate_search_settings
 
 
+#: before the first trial, a plant still at t = 0 after this many s is reset with its controller
+#: (SearchNode.settle)
+START_KICK = 3.0
+
+
 def _expected_count(topic, n: int, optional=()) -> int:
     """Messages of ``topic`` in an n-step trial: n + 1 plant samples, n answers (none on the
     ``optional`` topics the controller does not publish in this trial)."""
@@ -417,17 +422,31 @@ class SearchNode(Node):
         its messages, sent before them, count in neither node nor the recorder
         (LockstepGate.sent_before). A plant still at t = 0 (its controller not yet answering)
         would republish that sample after our controller reset: answered then, it would make
-        the trial's own sample 0 "answered already"."""
+        the trial's own sample 0 "answered already".
+
+        The start-up trial can stall at t = 0: when the controller's command publisher had not
+        yet matched the plant's subscription as it answered (discovery goes on in each direction
+        on its own), the command is lost and the sample stays answered. A plant still at t = 0
+        after START_KICK s is therefore reset with its controller (as a trial starts), until it
+        goes on."""
         deadline = time.monotonic() + timeout
         while not self.recorder.matched():  # discovery: what is sent now reaches the recorder
             if time.monotonic() > deadline:
                 raise RuntimeError(f"no publisher on some trial topic after {timeout} s "
                                    f"(publishers per topic: {self.recorder.publisher_counts()})")
             time.sleep(0.01)
+        kick = time.monotonic() + START_KICK
         while self.recorder.latest_joint_stamp in (None, 0):
             if time.monotonic() > deadline:
                 raise RuntimeError(f"the plant's sample at t = 0 was not answered within {timeout} s "
                                    "(is the controller running?)")
+            if time.monotonic() > kick:
+                self.get_logger().info(f"the plant is still at t = 0 after {START_KICK} s: resetting it "
+                                       "and the controller")
+                self.reset(self.controller)
+                time.sleep(RESET_SETTLE)
+                self.reset(self.plant)
+                kick = time.monotonic() + START_KICK
             time.sleep(0.01)
 
     def run(self) -> dict:

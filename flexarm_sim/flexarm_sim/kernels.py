@@ -534,6 +534,23 @@ def step_period(x, command, dt, substeps, km, m_p, i_p, y, applied):
     return STEP_OK
 
 
+@njit(cache=True, nogil=True)
+def periods(x, command, dt, substeps, km, m_p, i_p, y, applied, tip, status):
+    """:func:`step_period` once per ``next()``, a generator: before each ``next()`` the caller
+    writes the command; status[0] ← step_period's status, and after a good period x ← the new
+    state and tip ← its :func:`tip_position` (else x is left as it was). The arguments are typed
+    and unboxed once, when the generator is made: for the kernel model's many arrays that costs
+    about as much as the period's integration at every call from Python."""
+    n = x.shape[0] // 2
+    while True:
+        status[0] = step_period(x, command, dt, substeps, km, m_p, i_p, y, applied)
+        if status[0] == STEP_OK:
+            for i in range(x.shape[0]):
+                x[i] = y[i]
+            tip_position(x[:n], km, tip)
+        yield True
+
+
 @njit(cache=True, nogil=True, **jit_cache.NO_RUNTIME)
 def tip_position(q, km, out):
     """End-effector position (kinematics only): out[0:2] = r of the last link's tip, as

@@ -211,7 +211,7 @@ class PlantNode(Node):
         pub[STRAIN_GAUGES.name].publish(codecs[STRAIN_GAUGES.name].encode(t_ns, measured_f))
         pub[JOINT_STATES.name].publish(codecs[JOINT_STATES.name].encode(t_ns, measured_q, measured_qd,
                                                                         sim.applied_torque))
-        tip = arm.tip_position(q)
+        tip = sim.tip_position
         pub[TIP_POSITION.name].publish(codecs[TIP_POSITION.name].encode(t_ns, float(tip[0]), float(tip[1])))
         if self.ground_truth:
             pub[GROUND_TRUTH.name].publish(codecs[GROUND_TRUTH.name].encode(t_ns, q, qd))

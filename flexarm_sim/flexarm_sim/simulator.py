@@ -93,7 +93,7 @@ def validate_command(tau, n_joints: int) -> np.ndarray:
     if arr.shape != (n_joints,):
         raise Refused("commands of the wrong size",
                       f"torque command needs {n_joints} values, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise Refused("non-finite commands", f"torque command contains NaN or inf: {arr.tolist()}")
     return arr
 
@@ -122,13 +122,23 @@ class Simulator:
         km = arm.kernel_model
         self.limits = km.motor  # the motors the kernel integrates with
         self._km = km if apply_envelope else km._replace(clamp=np.zeros(1, dtype=np.int64))
+        #: the state [q, q̇], one array for the simulator's life (a step writes it in place)
+        self.state = np.zeros(2 * arm.n_dof)
+        # rk4 periods go through one kernels.periods generator: its command, work arrays and outputs
+        self._command, self._applied = np.zeros(arm.n_joints), np.zeros(arm.n_joints)
+        self._tip, self._status = np.zeros(2), np.zeros(1, dtype=np.int64)
+        self._periods = kernels.periods(self.state, self._command, self.control_period, int(self.substeps), self._km,
+                                        float(arm.payload_mass), float(arm.payload_inertia),
+                                        np.empty_like(self.state), self._applied, self._tip, self._status) \
+            if integrator == "rk4" else None
         self.reset()
 
     def reset(self, q0=None, qd0=None) -> None:
         """Back to time 0 at state (q0, q̇0); joint-only vectors leave the modes at rest."""
-        self.state = np.zeros(2 * self.arm.n_dof)
-        self.state[: self.arm.n_dof] = self._full(q0)
-        self.state[self.arm.n_dof:] = self._full(qd0)
+        q, qd = self._full(q0), self._full(qd0)
+        self.state[: self.arm.n_dof] = q
+        self.state[self.arm.n_dof:] = qd
+        self._tip[:] = self.arm.tip_position(q)
         self.step_count = 0
         self.applied_torque = np.zeros(self.arm.n_joints)
 
@@ -155,6 +165,11 @@ class Simulator:
     def qd(self) -> np.ndarray:
         return self.state[self.arm.n_dof:]
 
+    @property
+    def tip_position(self) -> np.ndarray:
+        """The end effector's (x, y) at the current state (FlexibleArm.tip_position)."""
+        return self._tip.copy()
+
     def envelope_clamp(self, command) -> np.ndarray:
         """The torque the motors deliver for ``command`` (torque or current, as the arm's
         motors take it) at the current joint speed."""
@@ -168,19 +183,20 @@ class Simulator:
         (the torque at the start of the period; within it the limit follows the joint speed)."""
         command = validate_command(tau_command, self.arm.n_joints)
         if self.integrator == "rk4":
-            arm = self.arm
-            new_state, applied = np.empty_like(self.state), np.empty(arm.n_joints)
-            finite = kernels.step_period(self.state, command, self.control_period, self.substeps, self._km,
-                                         arm.payload_mass, arm.payload_inertia, new_state,
-                                         applied) == kernels.STEP_OK
+            self._command[:] = command
+            next(self._periods)
+            finite = self._status[0] == kernels.STEP_OK
+            applied = self._applied.copy()
         else:
             applied = self.envelope_clamp(command)
             new_state = self._dop853(self.state, command)
             finite = bool(np.all(np.isfinite(new_state)))
+            if finite:
+                self.state[:] = new_state
+                self._tip[:] = self.arm.tip_position(self.q)
         if not finite:
             raise SimulationError(f"non-finite state after step {self.step_count}; "
                                   "reduce the control period or raise substeps")
-        self.state = new_state
         self.step_count += 1
         self.applied_torque = applied
         return applied
@@ -203,7 +219,8 @@ class Simulator:
                         arm.payload_mass, arm.payload_inertia, states, applied)
         if not np.all(np.isfinite(states[-1])):
             raise SimulationError("non-finite state during run(); reduce the control period or raise substeps")
-        self.state = states[-1].copy()
+        self.state[:] = states[-1]
+        self._tip[:] = arm.tip_position(self.q)
         self.step_count += taus.shape[0]
         if taus.shape[0]:
             self.applied_torque = applied[-1].copy()
