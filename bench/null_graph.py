@@ -29,7 +29,7 @@ from rclpy.node import Node  # noqa: E402
 from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock  # noqa: E402
 from flexarm_sim.graph import (CLOCK, COMMAND_QUEUE, CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS,  # noqa: E402
                                JOINT_STATES, OBSERVER_ESTIMATE, PLANT_SAMPLE_TOPICS, STRAIN_GAUGES,
-                               TIP_POSITION, TakenSubscription, TakingThread, publisher, run_node)
+                               TIP_POSITION, TakenSubscription, TakingThread, publisher, run_node, sender)
 
 PERIOD_NS = 1_000_000
 N_JOINTS, N_STRAIN, N_ESTIMATE = 2, 4, 2  # the demo arm (mlcc_table1, 2 modes per link) and controller (1 per link)
@@ -44,6 +44,7 @@ class NullGraphPlant(Node):
         super().__init__("null_plant")
         self.trials, self.steps = trials, steps
         self.pub = [publisher(self, topic) for topic in PLANT_SAMPLE_TOPICS]
+        self.send = [sender(pub) for pub in self.pub]
         zeros = [0.0] * N_JOINTS
         joints = JointStateCodec([f"joint{i + 1}" for i in range(N_JOINTS)], N_JOINTS, N_JOINTS, N_JOINTS)
         strain = JointStateCodec([f"mode{i + 1}" for i in range(N_STRAIN)], N_STRAIN)
@@ -78,8 +79,8 @@ class NullGraphPlant(Node):
 
     def _publish(self):
         t_ns = self.step * PERIOD_NS
-        for topic, pub in zip(PLANT_SAMPLE_TOPICS, self.pub):
-            pub.publish(self.encode[topic.name](t_ns))
+        for topic, send in zip(PLANT_SAMPLE_TOPICS, self.send):
+            send(self.encode[topic.name](t_ns))
 
     def _on_command(self, _data: bytes, _sent_ns: int):
         if self.start is None:
@@ -101,7 +102,7 @@ class NullGraphController(Node):
     def __init__(self):
         super().__init__("null_controller")
         self.strain = TakenSubscription(self, STRAIN_GAUGES)
-        self.pub = [publisher(self, topic) for topic in (EFFORT_COMMANDS, OBSERVER_ESTIMATE, CONTROLLER_DIAGNOSTICS)]
+        self.send = [sender(publisher(self, topic)) for topic in (EFFORT_COMMANDS, OBSERVER_ESTIMATE, CONTROLLER_DIAGNOSTICS)]
         command = Float64MultiArrayCodec(N_JOINTS)
         estimate = JointStateCodec([f"mode{i + 1}" for i in range(N_ESTIMATE)], N_ESTIMATE, N_ESTIMATE)
         diagnostics = Float64MultiArrayCodec(1 + DIAGNOSTIC_ROWS * N_JOINTS)
@@ -114,8 +115,8 @@ class NullGraphController(Node):
         if self.strain.take() is None:
             self.strain.wait(50_000_000)
             self.strain.take()
-        for pub, message in zip(self.pub, self.messages):
-            pub.publish(message)
+        for send, message in zip(self.send, self.messages):
+            send(message)
 
     def destroy_node(self):
         self.taker.stop()

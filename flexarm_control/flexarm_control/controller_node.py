@@ -36,7 +36,7 @@ from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, JointStateD
 from flexarm_sim.graph import (CONTROLLER_DIAGNOSTICS, CONTROLLER_NODE, EFFORT_COMMANDS, JOINT_STATES,
                                OBSERVER_ESTIMATE, PAYLOAD_ESTIMATE, RESET, STRAIN_GAUGES, LockstepGate,
                                TakenSubscription, TakingThread, cdr_stamp_ns, declare_settings, publisher,
-                               run_node)
+                               run_node, sender)
 from flexarm_sim.refusals import RefusalLog, Refused
 from flexarm_sim.sensors import gauge_names
 
@@ -87,16 +87,16 @@ class ControllerNode(Node):
         self.diagnostics_codec = Float64MultiArrayCodec(
             1 + rows * n, ((",".join(DIAGNOSTIC_FIELDS), rows, rows * n), (",".join(self.joint_names), n, n)),
             data_offset=1)  # data[0] is the sample time
-        self.pub_cmd = publisher(self, EFFORT_COMMANDS)
-        self.pub_est = publisher(self, OBSERVER_ESTIMATE)
-        self.pub_diag = publisher(self, CONTROLLER_DIAGNOSTICS)
+        self.send_cmd = sender(publisher(self, EFFORT_COMMANDS))
+        self.send_est = sender(publisher(self, OBSERVER_ESTIMATE))
+        self.send_diag = sender(publisher(self, CONTROLLER_DIAGNOSTICS))
         self.payload_codec = Float64MultiArrayCodec(
             1 + len(PAYLOAD_ESTIMATE_FIELDS), ((",".join(PAYLOAD_ESTIMATE_FIELDS), len(PAYLOAD_ESTIMATE_FIELDS),
                                                 len(PAYLOAD_ESTIMATE_FIELDS)),), data_offset=1)
-        self.pub_payload = publisher(self, PAYLOAD_ESTIMATE)  # always offered: recorders match it
+        self.send_payload = sender(publisher(self, PAYLOAD_ESTIMATE))  # always offered: recorders match it
         self.strain = TakenSubscription(self, STRAIN_GAUGES)  # taken from after a sample's joint states
         self.create_service(Trigger, RESET, self._on_reset)
-        self.latest_joints = self.latest_strain = None
+        self.latest_joints = self.latest_strain = self.latest_strain_ns = None
         self.gate = self._new_gate()
         self.lock = threading.Lock()  # held while a sample is answered, a reset or a parameter change applied
         self.taker = TakingThread(self, JOINT_STATES, self._on_joints, self.lock)
@@ -131,7 +131,7 @@ class ControllerNode(Node):
             self.controller.reset()
             restart(self.conversion)
             self.gate = self._new_gate()
-            self.latest_joints = self.latest_strain = None
+            self.latest_joints = self.latest_strain = self.latest_strain_ns = None
         response.success = True
         response.message = (f"controller reset at node clock {clock_s:.3f} s: {self.values['control_mode']}, "
                             f"payload estimate {self.values['payload_estimate']} kg")
@@ -150,29 +150,28 @@ class ControllerNode(Node):
         if self.gate.sent_before(sent_ns):
             return  # a sample of before the reset, delivered late
         self.latest_joints = msg
-        self._take_strain(msg)
-        self._try_answer()
+        sample_ns = _stamp_or_none(msg)
+        if sample_ns is not None:  # else malformed: _try_answer reports it
+            self._take_strain(sample_ns)
+        self._try_answer(sample_ns)
 
-    def _take_strain(self, joints: bytes):
-        """Take strain messages in arrival order until one has the stamp of ``joints`` (its
-        sample's strain, published before it, is normally there already; older ones and those
-        sent before the reset are passed over). If none has and the latest is older than
-        ``joints``, wait for it up to STRAIN_WAIT_NS once. (An unanswered lockstep sample is
+    def _take_strain(self, target: int):
+        """Take strain messages in arrival order until one is stamped ``target`` (its
+        sample's strain, published before the joint states, is normally there already; older
+        ones and those sent before the reset are passed over). If none is and the latest is
+        older, wait for it up to STRAIN_WAIT_NS once. (An unanswered lockstep sample is
         answered when the plant's heartbeat republishes it.)"""
-        target = _stamp_or_none(joints)
-        if target is None:
-            return  # malformed: _try_answer reports it
         for waited in (False, True):
-            if self.latest_strain is not None and _stamp_or_none(self.latest_strain) == target:
+            if self.latest_strain_ns == target:
                 return
             while (taken := self.strain.take()) is not None:
                 data, sent_ns = taken
                 if self.gate.sent_before(sent_ns):
                     continue
-                self.latest_strain = data
-                if _stamp_or_none(data) == target:
+                self.latest_strain, self.latest_strain_ns = data, _stamp_or_none(data)
+                if self.latest_strain_ns == target:
                     return
-            latest = None if self.latest_strain is None else _stamp_or_none(self.latest_strain)
+            latest = self.latest_strain_ns
             if waited or (latest is not None and latest > target):
                 return  # stamps went back (a new trial), or this sample's strain was not kept
             self.strain.wait(STRAIN_WAIT_NS)
@@ -182,12 +181,16 @@ class ControllerNode(Node):
         self.strain.destroy()
         super().destroy_node()
 
-    def _try_answer(self):
+    def _try_answer(self, sample_ns: int | None):
+        """Answer the latest joint states, stamped ``sample_ns`` (None: malformed), with the
+        latest strain if that is of the same sample."""
         if self.latest_joints is None or self.latest_strain is None:
             return
         try:
-            sample_ns = cdr_stamp_ns(self.latest_joints)
-            if cdr_stamp_ns(self.latest_strain) != sample_ns:
+            for data, stamp_ns in ((self.latest_joints, sample_ns), (self.latest_strain, self.latest_strain_ns)):
+                if stamp_ns is None:
+                    cdr_stamp_ns(data)  # raises the reason
+            if self.latest_strain_ns != sample_ns:
                 return  # wait for the matching sample
             joints = self.joints_decoder.decode(self.latest_joints)
             strain = self.strain_decoder.decode(self.latest_strain)
@@ -215,14 +218,14 @@ class ControllerNode(Node):
             return
         self.gate.take(sample_ns)
         result = self.controller.step(t_ns * 1e-9, q_r, qd_r, q_f)
-        self.pub_cmd.publish(self.command_codec.encode(result.tau / self.command_gain))
-        self.pub_est.publish(self.estimate_codec.encode(sample_ns, result.q_f_hat, result.qd_f_hat))
+        self.send_cmd(self.command_codec.encode(result.tau / self.command_gain))
+        self.send_est(self.estimate_codec.encode(sample_ns, result.q_f_hat, result.qd_f_hat))
         rows = (result.s, result.q_ref, result.qd_ref, result.tau_raw, result.tau,
                 np.asarray(result.saturated, dtype=float))
-        self.pub_diag.publish(self.diagnostics_codec.encode([t_ns * 1e-9] + np.concatenate(rows).tolist()))
+        self.send_diag(self.diagnostics_codec.encode([t_ns * 1e-9] + np.concatenate(rows).tolist()))
         estimate = getattr(self.controller, "payload_estimate", None)
         if estimate is not None:
-            self.pub_payload.publish(self.payload_codec.encode([t_ns * 1e-9, *estimate]))
+            self.send_payload(self.payload_codec.encode([t_ns * 1e-9, *estimate]))
 
 
 def _stamp_or_none(data: bytes):

@@ -47,12 +47,15 @@ def select(msg_names, position, velocity, names, with_velocity: bool, extra=lamb
     vel = np.asarray(velocity, dtype=float)
     if pos.size != len(msg_names) or (with_velocity and vel.size != len(msg_names)):
         raise Refused("samples with wrong sizes", "position/velocity arrays do not match the names")
+    if idx is None:
+        return pos, (vel if with_velocity else None)
     return pos[idx], (vel[idx] if with_velocity else None)
 
 
 @functools.lru_cache(maxsize=32)  # a publisher sends one list of names: checked once
-def _index(msg_names: tuple, names: tuple, extra) -> list:
-    """Where each of ``names`` is in ``msg_names``; Refused as :func:`select` says."""
+def _index(msg_names: tuple, names: tuple, extra) -> list | None:
+    """Where each of ``names`` is in ``msg_names``, None when they are ``msg_names`` in order;
+    Refused as :func:`select` says."""
     faults = {"missing": [n for n in names if n not in msg_names],
               "unknown": [n for n in msg_names if n not in names and not extra(n)],
               "repeated": sorted({n for n in msg_names if msg_names.count(n) > 1})}
@@ -60,7 +63,7 @@ def _index(msg_names: tuple, names: tuple, extra) -> list:
     if found:
         said = ", ".join(f"{what} {names_found}" for what, names_found in found.items())
         raise Refused(f"samples with {next(iter(found))} names", f"{said} in {list(msg_names)}")
-    return [msg_names.index(n) for n in names]
+    return None if msg_names == names else [msg_names.index(n) for n in names]
 
 
 class Plausibility:

@@ -141,6 +141,14 @@ def publisher(node, topic: Topic):
     return node.create_publisher(topic.msg_type, topic.name, topic.qos)
 
 
+def sender(pub):
+    """The publish of CDR bytes of rclpy publisher ``pub``, without the per-call checks of
+    ``Publisher.publish`` (the message's type, the handle's use count): for a node's
+    per-sample messages, sent from its own threads and callbacks, which stop before the node
+    is destroyed."""
+    return pub.handle.publish_raw
+
+
 def subscription(node, topic: Topic, callback, qos: QoSProfile = RELIABLE, **kwargs):
     """``node``'s subscription to ``topic``: reliable, depth 10 unless ``qos`` says otherwise
     (a recorder takes STREAM's history)."""

@@ -41,7 +41,7 @@ from std_srvs.srv import Trigger
 from .cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock
 from .graph import (CLOCK, COMMAND_QUEUE, EFFORT_COMMANDS, GROUND_TRUTH, JOINT_STATES, PLANT_NODE,
                     PLANT_TOPIC_ORDER, RESET, STRAIN_GAUGES, TIP_POSITION, LockstepGate, TakingThread,
-                    declare_settings, publisher, run_node)
+                    declare_settings, publisher, run_node, sender)
 from .model import FlexibleArm
 from .params import ArmParams, ParameterError
 from .plant_settings import APPLIED_AT_RESET, ARM, PLANT_SETTINGS, validate_plant_settings
@@ -73,9 +73,10 @@ class PlantNode(Node):
                        EFFORT_COMMANDS.name: Float64MultiArrayCodec(n),
                        GROUND_TRUTH.name: JointStateCodec(self.joint_names + self.mode_names, n_dof, n_dof)}
 
-        # the sample's publishers (ground truth always offered, so that recorders match it; published
+        # the sample's senders (ground truth always offered, so that recorders match it; published
         # only with the ground_truth setting; clock only in lockstep)
-        self.pub = {t.name: publisher(self, t) for t in PLANT_TOPIC_ORDER if t is not CLOCK or self.mode == "lockstep"}
+        self.send = {t.name: sender(publisher(self, t))
+                     for t in PLANT_TOPIC_ORDER if t is not CLOCK or self.mode == "lockstep"}
         self.ground_truth = values["ground_truth"]
         self.steady = RclClock(clock_type=ClockType.STEADY_TIME)
         self.refusals = RefusalLog(self.get_logger().warning)
@@ -205,16 +206,16 @@ class PlantNode(Node):
             measured_q = measured_q + pos_std * self.rng.standard_normal(n)
             measured_qd = measured_qd + vel_std * self.rng.standard_normal(n)
             measured_f = measured_f + strain_std * self.rng.standard_normal(measured_f.shape[0])
-        codecs, pub = self.codecs, self.pub
+        codecs, send = self.codecs, self.send
         if self.mode == "lockstep":
-            pub[CLOCK.name].publish(encode_clock(t_ns))
-        pub[STRAIN_GAUGES.name].publish(codecs[STRAIN_GAUGES.name].encode(t_ns, measured_f))
-        pub[JOINT_STATES.name].publish(codecs[JOINT_STATES.name].encode(t_ns, measured_q, measured_qd,
+            send[CLOCK.name](encode_clock(t_ns))
+        send[STRAIN_GAUGES.name](codecs[STRAIN_GAUGES.name].encode(t_ns, measured_f))
+        send[JOINT_STATES.name](codecs[JOINT_STATES.name].encode(t_ns, measured_q, measured_qd,
                                                                         sim.applied_torque))
         tip = sim.tip_position
-        pub[TIP_POSITION.name].publish(codecs[TIP_POSITION.name].encode(t_ns, float(tip[0]), float(tip[1])))
+        send[TIP_POSITION.name](codecs[TIP_POSITION.name].encode(t_ns, float(tip[0]), float(tip[1])))
         if self.ground_truth:
-            pub[GROUND_TRUTH.name].publish(codecs[GROUND_TRUTH.name].encode(t_ns, q, qd))
+            send[GROUND_TRUTH.name](codecs[GROUND_TRUTH.name].encode(t_ns, q, qd))
 
 
 #: the order _publish_sample writes, which must be the contract's
