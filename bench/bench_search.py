@@ -4,14 +4,15 @@
   (flexarm_control.closed_loop); baseline: the same search with the plain
   Python closed loop ``tests/stepwise_loop.simulate_closed_loop`` per trial.
 * ``search_graph_s``: the graph search (plant, controller, search processes,
-  every trial recorded to a bag); baseline: the in-process search above.
+  every trial recorded to a bag), the best of GRAPH_REPEATS searches (``repeats``: all of them);
+  baseline: the in-process search above.
 * ``search_graph_vs_round_trip_s``: the same graph search time; baseline: the DDS round-trip
   limit of its trials, trials × 3001 lockstep round trips timed in the same run against the null
   plant (``bench/null_plant.py`` and an echo controller, ``plant_lockstep_rtf_dds``'s baseline).
 * ``search_graph_vs_message_floor_s``: the same graph search time; baseline: the floor of its
   message pattern, the same trials × 3001 round trips of ``bench/null_graph.py`` (every topic
   the plant and controller publish per sample, the search's recorder taking them all; no
-  computation).
+  computation), the best of GRAPH_REPEATS.
 
 The graph figures also give ``cpu_s``: the CPU seconds (user + system) that the plant, the
 controller and the search process each spent during the search.
@@ -35,6 +36,8 @@ from flexarm_payload.search import in_process_trial, run_search, trial_verdict
 from flexarm_sim import FlexibleArm
 
 PARAMS = Path(__file__).resolve().parents[1] / "flexarm_payload" / "config" / "demo.yaml"
+#: graph searches (and null-graph floors) per run, the best kept: this VM's speed changes within minutes
+GRAPH_REPEATS = 2
 BIN = Path(sys.executable).parent
 
 
@@ -91,26 +94,18 @@ def run() -> list[dict]:
                 Proc([str(BIN / "flexarm-controller"), *args], logs, "controller ready", deadline) as ctrl:
             plant.wait_ready()
             ctrl.wait_ready()
-            cpu = [_cpu_s(plant.proc.pid), _cpu_s(ctrl.proc.pid), _children_cpu_s()]
-            start = time.perf_counter()
-            search = subprocess.run([str(BIN / "flexarm-search"), *args, "-p", f"output_dir:={logs}/out",
-                                     "-p", "open_loop:=false"], env=ros_env(), timeout=deadline.left(),
-                                    capture_output=True, text=True)
-            graph = time.perf_counter() - start
-            cpu = dict(zip(("plant", "controller", "search"),
-                           (round(b - a, 2) for a, b in zip(cpu, [_cpu_s(plant.proc.pid), _cpu_s(ctrl.proc.pid),
-                                                                  _children_cpu_s()]))))
-            if search.returncode != 0:
-                raise RuntimeError(f"graph search failed ({search.returncode}): {search.stderr[-2000:]}")
-        graph_doc = json.loads((Path(logs) / "out" / "results.json").read_text())
+            runs = [_graph_search(plant, ctrl, args, Path(logs) / f"out{i}", deadline) for i in range(GRAPH_REPEATS)]
+    graph, graph_doc, cpu = min(runs, key=lambda r: r[0])
     extra = dict(trials=len(graph_doc["trials"]), mlcc_kg=graph_doc["mlcc_closed_loop_kg"],
-                 same_mlcc=graph_doc["mlcc_closed_loop_kg"] == doc["mlcc_closed_loop_kg"], cpu_s=cpu)
+                 same_mlcc=graph_doc["mlcc_closed_loop_kg"] == doc["mlcc_closed_loop_kg"], cpu_s=cpu,
+                 repeats=[round(r[0], 2) for r in runs])
     out.append(result("search_graph_s", graph, "s", fast, "in-process search", higher_is_better=False, **extra))
     steps = int(round(config.duration / config.control_period)) + 1
     for name, baseline, baseline_name in (
             ("search_graph_vs_round_trip_s", lambda: _round_trip_limit(extra["trials"], config.duration),
              "DDS round-trip limit (null plant, same trials)"),
-            ("search_graph_vs_message_floor_s", lambda: message_floor(extra["trials"], steps),
+            ("search_graph_vs_message_floor_s",
+             lambda: min(message_floor(extra["trials"], steps) for _ in range(GRAPH_REPEATS)),
              "message-pattern floor (null graph, same trials)")):
         try:  # a failed baseline leaves its row without a ratio, not the module without its rows
             out.append(result(name, graph, "s", baseline(), baseline_name, higher_is_better=False, **extra))
@@ -118,6 +113,21 @@ def run() -> list[dict]:
             out.append(result(name, graph, "s", None, baseline_name, higher_is_better=False, error=repr(exc), **extra))
     return out
 
+
+
+def _graph_search(plant, ctrl, args, out: Path, deadline) -> tuple:
+    """One closed-loop search through the running plant and controller: (wall s, its results
+    document, CPU s of plant, controller and search during it)."""
+    cpu = [_cpu_s(plant.proc.pid), _cpu_s(ctrl.proc.pid), _children_cpu_s()]
+    start = time.perf_counter()
+    search = subprocess.run([str(BIN / "flexarm-search"), *args, "-p", f"output_dir:={out}", "-p", "open_loop:=false"],
+                            env=ros_env(), timeout=deadline.left(), capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    used = [_cpu_s(plant.proc.pid), _cpu_s(ctrl.proc.pid), _children_cpu_s()]
+    if search.returncode != 0:
+        raise RuntimeError(f"graph search failed ({search.returncode}): {search.stderr[-2000:]}")
+    return (wall, json.loads((out / "results.json").read_text()),
+            dict(zip(("plant", "controller", "search"), (round(b - a, 2) for a, b in zip(cpu, used)))))
 
 
 def _round_trip_limit(trials: int, duration: float) -> float:
