@@ -187,9 +187,10 @@ class ControllerNode(Node):
         if self.latest_joints is None or self.latest_strain is None:
             return
         try:
-            for data, stamp_ns in ((self.latest_joints, sample_ns), (self.latest_strain, self.latest_strain_ns)):
-                if stamp_ns is None:
-                    cdr_stamp_ns(data)  # raises the reason
+            if sample_ns is None:
+                cdr_stamp_ns(self.latest_joints)  # raises the reason it is malformed
+            if self.latest_strain_ns is None:
+                cdr_stamp_ns(self.latest_strain)
             if self.latest_strain_ns != sample_ns:
                 return  # wait for the matching sample
             joints = self.joints_decoder.decode(self.latest_joints)
