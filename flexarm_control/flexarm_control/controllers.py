@@ -207,11 +207,11 @@ class ClosedLoopController:
         o = self.observer
         self.state = controller_state(self.smc.phi, o.x1, o.x2, o.fhat)
         self._workspace = self.smc.model.workspace()
-        # the samples on the reference grid go through one control_samples generator (made at the
-        # first step: the closed-loop runner never needs it): its inputs
+        # the samples on the reference grid go through one control_samples generator: its inputs
         nj, nf = arm_ctrl.n_joints, arm_ctrl.n_modes
         self._sample = (np.zeros(nj), np.zeros(nj), np.zeros(nf), np.zeros(1, dtype=np.int64))
-        self._on_grid = None
+        self._on_grid = control_samples(self.law, self.state, self._workspace, *self._sample[:3],
+                                        self.reference.grid, self._sample[3])
         self.reset()
 
     def reset(self, qd_f_hat=None):
@@ -236,8 +236,6 @@ class ClosedLoopController:
         if ref is self.reference.grid:
             sample_q_r, sample_qd_r, sample_q_f, row = self._sample
             sample_q_r[:], sample_qd_r[:], sample_q_f[:], row[0] = q_r, qd_r, q_f, k
-            if self._on_grid is None:
-                self._on_grid = control_samples(self.law, st, self._workspace, *self._sample[:3], ref, row)
             next(self._on_grid)
         else:  # off the grid: a reference row of its own
             control_sample(self.law, st, self._workspace, np.ascontiguousarray(q_r, dtype=float),
