@@ -443,9 +443,12 @@ class SearchNode(Node):
             if time.monotonic() > kick:
                 self.get_logger().info(f"the plant is still at t = 0 after {START_KICK} s: resetting it "
                                        "and the controller")
-                self.reset(self.controller)
-                time.sleep(RESET_SETTLE)
-                self.reset(self.plant)
+                try:
+                    self.reset(self.controller)
+                    time.sleep(RESET_SETTLE)
+                    self.reset(self.plant)
+                except RuntimeError as exc:  # a node still busy (e.g. compiling at its first sample)
+                    self.get_logger().info(f"{exc}; waiting on")
                 kick = time.monotonic() + START_KICK
             time.sleep(0.01)
 
