@@ -34,7 +34,10 @@ def test_a_signal_mid_trial_exits_130_keeps_results_and_resumes(params_file, ros
         search = NodeProcess("flexarm-search", *args, "-p", f"output_dir:={out}", env=ros_env,
                              log_dir=tmp_path, ready="trial 3 of")
         with search:
-            time.sleep(0.5)  # into the trial: its bag is being recorded
+            deadline = time.monotonic() + 30
+            while not list((out / "trials").glob("trial_002_*.partial")):  # into the trial: its bag is being recorded
+                assert time.monotonic() < deadline, search.log()[-3000:]
+                time.sleep(0.002)
             search.proc.send_signal(signum)
             status = search.proc.wait(timeout=30)
         log = search.log()
