@@ -115,8 +115,11 @@ class BagWriter:
         self._start = INT64_MAX
         self._end = 0
         self._count = 0
-        # the reorder buffer: a heap of (log time, write index, channel id, data, sequence)
+        # the reorder buffer of (log time, write index, channel id, data, sequence): a list in
+        # write order until it first overflows, a heap from then on (a buffer that holds the
+        # whole bag is sorted once when it is closed)
         self._held: List[tuple] = []
+        self._heap = False
         self._flushed = -1  # log time of the last message written to the file
         self._state = 'open'
         self._fh = open(self.partial_path / self.mcap_name, 'xb')
@@ -214,19 +217,36 @@ class BagWriter:
                 f'{self.path}: {self._depth} or more messages with later log times came before '
                 f'it (reorder_depth={self._depth})')
         top.count += 1
-        heapq.heappush(self._held, (t, self._count, top.channel_id, data, top.count & 0xFFFFFFFF))
+        entry = (t, self._count, top.channel_id, data, top.count & 0xFFFFFFFF)
+        if self._heap:
+            heapq.heappush(self._held, entry)
+        else:
+            self._held.append(entry)
         self._count += 1
-        self._start = min(self._start, t)
-        self._end = max(self._end, t)
-        self._flush(self._depth)
+        if t < self._start:
+            self._start = t
+        if t > self._end:
+            self._end = t
+        if len(self._held) > self._depth:
+            self._flush(self._depth)
 
     def _flush(self, keep: int) -> None:
         """Write the oldest held messages to the file until ``keep`` are left."""
-        held = self._held
+        held, add = self._held, self._writer.add_message
+        if not self._heap:
+            if not keep:  # all of them: one sort (ties stay in write order: the write index)
+                held.sort()
+                for t, _, channel_id, data, sequence in held:
+                    add(channel_id, t, data, t, sequence)
+                if held:
+                    self._flushed = held[-1][0]
+                held.clear()
+                return
+            heapq.heapify(held)
+            self._heap = True
         while len(held) > keep:
             t, _, channel_id, data, sequence = heapq.heappop(held)
-            self._writer.add_message(channel_id, log_time=t, data=data, publish_time=t,
-                                     sequence=sequence)
+            add(channel_id, t, data, t, sequence)
             self._flushed = t
 
     def _metadata(self) -> Dict[str, Any]:
