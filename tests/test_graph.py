@@ -53,7 +53,7 @@ def test_names_and_types_on_the_wire():
     assert JOINT_STATES.type_name == "sensor_msgs/msg/JointState"
     assert EFFORT_COMMANDS.type_name == "std_msgs/msg/Float64MultiArray" and not EFFORT_COMMANDS.stamped
     assert [t.name for t in TRIAL_TOPICS] == [
-        "clock", "joint_states", "strain_gauges", "tip_position", "effort_controller/commands",
+        "joint_states", "strain_gauges", "tip_position", "effort_controller/commands",
         "observer/estimate", "controller/diagnostics", "controller/payload_estimate", "plant/ground_truth"]
 
 

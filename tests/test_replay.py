@@ -287,4 +287,4 @@ def test_lockstep_replay_of_a_namespaced_bag_outside_its_namespace_says_where(tr
     out = run_replay(str(bag), "--lockstep", env=ros_env, timeout=30)
     assert out.returncode == 2, out.stdout + out.stderr
     assert ("no plant samples to replay in lockstep (none of /clock, /strain_gauges, /joint_states, "
-            "/tip_position); the bag has /arm1/clock: run the replay in that namespace") in out.stderr
+            "/tip_position); the bag has /arm1/joint_states: run the replay in that namespace") in out.stderr

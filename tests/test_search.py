@@ -158,6 +158,7 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
             types = {c.topic: c.msgtype for c in reader.connections}
             counts = {c.topic: c.msgcount for c in reader.connections}
             assert types["/joint_states"] == "sensor_msgs/msg/JointState"
+            assert "/clock" not in types  # the log times are the clock (ros2 bag play --clock)
             assert types["/effort_controller/commands"] == "std_msgs/msg/Float64MultiArray"
             assert counts["/joint_states"] == n + 1 and counts["/effort_controller/commands"] == n, (
                 trial["index"], counts)
@@ -167,11 +168,11 @@ def test_graph_search_equals_in_process_and_writes_valid_bags(params_file, in_pr
                 if conn.topic == "/controller/diagnostics":
                     assert round(msg.data[0] * 1e9) == t_ns  # data[0]: the sample time
                 elif conn.topic != "/effort_controller/commands":
-                    stamp_ = msg.clock if conn.topic == "/clock" else msg.header.stamp
+                    stamp_ = msg.header.stamp
                     assert stamp_.sec * 10**9 + stamp_.nanosec == t_ns, conn.topic
                 log_times.setdefault(conn.topic, []).append(t_ns)
         for topic, times in log_times.items():
-            expected = samples if topic in ("/clock", "/joint_states", "/strain_gauges", "/tip_position") \
+            expected = samples if topic in ("/joint_states", "/strain_gauges", "/tip_position") \
                 else samples[:n]
             assert sorted(times) == expected, (trial["index"], topic, sorted(times)[:3])
     doctor = BIN / "pymcap-cli"

@@ -13,12 +13,12 @@ recorded type, on its recorded (absolute) name, as the recorded CDR bytes (rclpy
 ``Publisher.publish(bytes)`` publishes a serialized message as is), spaced by the recorded log
 times divided by ``rate``.
 
-Lockstep mode: the recorded plant samples (``clock``, ``plant/ground_truth`` if recorded,
-``strain_gauges``, ``tip_position``, ``joint_states`` of one stamp, see :func:`lockstep_samples`)
-are published one at a time, and the next one only after the consumer's command on
+Lockstep mode: the recorded plant samples (``plant/ground_truth`` if recorded,
+``strain_gauges``, ``tip_position``, ``joint_states`` of one stamp, see :func:`lockstep_samples`,
+each after a ``clock`` of its stamp, recorded or not) are published one at a time, and the next one only after the consumer's command on
 ``effort_controller/commands`` arrived, so a fresh controller computes its own commands for the
 recorded measurements.  These names are resolved in the replay's namespace: a bag recorded from
-an arm in ``/arm1`` (topics ``/arm1/clock`` ...) is replayed in lockstep with ``--ros-args -r __ns:=/arm1``, against a
+an arm in ``/arm1`` (topics ``/arm1/joint_states`` ...) is replayed in lockstep with ``--ros-args -r __ns:=/arm1``, against a
 controller in ``/arm1`` (its ``controller/reset`` is ``/arm1/controller/reset``); no names are
 mapped.  The recorded commands are not republished; the answers are compared with them at the
 end (and written, with the samples, to ``--output`` if given).  Samples the recording left
@@ -48,8 +48,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, PLANT_SAMPLE_TOPICS,
-                               PLANT_TOPIC_ORDER, REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init,
+from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, JOINT_STATES,
+                               PLANT_SAMPLE_TOPICS, PLANT_TOPIC_ORDER, REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init,
                                stamp, subscription)
 from flexarm_sim.parameter_table import Setting
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
@@ -239,7 +239,8 @@ class ReplayNode(Node):
             if not self.samples:
                 optional = {topic.in_namespace(self.get_namespace()) for topic in PLANT_TOPIC_ORDER
                             if topic not in PLANT_SAMPLE_TOPICS}
-                recorded = sorted(t for t in types if t.endswith(f"/{CLOCK.name}") and t != self.clock_topic)
+                joints = JOINT_STATES.in_namespace(self.get_namespace())
+                recorded = sorted(t for t in types if t.endswith(f"/{JOINT_STATES.name}") and t != joints)
                 hint = (f"; the bag has {', '.join(recorded)}: run the replay in that namespace "
                         "(--ros-args -r __ns:=/...)" if recorded else "")
                 raise BagError(cfg.bag, f"no plant samples to replay in lockstep (none of "

@@ -109,8 +109,11 @@ RIG_MOTOR_CURRENT = Topic("rig/motor_current", JointState)
 #: every topic of a converted rig recording
 RIG_TOPICS = (JOINT_STATES, EFFORT_COMMANDS, RIG_HUB_REFERENCE, RIG_DEFLECTION_SIGNAL, RIG_MOTOR_CURRENT)
 
-#: every topic of a trial
-TRIAL_TOPICS = (CLOCK, JOINT_STATES, STRAIN_GAUGES, TIP_POSITION, EFFORT_COMMANDS, OBSERVER_ESTIMATE,
+#: every topic a trial's bag records. Not ``clock``: a trial bag's log times are its samples'
+#: simulated times already (``ros2 bag play --clock`` and flexarm-replay publish the clock from
+#: them), and a recorder on ``clock`` makes the plant's first publish of every sample, on the
+#: lockstep loop's critical path, one to a reader in another process
+TRIAL_TOPICS = (JOINT_STATES, STRAIN_GAUGES, TIP_POSITION, EFFORT_COMMANDS, OBSERVER_ESTIMATE,
                 CONTROLLER_DIAGNOSTICS, PAYLOAD_ESTIMATE, GROUND_TRUTH)
 #: trial topics a trial may leave empty (published only when the controller's or plant's setting is on)
 OPTIONAL_TRIAL_TOPICS = (PAYLOAD_ESTIMATE, GROUND_TRUTH)
