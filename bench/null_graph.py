@@ -5,7 +5,7 @@ strain gauges, joint states, tip position), as CDR bytes of the demo arm's shape
 every command (taken in a thread of its own) with the next sample; a null controller takes the joint states in a thread of its
 own and the strain gauges after them, and answers with the controller node's three topics (command, observer estimate,
 diagnostics), as the controller node does; the search's own recorder (search_node.TrialRecorder,
-in the benchmark process, not writing a bag) takes every trial topic. Same QoS, executors and
+in the benchmark process, not writing a bag) takes every trial topic (all but the clock). Same QoS, executors and
 raw CDR as the nodes; no physics, no control law, no bag writing, no reset between trials. The
 plant runs ``trials`` trials of ``steps`` lockstep round trips back to back and prints the wall
 time of them (from its first sample after everything matched).
@@ -27,9 +27,9 @@ if __name__ == "__main__":  # run as a script: the repository root for `bench`
 from rclpy.node import Node  # noqa: E402
 
 from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock  # noqa: E402
-from flexarm_sim.graph import (CLOCK, COMMAND_QUEUE, CONTROLLER_DIAGNOSTICS, EFFORT_COMMANDS,  # noqa: E402
-                               JOINT_STATES, OBSERVER_ESTIMATE, PLANT_SAMPLE_TOPICS, STRAIN_GAUGES,
-                               TIP_POSITION, TakenSubscription, TakingThread, publisher, run_node, sender)
+from flexarm_sim.graph import (CLOCK, COMMAND_QUEUE, CONTROLLER_DIAGNOSTICS, CONTROLLER_INPUTS,  # noqa: E402
+                               EFFORT_COMMANDS, JOINT_STATES, OBSERVER_ESTIMATE, PLANT_SAMPLE_TOPICS,
+                               STRAIN_GAUGES, TIP_POSITION, TRIAL_TOPICS, TakenSubscription, TakingThread, publisher, run_node, sender)
 
 PERIOD_NS = 1_000_000
 N_JOINTS, N_STRAIN, N_ESTIMATE = 2, 4, 2  # the demo arm (mlcc_table1, 2 modes per link) and controller (1 per link)
@@ -53,7 +53,8 @@ class NullGraphPlant(Node):
                        STRAIN_GAUGES.name: lambda t: strain.encode(t, [0.0] * N_STRAIN),
                        JOINT_STATES.name: lambda t: joints.encode(t, zeros, zeros, zeros),
                        TIP_POSITION.name: lambda t: tip.encode(t, 0.0, 0.0)}
-        self.readers = {CLOCK.name: 1, STRAIN_GAUGES.name: 2, JOINT_STATES.name: 2, TIP_POSITION.name: 1}
+        # the readers each topic waits for: the controller's inputs, the recorder's trial topics
+        self.readers = {topic.name: (topic in CONTROLLER_INPUTS) + (topic in TRIAL_TOPICS) for topic in PLANT_SAMPLE_TOPICS}
         self.step = self.done = 0
         self.start = None
         self.lock = threading.Lock()
