@@ -29,7 +29,8 @@ from rclpy.node import Node  # noqa: E402
 from flexarm_sim.cdr import Float64MultiArrayCodec, JointStateCodec, PointStampedCodec, encode_clock  # noqa: E402
 from flexarm_sim.graph import (CLOCK, COMMAND_QUEUE, CONTROLLER_DIAGNOSTICS, CONTROLLER_INPUTS,  # noqa: E402
                                EFFORT_COMMANDS, JOINT_STATES, OBSERVER_ESTIMATE, PLANT_SAMPLE_TOPICS,
-                               STRAIN_GAUGES, TIP_POSITION, TRIAL_TOPICS, TakenSubscription, TakingThread, publisher, run_node, sender)
+                               STRAIN_GAUGES, TIP_POSITION, TRIAL_TOPICS, TakenSubscription, TakingThread,
+                               publisher, run_node, sender)
 
 PERIOD_NS = 1_000_000
 N_JOINTS, N_STRAIN, N_ESTIMATE = 2, 4, 2  # the demo arm (mlcc_table1, 2 modes per link) and controller (1 per link)
@@ -54,7 +55,8 @@ class NullGraphPlant(Node):
                        JOINT_STATES.name: lambda t: joints.encode(t, zeros, zeros, zeros),
                        TIP_POSITION.name: lambda t: tip.encode(t, 0.0, 0.0)}
         # the readers each topic waits for: the controller's inputs, the recorder's trial topics
-        self.readers = {topic.name: (topic in CONTROLLER_INPUTS) + (topic in TRIAL_TOPICS) for topic in PLANT_SAMPLE_TOPICS}
+        self.readers = {topic.name: (topic in CONTROLLER_INPUTS) + (topic in TRIAL_TOPICS)
+                        for topic in PLANT_SAMPLE_TOPICS}
         self.step = self.done = 0
         self.start = None
         self.lock = threading.Lock()

@@ -15,8 +15,8 @@ times divided by ``rate``.
 
 Lockstep mode: the recorded plant samples (``plant/ground_truth`` if recorded,
 ``strain_gauges``, ``tip_position``, ``joint_states`` of one stamp, see :func:`lockstep_samples`,
-each after a ``clock`` of its stamp, recorded or not) are published one at a time, and the next one only after the consumer's command on
-``effort_controller/commands`` arrived, so a fresh controller computes its own commands for the
+each after a ``clock`` of its stamp, recorded or not) are published one at a time, and the next
+one only after the consumer's command on ``effort_controller/commands`` arrived, so a fresh controller computes its own commands for the
 recorded measurements.  These names are resolved in the replay's namespace: a bag recorded from
 an arm in ``/arm1`` (topics ``/arm1/joint_states`` ...) is replayed in lockstep with ``--ros-args -r __ns:=/arm1``, against a
 controller in ``/arm1`` (its ``controller/reset`` is ``/arm1/controller/reset``); no names are
@@ -49,8 +49,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from flexarm_sim.graph import (CLOCK, CONTROLLER_INPUTS, CONTROLLER_RESET, EFFORT_COMMANDS, JOINT_STATES,
-                               PLANT_SAMPLE_TOPICS, PLANT_TOPIC_ORDER, REPLAY_NODE, STREAM, cdr_stamp_ns, declare_settings, describe, init,
-                               stamp, subscription)
+                               PLANT_SAMPLE_TOPICS, PLANT_TOPIC_ORDER, REPLAY_NODE, STREAM, cdr_stamp_ns,
+                               declare_settings, describe, init, stamp, subscription)
 from flexarm_sim.parameter_table import Setting
 from flexarm_sim.plant_settings import HEARTBEAT_PERIOD
 
