@@ -113,8 +113,10 @@ def run_node_trial(node, n: int) -> None:
     joints = JointStateCodec(JOINTS, 2, 2, 2)
     assert node._on_reset(Trigger.Request(), Trigger.Response()).success
     for k in range(n):
-        node.latest_strain = strain.encode(k * 1_000_000, [0.0] * 4)  # as if taken after the joint states
+        # the sample's strain as if taken already (_take_strain then does not wait for it)
+        node.latest_strain, node.latest_strain_ns = strain.encode(k * 1_000_000, [0.0] * 4), k * 1_000_000
         node._on_joints(joints.encode(k * 1_000_000, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]), time.time_ns())
+    assert node.gate.last_ns == (n - 1) * 1_000_000  # every sample was answered
 
 
 def resident_kb() -> int:
