@@ -156,9 +156,14 @@ def test_lockstep_replay_into_a_fresh_controller_reproduces_the_commands(trial, 
     answers = tmp_path / "answers"
     with NodeProcess("flexarm-controller", "--ros-args", "-p", f"run_duration:={DURATION}",
                      env=ros_env, log_dir=tmp_path) as controller:
+        # the probe takes the fresh controller's commands only once it matched their publisher:
+        # the replay's burst of samples may be over before a late match (CI: 5 s without them)
+        probe.wait_until(lambda: rec.subs[CMD].get_publisher_count() >= 1, timeout=10,
+                         what="the probe matching the fresh controller's commands")
         t0 = time.monotonic()
         out = run_replay(str(trial["bag"]), "--lockstep", "--output", str(answers), env=ros_env)
         elapsed = time.monotonic() - t0
+        assert out.returncode == 0, out.stdout + out.stderr
         probe.wait_until(lambda: len(rec.messages[CMD]) >= N, timeout=5, what="all commands")
         time.sleep(0.1)
         assert controller.alive()

@@ -66,8 +66,8 @@ def _never_called(_msg):
 class TrialRecorder:
     """Raw subscriptions to every trial topic; writes them to the current bag.
 
-    Log time = the simulated time of the sample a message belongs to: the stamp (header or
-    clock) of stamped messages; for commands the sample they answer (the k-th command of a
+    Log time = the simulated time of the sample a message belongs to: the header stamp of
+    stamped messages; for commands the sample they answer (the k-th command of a
     trial answers the sample at k control periods); for diagnostics their data[0], the sample
     time. A stamped topic is recorded from its sample at t = 0 on and each stamp once, so
     neither a sample of the previous trial nor a heartbeat republish of an unanswered sample
