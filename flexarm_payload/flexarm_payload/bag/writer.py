@@ -233,15 +233,15 @@ class BagWriter:
     def _flush(self, keep: int) -> None:
         """Write the oldest held messages to the file until ``keep`` are left."""
         held, add = self._held, self._writer.add_message
+        if not keep:  # all of them: one sort, list or heap (ties stay in write order: the write index)
+            held.sort()
+            for t, _, channel_id, data, sequence in held:
+                add(channel_id, t, data, t, sequence)
+            if held:
+                self._flushed = held[-1][0]
+            held.clear()
+            return
         if not self._heap:
-            if not keep:  # all of them: one sort (ties stay in write order: the write index)
-                held.sort()
-                for t, _, channel_id, data, sequence in held:
-                    add(channel_id, t, data, t, sequence)
-                if held:
-                    self._flushed = held[-1][0]
-                held.clear()
-                return
             heapq.heapify(held)
             self._heap = True
         while len(held) > keep:
