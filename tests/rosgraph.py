@@ -20,6 +20,9 @@ from flexarm_sim.graph import (CONTROLLER_RESET, JOINT_STATES, PLANT_RESET, RESE
                                Topic, stamp_ns, subscription)
 
 BIN = Path(sys.executable).parent
+#: s a node may take to log that it is ready: on a fresh clone its first start compiles its
+#: per-sample kernels (numba) for its arm's shape, about a minute in this VM's slow phases
+START_TIMEOUT = 180
 
 
 class NodeProcess:
@@ -35,7 +38,7 @@ class NodeProcess:
         self._log = open(self.log_path, "w")
         self.proc = subprocess.Popen(self.cmd, env=self.env, stdout=self._log, stderr=subprocess.STDOUT)
         if self.ready:
-            self.wait_for_log(self.ready, timeout=60)
+            self.wait_for_log(self.ready, timeout=START_TIMEOUT)
         return self
 
     def log(self) -> str:

@@ -280,6 +280,10 @@ def test_compiled_run_equals_stepping_and_clamps_like_the_motor():
     run = Simulator(arm, 1e-3)
     run_states, run_applied = run.run(taus)
     assert np.array_equal(run_states, np.array(states)) and np.array_equal(run_applied, np.array(applied))
+    prepared = Simulator(arm, 1e-3)
+    assert prepared.prepare() is prepared  # made ready before its first step (as the plant node does)
+    assert [prepared.step(tau).tolist() for tau in taus] == np.array(applied).tolist()
+    assert np.array_equal(prepared.state, stepped.state)
     assert run.step_count == 300 and np.array_equal(run.state, stepped.state)
     assert np.array_equal(run.tip_position, stepped.tip_position)
     assert np.any(run_applied != taus)  # the envelope was active

@@ -148,6 +148,8 @@ def test_observer_convergence(plant, ctrl_arm, traj):
     for name, gains in (("default", defaults.DEFAULT_OBSERVER_GAINS), ("paper", defaults.PAPER_OBSERVER_GAINS)):
         c = controllers.ClosedLoopController(ctrl_arm, traj, control_period=DT, duration=T,
                                      observer_gains=gains)
+        if name == "paper":  # made ready before its first step, as the controller node does
+            assert c.prepare() is c
         sim = Simulator(plant, DT, substeps=8)
         sim.reset(np.zeros(2))
         c.reset(qd_f_hat=np.full(2, 0.05))     # 0.05 m/s initial estimate error

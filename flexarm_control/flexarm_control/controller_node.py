@@ -53,13 +53,21 @@ STRAIN_WAIT_NS = 50_000_000
 _REBUILD_ON_RESET = {s.name for s in SETTINGS if not s.read_only}
 
 
+def _prepared(controller):
+    """The controller with its compiled per-sample code made ready where it has such
+    (``prepare()``, e.g. ClosedLoopController.prepare): compiled before it answers a sample,
+    not at a trial's first sample."""
+    prepare = getattr(controller, "prepare", None)
+    return controller if prepare is None else prepare()
+
+
 class ControllerNode(Node):
     """The controller: answers each plant sample of a trial once with a torque command."""
 
     def __init__(self):
         super().__init__(CONTROLLER_NODE)
         self.values = with_defaults(declare_settings(self, SETTINGS))
-        self.controller = build_controller(self.values)
+        self.controller = _prepared(build_controller(self.values))
         self.pending = None  # the controller of settings changed since the last reset
         # torque per command unit: commands are torques, or currents I = τ/Ktg where the arm
         # file says motor.command: current (the plant converts back, flexarm_sim.simulator)
@@ -111,7 +119,7 @@ class ControllerNode(Node):
             return SetParametersResult(successful=True)
         candidate = dict(self.values, **changed)
         try:
-            pending = build_controller(candidate)
+            pending = _prepared(build_controller(candidate))
         except (ValueError, OSError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         with self.lock:

@@ -207,12 +207,22 @@ class ClosedLoopController:
         o = self.observer
         self.state = controller_state(self.smc.phi, o.x1, o.x2, o.fhat)
         self._workspace = self.smc.model.workspace()
-        # the samples on the reference grid go through one control_samples generator: its inputs
+        # the samples on the reference grid go through one control_samples generator (made by
+        # prepare()): its inputs
         nj, nf = arm_ctrl.n_joints, arm_ctrl.n_modes
         self._sample = (np.zeros(nj), np.zeros(nj), np.zeros(nf), np.zeros(1, dtype=np.int64))
-        self._on_grid = control_samples(self.law, self.state, self._workspace, *self._sample[:3],
-                                        self.reference.grid, self._sample[3])
+        self._on_grid = None
         self.reset()
+
+    def prepare(self) -> "ClosedLoopController":
+        """Make the compiled per-sample law ready now (numba compiles it, or loads it from its
+        cache, for this model's shape the first time): :meth:`step` does it at its first call
+        otherwise. The controller node calls it before it answers a sample; the compiled trial
+        runner (:func:`flexarm_control.closed_loop.run_closed_loop`) never needs it."""
+        if self._on_grid is None:
+            self._on_grid = control_samples(self.law, self.state, self._workspace, *self._sample[:3],
+                                            self.reference.grid, self._sample[3])
+        return self
 
     def reset(self, qd_f_hat=None):
         """Back to t = 0; x̂1 starts at the first measurement, x̂2 at ``qd_f_hat`` (0)."""
@@ -236,6 +246,7 @@ class ClosedLoopController:
         if ref is self.reference.grid:
             sample_q_r, sample_qd_r, sample_q_f, row = self._sample
             sample_q_r[:], sample_qd_r[:], sample_q_f[:], row[0] = q_r, qd_r, q_f, k
+            self.prepare()
             next(self._on_grid)
         else:  # off the grid: a reference row of its own
             control_sample(self.law, st, self._workspace, np.ascontiguousarray(q_r, dtype=float),

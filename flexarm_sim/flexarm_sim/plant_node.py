@@ -117,7 +117,7 @@ class PlantNode(Node):
         """Apply pending parameters and return to the initial state at t = 0."""
         get = lambda name: self.get_parameter(name).value  # noqa: E731
         arm = self.base_arm.with_payload(get("payload_mass"), get("payload_inertia"))
-        self.sim = Simulator(arm, self.period_ns * 1e-9, **self._sim_settings)
+        self.sim = Simulator(arm, self.period_ns * 1e-9, **self._sim_settings).prepare()
         self.sim.reset(get("initial_joint_positions"), get("initial_joint_velocities"))
         self.rng = np.random.default_rng(get("noise_seed"))
         self.noise = (get("position_noise_std"), get("velocity_noise_std"), get("strain_noise_std"))

@@ -124,14 +124,24 @@ class Simulator:
         self._km = km if apply_envelope else km._replace(clamp=np.zeros(1, dtype=np.int64))
         #: the state [q, q̇], one array for the simulator's life (a step writes it in place)
         self.state = np.zeros(2 * arm.n_dof)
-        # rk4 periods go through one kernels.periods generator: its command, work arrays and outputs
+        # rk4 periods go through one kernels.periods generator (made by prepare()): its command,
+        # work arrays and outputs
         self._command, self._applied = np.zeros(arm.n_joints), np.zeros(arm.n_joints)
         self._tip, self._status = np.zeros(2), np.zeros(1, dtype=np.int64)
-        self._periods = kernels.periods(self.state, self._command, self.control_period, int(self.substeps), self._km,
-                                        float(arm.payload_mass), float(arm.payload_inertia),
-                                        np.empty_like(self.state), self._applied, self._tip, self._status) \
-            if integrator == "rk4" else None
+        self._periods = None
         self.reset()
+
+    def prepare(self) -> "Simulator":
+        """Make the compiled stepping ready now (numba compiles it, or loads it from its cache, for
+        this arm's shape the first time): :meth:`step` does it at its first call otherwise. A node
+        calls it before it answers its first sample; a caller that only reads the simulator's
+        settings and state never pays for it."""
+        if self._periods is None and self.integrator == "rk4":
+            arm = self.arm
+            self._periods = kernels.periods(self.state, self._command, self.control_period, int(self.substeps),
+                                            self._km, float(arm.payload_mass), float(arm.payload_inertia),
+                                            np.empty_like(self.state), self._applied, self._tip, self._status)
+        return self
 
     def reset(self, q0=None, qd0=None) -> None:
         """Back to time 0 at state (q0, q̇0); joint-only vectors leave the modes at rest."""
@@ -184,6 +194,7 @@ class Simulator:
         command = validate_command(tau_command, self.arm.n_joints)
         if self.integrator == "rk4":
             self._command[:] = command
+            self.prepare()
             next(self._periods)
             finite = self._status[0] == kernels.STEP_OK
             applied = self._applied.copy()
