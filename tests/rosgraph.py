@@ -37,8 +37,12 @@ class NodeProcess:
     def __enter__(self) -> "NodeProcess":
         self._log = open(self.log_path, "w")
         self.proc = subprocess.Popen(self.cmd, env=self.env, stdout=self._log, stderr=subprocess.STDOUT)
-        if self.ready:
-            self.wait_for_log(self.ready, timeout=START_TIMEOUT)
+        try:
+            if self.ready:
+                self.wait_for_log(self.ready, timeout=START_TIMEOUT)
+        except BaseException:  # a node that did not come up in time is stopped, never left running
+            self.__exit__(None, None, None)  # (on the test's domain, it would answer later tests)
+            raise
         return self
 
     def log(self) -> str:
