@@ -86,6 +86,7 @@ class Probe:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.messages: dict[str, list] = {}
+        self._since_ns = 0  # messages sent before this (DDS source time) are not kept: clear()
         self._lock = threading.Lock()
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -99,10 +100,19 @@ class Probe:
         """Keep every message on ``topic`` in ``messages[topic.name]``."""
         self.messages[topic.name] = []
 
-        def store(msg, name=topic.name):
+        def store(msg, info, name=topic.name):
             with self._lock:
-                self.messages[name].append(msg)
+                if info["source_timestamp"] >= self._since_ns:
+                    self.messages[name].append(msg)
         subscription(self.node, topic, store, qos)
+
+    def clear(self) -> None:
+        """Forget every message, and every message sent before now that is still on its way
+        (under load DDS delivers a previous trial's last commands late)."""
+        with self._lock:
+            self._since_ns = time.time_ns()
+            for msgs in self.messages.values():
+                msgs.clear()
 
     def count(self, topic: str) -> int:
         with self._lock:
@@ -154,11 +164,9 @@ def run_lockstep_trial(probe: Probe, duration: float) -> dict:
 
     Samples before the trial's t = 0 are the previous trial's (the plant's heartbeat
     republishes its last, unanswered sample), so they are skipped by the lockstep gate, as
-    the search's recorder does. ``probe`` must subscribe /joint_states; all its message
-    lists are cleared first.
+    the search's recorder does. ``probe`` must subscribe /joint_states; it is cleared first.
     """
-    for msgs in probe.messages.values():
-        msgs.clear()
+    probe.clear()
     assert probe.call(Trigger, CONTROLLER_RESET, Trigger.Request()).success
     time.sleep(RESET_SETTLE)  # commands of a running trial reach the plant before its reset
     assert probe.call(Trigger, PLANT_RESET, Trigger.Request()).success

@@ -34,20 +34,6 @@ def probe():
     rclpy.try_shutdown()
 
 
-def clear(probe, quiet=0.3, timeout=10.0):
-    """Forget what the probe received, once it has taken what is still in flight: the previous
-    test's nodes are gone, but under load the probe's executor may not yet have taken all of
-    their samples from DDS (a late one would be counted as this test's)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        before = sum(len(msgs) for msgs in probe.messages.values())
-        time.sleep(quiet)
-        if sum(len(msgs) for msgs in probe.messages.values()) == before:
-            break
-    for msgs in probe.messages.values():
-        msgs.clear()
-
-
 def wait_for_stamp(probe, topic, stamp_at_least_ns, timeout=60):
     probe.wait_until(lambda: probe.messages[topic.name] and
                      stamp_ns(probe.messages[topic.name][-1].header.stamp) >= stamp_at_least_ns,
@@ -62,7 +48,7 @@ def test_a_signal_stops_a_busy_plant_and_controller_cleanly(ros_env, tmp_path, p
     controller_args = ["-p", "run_duration:=1000.0"]
     if mode == "realtime":
         controller_args += ["-p", "time_reference:=first_sample", "-p", "control_period:=0.002"]
-    clear(probe)
+    probe.clear()
     with NodeProcess("flexarm-plant", "--ros-args", *plant_args, env=ros_env, log_dir=tmp_path) as plant, \
             NodeProcess("flexarm-controller", "--ros-args", *controller_args, env=ros_env,
                         log_dir=tmp_path) as controller:
@@ -81,7 +67,7 @@ def test_a_signal_stops_a_busy_plant_and_controller_cleanly(ros_env, tmp_path, p
 def test_a_plant_with_use_sim_time_still_republishes_an_unanswered_sample(ros_env, tmp_path, probe):
     """The heartbeat runs on the steady clock: with use_sim_time the plant's clock stays at its
     own /clock (0: no command comes), which used to stop the heartbeat timer for good."""
-    clear(probe)
+    probe.clear()
     args = ["-p", "use_sim_time:=true", "-p", "heartbeat_period:=0.05"]
     with NodeProcess("flexarm-plant", "--ros-args", *args, env=ros_env, log_dir=tmp_path):
         probe.wait_until(lambda: len(probe.messages[JOINT_STATES.name]) >= 5, timeout=30, what="heartbeat republishes")
@@ -90,7 +76,7 @@ def test_a_plant_with_use_sim_time_still_republishes_an_unanswered_sample(ros_en
 
 def test_the_plant_publishes_the_clock_of_a_sample_first(ros_env, tmp_path, probe):
     """Every sample's /clock is written before its other topics (their DDS source timestamps)."""
-    clear(probe)
+    probe.clear()
     sent = {topic.name: {} for topic in PLANT_SAMPLE_TOPICS}
 
     def keep(name, t_of):
@@ -112,7 +98,7 @@ def test_the_plant_publishes_the_clock_of_a_sample_first(ros_env, tmp_path, prob
 
 def test_a_controller_with_use_sim_time_runs_lockstep_trials_on_the_plants_clock(ros_env, tmp_path, probe):
     duration = 0.5
-    clear(probe)
+    probe.clear()
     with NodeProcess("flexarm-plant", "--ros-args", env=ros_env, log_dir=tmp_path), \
             NodeProcess("flexarm-controller", "--ros-args", "-p", "use_sim_time:=true",
                         "-p", f"run_duration:={duration}", env=ros_env, log_dir=tmp_path):
@@ -136,7 +122,7 @@ def controller(ros_env, tmp_path, probe):
         probe.wait_for_subscribers(probe.fake_joints)
         probe.wait_for_subscribers(probe.fake_strain)
         assert probe.call(Trigger, CONTROLLER_RESET, Trigger.Request()).success
-        clear(probe)
+        probe.clear()
         yield node
 
 
@@ -196,7 +182,7 @@ def test_a_reset_after_the_waypoints_file_is_gone_keeps_the_controller_alive(ros
         assert not refused.successful and "waypoints file not found" in refused.reason
         reply = probe.call(Trigger, CONTROLLER_RESET, Trigger.Request())
         assert reply.success and node.alive(), node.log()
-        clear(probe)
+        probe.clear()
         assert len(answered_after(probe, 0, 0)) == 1  # the trial starts: sample 0 answered
         assert node.alive()
 
@@ -224,7 +210,7 @@ def test_a_flood_of_commands_is_applied_in_full(ros_env, tmp_path, probe):
                          log_dir=tmp_path):
             # the probe's own subscription to the commands counts too: wait for the plant's as well
             probe.wait_until(lambda: publisher.get_subscription_count() > 1, what="the plant's subscription")
-            clear(probe)
+            probe.clear()
             for _ in range(flood):
                 publisher.publish(Float64MultiArray(data=[0.0, 0.0]))
             wait_for_stamp(probe, JOINT_STATES, flood * 1_000_000, timeout=120)
