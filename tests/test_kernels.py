@@ -79,3 +79,38 @@ def test_stack_arrays_have_the_shape_asked_for_and_are_c_contiguous():
     shape, strides, contiguous, total = fill((0,) * 3)
     assert shape == (2, 3) and strides == (24, 8) and contiguous
     assert total == 10 + 11 + 12
+
+
+def test_numbas_inliner_copies_a_callees_scope_once_per_copy():
+    from numba import njit
+    from numba.core import inline_closurecall
+    from numba.core.compiler import run_frontend
+    from flexarm_sim import jit_cache
+
+    assert isinstance(inline_closurecall.copy, jit_cache._BlockCopier)  # installed for this numba
+
+    def branchy(x):
+        y = 0.0
+        for i in range(3):
+            if x > i:
+                y += x
+            else:
+                y -= 1.0
+        return y
+
+    blocks = run_frontend(branchy).blocks
+    copier = inline_closurecall.copy
+    copies = [copier.deepcopy(block) for block in blocks.values()]
+    again = [copier.deepcopy(block) for block in copies]
+    copier.memos.clear()
+    assert len(blocks) > 3 and len({id(c.scope) for c in copies}) == 1 and len({id(c.scope) for c in again}) == 1
+    assert copies[0].scope is not next(iter(blocks.values())).scope and again[0].scope is not copies[0].scope
+    assert [list(map(str, c.body)) for c in copies] == [list(map(str, b.body)) for b in blocks.values()]
+
+    inner = njit(inline='always')(branchy)
+
+    @njit
+    def outer(x):
+        return inner(x) + inner(x + 1.0)
+
+    assert outer(1.5) == branchy(1.5) + branchy(2.5)

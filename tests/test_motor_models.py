@@ -130,8 +130,7 @@ def test_symbolic_dynamics_carry_the_coulomb_friction():
     M, h = mass_bias_np(km, 1.0, 0.01, q, qd)
     _, h0 = mass_bias_np(FlexibleArm(ArmParams.from_yaml("mlcc_table1")).kernel_model, 1.0, 0.01, q, qd)
     for k in range(4):
-        Mk, hk = np.empty((n, n)), np.empty(n)
-        kernels.mass_bias(q[:, k], qd[:, k], km, 1.0, 0.01, Mk, hk, np.empty(3))
+        _, hk = arm.mass_bias(q[:, k], qd[:, k])
         np.testing.assert_allclose(h[k], hk, rtol=0, atol=1e-12 * max(1, np.abs(hk).max()))
         np.testing.assert_allclose(h[k, :2] - h0[k, :2], 2.5 * np.tanh(qd[:2, k] / 0.05), rtol=1e-10)
     import casadi as ca

@@ -5,7 +5,6 @@ import warnings
 import numpy as np
 import pytest
 
-from flexarm_sim import kernels
 from flexarm_sim.model import FlexibleArm
 from flexarm_sim.params import ArmParams
 from flexarm_sim.symbolic import mass_bias_np
@@ -48,8 +47,7 @@ def test_numpy_dynamics_equal_numba_kernel(name):
     q, qd = rng.normal(size=(n, 5)), rng.normal(size=(n, 5))
     M, h = mass_bias_np(arm.kernel_model, arm.payload_mass, arm.payload_inertia, q, qd)
     for k in range(5):
-        Mk, hk, out = np.empty((n, n)), np.empty(n), np.empty(3)
-        kernels.mass_bias(q[:, k], qd[:, k], arm.kernel_model, 1.7, 0.02, Mk, hk, out)
+        Mk, hk = arm.mass_bias(q[:, k], qd[:, k])
         np.testing.assert_allclose(M[k], Mk, rtol=0, atol=1e-12 * max(1, np.abs(Mk).max()))
         np.testing.assert_allclose(h[k], hk, rtol=0, atol=1e-12 * max(1, np.abs(hk).max()))
 

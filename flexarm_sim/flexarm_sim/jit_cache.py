@@ -19,17 +19,23 @@ would never release it: it fills one it is given).
 
 :func:`stack_array` gives compiled code a work array of a size known at compile time on its own
 stack: no allocation and no reference counts, and the compiler knows it aliases nothing.
+
+Importing it also makes numba's inliner copy less (:func:`_copy_inlined_ir_once_per_scope`): the
+kernels inline their callees (``inline='always'``) several levels deep, and most of their compile
+time was numba copying the callees' IR. The compiled code is the same, only made faster.
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import math
 import os
 import sys
 
+import numba
 from numba import types
-from numba.core import cgutils
+from numba.core import cgutils, inline_closurecall, ir
 from numba.core.registry import CPUDispatcher
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
@@ -107,3 +113,44 @@ def refresh_on_change(module_name: str, depends_on) -> None:
             f.write(digest)
     except OSError:  # pragma: no cover - a read-only cache only costs compile time
         pass
+
+
+class _BlockCopier:
+    """What numba's inliner module sees as the ``copy`` module. Its InlineWorker.inline_ir copies
+    the IR of the function it inlines twice, one ``copy.deepcopy(block)`` per block; a block's
+    variables refer to the function's scope, which holds every variable of the function, so
+    each block's copy copied the whole scope again (quadratic in the function's size, and the
+    inlined functions here have inlined callees of their own). Here the blocks of one scope are
+    copied with one memo, as ``copy.deepcopy(blocks)`` would copy them: each copy of an IR is
+    the same structure as before, its blocks sharing one scope as the original's do."""
+
+    def __init__(self):
+        self.memos = {}  # id of a scope being copied -> the memo of its blocks' copies
+
+    def deepcopy(self, block, memo=None):
+        if memo is None and isinstance(block, ir.Block):
+            memo = self.memos.setdefault(id(block.scope), {})
+        return copy.deepcopy(block, memo)
+
+
+def _copy_inlined_ir_once_per_scope() -> None:
+    """Install :class:`_BlockCopier` for numba's InlineWorker.inline_ir, whose memos last one
+    call (numba compiles under its compiler lock: one inline_ir at a time). Only for the numba
+    it was written for (0.68, where that IR copy is the module's one use of ``copy``); with
+    another numba, compiling is only slower."""
+    worker = inline_closurecall.InlineWorker
+    if not numba.__version__.startswith("0.68.") or inline_closurecall.copy is not copy:
+        return
+    copier = _BlockCopier()
+    inline_ir = worker.inline_ir
+
+    def inline_ir_copying_once(*args, **kwargs):
+        try:
+            return inline_ir(*args, **kwargs)
+        finally:
+            copier.memos.clear()
+    inline_closurecall.copy = copier
+    worker.inline_ir = inline_ir_copying_once
+
+
+_copy_inlined_ir_once_per_scope()
