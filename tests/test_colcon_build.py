@@ -111,6 +111,11 @@ def test_sim_config_installed(colcon_ws):
     assert sorted(cfg.glob('*.yaml')), f'no config/*.yaml installed in {cfg}'
 
 
+def test_fastdds_profile_installed_beside_the_graph_module(colcon_ws):
+    package = colcon_ws / 'install' / 'flexarm_sim' / PY_SITE / 'flexarm_sim'
+    assert (package / 'graph.py').is_file() and (package / 'fastdds_profile.xml').is_file()
+
+
 def _installed_env(colcon_ws, ros_env_factory):
     """The environment ``source install/setup.bash`` gives: the packages' site folders first on
     PYTHONPATH, their prefixes on AMENT_PREFIX_PATH."""

@@ -12,8 +12,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from flexarm_sim.graph import (CLOCK, CONTROLLER_RESET, EFFORT_COMMANDS, JOINT_STATES, PLANT_SAMPLE_TOPICS,
-                               RELIABLE, STRAIN_GAUGES, service_name, stamp, stamp_ns)
+from flexarm_sim.graph import (CLOCK, CONTROLLER_RESET, EFFORT_COMMANDS, FASTDDS_PROFILE, FASTDDS_PROFILE_VARIABLES,
+                               JOINT_STATES, PLANT_SAMPLE_TOPICS, RELIABLE, STRAIN_GAUGES, service_name, stamp,
+                               stamp_ns)
 from rosgraph import NodeProcess, Probe, run_lockstep_trial, run_to_exit
 
 pytestmark = pytest.mark.ros
@@ -234,10 +235,27 @@ def test_choices_are_described_and_enforced_on_a_running_node(ros_env, tmp_path,
 
 # ------------------------------------------------------------------ discovery
 def test_a_node_without_a_discovery_range_stays_on_this_machine_and_says_so(ros_env, tmp_path):
-    env = {k: v for k, v in ros_env.items() if k != "ROS_AUTOMATIC_DISCOVERY_RANGE"}
+    unset = ("ROS_AUTOMATIC_DISCOVERY_RANGE", *FASTDDS_PROFILE_VARIABLES)
+    env = {k: v for k, v in ros_env.items() if k not in unset}
     with NodeProcess("flexarm-plant", env=env, log_dir=tmp_path) as plant:
         plant.wait_for_log("ROS_AUTOMATIC_DISCOVERY_RANGE not set: using LOCALHOST discovery")
-    with NodeProcess("flexarm-plant", env=dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+        plant.wait_for_log(f"FASTRTPS_DEFAULT_PROFILES_FILE not set: using {FASTDDS_PROFILE}")
+    with NodeProcess("flexarm-plant", env=dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                                               FASTRTPS_DEFAULT_PROFILES_FILE=str(FASTDDS_PROFILE)),
                      log_dir=tmp_path) as plant:
-        time.sleep(0.5)
+        plant.wait_for_log("plant ready")
         assert "ROS_AUTOMATIC_DISCOVERY_RANGE not set" not in plant.log()
+        assert "PROFILES_FILE not set" not in plant.log()
+
+
+def test_the_default_fastdds_profile_only_shortens_the_announcement_period():
+    """The profile graph.init loads parses, is Fast DDS's default participant profile, and sets
+    nothing but the participant announcement period (to below a second)."""
+    import xml.etree.ElementTree as ET
+    ns = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    (participant,) = ET.parse(FASTDDS_PROFILE).getroot().findall("dds:profiles/dds:participant", ns)
+    assert participant.get("is_default_profile") == "true"
+    leaves = [element for element in participant.iter() if len(element) == 0]
+    assert [leaf.tag.split("}")[1] for leaf in leaves] == ["sec", "nanosec"]
+    period = participant.find("dds:rtps/dds:builtin/dds:discovery_config/dds:leaseAnnouncement", ns)
+    assert 0 < int(period.find("dds:sec", ns).text) + int(period.find("dds:nanosec", ns).text) * 1e-9 < 1.0

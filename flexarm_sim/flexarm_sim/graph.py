@@ -407,6 +407,10 @@ def _params_of(path, keys) -> dict:
 # ------------------------------------------------------------------ running a node
 #: the discovery range a node takes when ROS_AUTOMATIC_DISCOVERY_RANGE is not set (this machine only)
 DEFAULT_DISCOVERY_RANGE = "LOCALHOST"
+#: the Fast DDS profile a node loads when no profile file is set (the file says what it changes)
+FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
+#: the variables naming a Fast DDS profile file (Fast DDS 2, as in Jazzy; Fast DDS 3)
+FASTDDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
 class _Signals:
@@ -434,23 +438,28 @@ def init(args=None) -> str | None:
     """rclpy.init for a flexarm process; returns a line for the node's log, or None.
 
     Discovery stays on this machine unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise
-    (it is set to LOCALHOST when unset, before rcl reads it). BLAS runs in the calling thread
+    (it is set to LOCALHOST when unset, before rcl reads it); Fast DDS loads
+    :data:`FASTDDS_PROFILE` unless a profile file is set. BLAS runs in the calling thread
     only (:data:`NODE_BLAS_THREADS`). rclpy's signal handlers are not
     installed: SIGINT and SIGTERM end :func:`spin` in the main thread, or raise
     KeyboardInterrupt there when it does something else (the search), so that the process stops
     its executor and destroys its node while the context is still valid (rclpy's own handler
     shuts the context down under a running callback: "publisher's context is invalid").
     """
-    note = None
+    notes = []
     if not os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DEFAULT_DISCOVERY_RANGE
-        note = (f"ROS_AUTOMATIC_DISCOVERY_RANGE not set: using {DEFAULT_DISCOVERY_RANGE} discovery "
-                "(set it to SUBNET to reach other machines)")
+        notes.append(f"ROS_AUTOMATIC_DISCOVERY_RANGE not set: using {DEFAULT_DISCOVERY_RANGE} discovery "
+                     "(set it to SUBNET to reach other machines)")
+    if not any(os.environ.get(name) for name in FASTDDS_PROFILE_VARIABLES):
+        os.environ[FASTDDS_PROFILE_VARIABLES[0]] = str(FASTDDS_PROFILE)
+        notes.append(f"{FASTDDS_PROFILE_VARIABLES[0]} not set: using {FASTDDS_PROFILE} "
+                     "(participant announcements every 0.25 s)")
     threadpool_limits(NODE_BLAS_THREADS, user_api="blas")
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, _Signals.handle)
-    return note
+    return "; ".join(notes) or None
 
 
 def make_executor():
