@@ -329,11 +329,18 @@ class SearchNode(Node):
                             if value.type != ParameterType.PARAMETER_NOT_SET}  # not set: the node has no such parameter
         return values
 
-    def set_remote(self, node: str, name: str, value: float):
-        future = self._parameter_client(node).set_parameters([Parameter(name, value=float(value))])
-        (result,) = self._result(future, f"{node}/set_parameters").results
-        if not result.successful:
-            raise ValueError(f"{node} refused {name}={value}: {result.reason}")
+    def set_remote(self, wanted: dict) -> None:
+        """Set parameters of several nodes (node name → {parameter name: value}); the requests
+        go out together, so the nodes check and apply them at the same time (the controller
+        builds its new controller then); ValueError naming the first value refused."""
+        futures = {node: self._parameter_client(node).set_parameters(
+            [Parameter(name, value=float(value)) for name, value in values.items()])
+            for node, values in wanted.items()}
+        for node, future in futures.items():
+            results = self._result(future, f"{node}/set_parameters").results
+            for (name, value), result in zip(wanted[node].items(), results):
+                if not result.successful:
+                    raise ValueError(f"{node} refused {name}={value}: {result.reason}")
 
     def reset(self, node: str):
         client, name = self.reset_clients[node], service_name(node, RESET)
@@ -361,10 +368,10 @@ class SearchNode(Node):
     def graph_trial(self, config: SearchConfig, payload: float, index: int):
         """One closed-loop trial through the graph: (verdict, bag path or None)."""
         bag_path = self.output_dir / "trials" / f"trial_{index:03d}_{payload:.4f}kg"
-        self.set_remote(self.plant, "payload_mass", payload)
+        wanted = {self.plant: {"payload_mass": payload}}
         if config.controller_follows_payload:
-            self.set_remote(self.controller, "payload_estimate",
-                            config.controller_settings(payload)["payload_estimate"])
+            wanted[self.controller] = {"payload_estimate": config.controller_settings(payload)["payload_estimate"]}
+        self.set_remote(wanted)
         self.reset(self.controller)  # from now on it answers only a new trial's sample at t = 0 ...
         time.sleep(RESET_SETTLE)  # ... and the commands it sent before have reached the plant
         n = int(round(config.duration * 1e9 / self.period_ns))

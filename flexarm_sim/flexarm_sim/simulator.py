@@ -9,7 +9,6 @@ of the period (:mod:`flexarm_sim.motor`; the RK4 path limits at every stage).
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from . import kernels
 from .model import FlexibleArm
@@ -238,6 +237,8 @@ class Simulator:
         return states, applied
 
     def _dop853(self, state, command):
+        from scipy.integrate import solve_ivp  # here: the reference integrator only (a slow import)
+
         arm = self.arm
         n, nj = arm.n_dof, arm.n_joints
         tau_of = (lambda qd: clamp_torque(self.limits.command_gain * command, qd[:nj], self.limits)) \

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import heapq
+import json
 import operator
 import os
 import shutil
@@ -54,7 +56,15 @@ class _Topic:
     def qos_yaml(self) -> str:
         # The channel metadata holds the profiles as a YAML *string*
         # (rosbag2_storage::serialize_rclcpp_qos_vector); metadata.yaml v9 holds a list.
-        return dump_yaml(self.qos).rstrip('\n') if self.qos else '[]'
+        return _yaml_of_json(json.dumps(self.qos)).rstrip('\n') if self.qos else '[]'
+
+
+@functools.lru_cache(maxsize=64)
+def _yaml_of_json(text: str) -> str:
+    """dump_yaml of the value of JSON ``text``, cached: a bag's channels share a few QoS
+    profiles, and a YAML dump costs milliseconds per channel (a trial's bag is made in its
+    critical path)."""
+    return dump_yaml(json.loads(text))
 
 
 class BagWriter:
