@@ -454,7 +454,7 @@ def init(args=None) -> str | None:
     if not any(os.environ.get(name) for name in FASTDDS_PROFILE_VARIABLES):
         os.environ[FASTDDS_PROFILE_VARIABLES[0]] = str(FASTDDS_PROFILE)
         notes.append(f"{FASTDDS_PROFILE_VARIABLES[0]} not set: using {FASTDDS_PROFILE} "
-                     "(participant announcements every 0.25 s)")
+                     "(Fast DDS's defaults with a shorter participant announcement period)")
     threadpool_limits(NODE_BLAS_THREADS, user_api="blas")
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     for signum in (signal.SIGINT, signal.SIGTERM):
