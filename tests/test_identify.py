@@ -253,6 +253,45 @@ def test_synthetic_tip_inertia_and_coulomb_recovered():
         assert s < abs(x0 - true) / 5.0, (p.name, s, x0, true)
 
 
+def _sensed(params: ArmParams) -> dict:
+    """The open-loop run of ``params`` as its sensors read it (encoder angles, gauge readings)."""
+    from flexarm_sim.sensors import SensorMap
+    arm = FlexibleArm(params)
+    states, _ = Simulator(arm, DT, apply_envelope=False).run(TAUS)
+    sensors, n = SensorMap(arm), arm.n_dof
+    readings = [sensors.read(x[:n], x[n:]) for x in states[1:]]
+    angles, strains = np.array([r[0] for r in readings]), np.array([r[2] for r in readings])
+    return {"q1": angles[:, 0], "q2": angles[:, 1], "strain1": strains[:, 0], "strain2": strains[:, 1]}
+
+
+def test_synthetic_gauge_gain_recovered_and_written_to_the_arm_file(tmp_path):
+    """A gauge's calibration (``gauge_gain``, off by default) is fitted with the beam it reads, and
+    the identified arm file carries it in its sensors section."""
+    gauges = [{"link": 1, "position": 0.0, "gain": -1.0}, {"link": 2, "position": 0.05, "gain": -1.0}]
+    documented = dataclasses.replace(small_arm(), sensors={"encoders": [{"joint": 1}, {"joint": 2}],
+                                                           "strain_gauges": gauges})
+    assert not any(p.default for p in ident.parameters_of(documented) if p.name.startswith("gauge_gain"))
+    params = ident.select(documented, ["ei_factor2", "gauge_gain2"])
+    truth = ident.apply(documented, params, [0.8, 1.9])
+    assert truth.sensors.strain_gauges[1].gain == pytest.approx(-1.9) and truth.sensors.strain_gauges[0].gain == -1.0
+    clean = _sensed(truth)
+    rng = np.random.default_rng(13)
+    measured = {n: v + rng.normal(0.0, 0.02 * float(np.sqrt(np.mean(v ** 2))), v.size) for n, v in clean.items()}
+    result = ident.identify(documented, _sensed, ident.Target.from_signals(measured), params)
+    for p, x0, x, sd, true in zip(result.parameters, result.initial, result.estimate, result.std_error, (0.8, 1.9)):
+        assert abs(x - true) < 4.0 * sd, (p.name, x, true, sd)
+        assert sd < abs(x0 - true) / 5.0, (p.name, sd, x0, true)
+    src = tmp_path / "sensed.yaml"
+    doc = {"name": "sensed", "links": [dataclasses.asdict(link) for link in documented.links],
+           "joints": [dataclasses.asdict(joint) for joint in documented.joints],
+           "sensors": {"encoders": [{"joint": 1}, {"joint": 2}], "strain_gauges": gauges}}
+    src.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out = write_identified_arm(src, tmp_path / "sensed_identified.yaml", result, "synthetic", "2026-12-22")
+    record = yaml.safe_load(out.read_text())["sensors"]["strain_gauges"][1]["gain"]
+    assert record["value"] == pytest.approx(-result.estimate[1]) and "documented: -1.0" in record["note"]
+    assert ArmParams.from_yaml(out).sensors.strain_gauges[1].gain == result.arm.sensors.strain_gauges[1].gain
+
+
 # ------------------------------------------------------------------------- the shipped recordings
 FACTORY = "/work/shared/realarm/quanser_2dsfl/factory"
 

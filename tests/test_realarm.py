@@ -260,7 +260,10 @@ def test_arm_file_values_follow_config_2dslf():
     assert arm.links[0].modal_damping == c["B12"]
     for j, s in enumerate("12"):
         joint, motor = arm.joints[j], arm.joints[j].motor
-        assert joint.hub_inertia == pytest.approx(c[f"J{s}1"], **rel)
+        # J11, J21 = Kg² Jm + Jfix: the rotor turns relative to its stator, the fixture with the link
+        assert joint.hub_inertia == pytest.approx(c[f"J{s}fix"], **rel)
+        assert motor.rotor_inertia == c[f"Jm{s}"]
+        assert joint.hub_inertia + motor.gear_ratio**2 * motor.rotor_inertia == pytest.approx(c[f"J{s}1"], **rel)
         assert joint.viscous_friction == c[f"B{s}1"]
         assert motor.gear_ratio == c[f"Kg{s}"] and motor.torque_constant == c[f"Kt{s}"]
         assert motor.back_emf_constant == c[f"Km{s}"] and motor.voltage_limit == c["V_MAX"]

@@ -34,7 +34,7 @@ links:
       offset: {value: 0.0, unit: m, source: "assumption: the block's centre on the link-2 tip (J22_meas puts it at L22 = 0.202 m ~ L2)"}
 joints:
   - mass: {value: 0.0, unit: kg, source: "the shoulder drive is fixed to the base"}
-    hub_inertia: {value: 0.06353616, unit: kg m^2, source: "config_2dslf.m J11 = Kg1^2*Jm1 + J1fix = 100^2*6.28e-6 + 0.00073616 (its comment 0.0109 is stale)"}
+    hub_inertia: {value: 0.00073616, unit: kg m^2, source: "config_2dslf.m J1fix (the drive's output side; its J11 = Kg1^2*Jm1 + J1fix adds the rotor, here the motor's rotor_inertia)"}
     viscous_friction: {value: 4.0, unit: N m s/rad, source: "config_2dslf.m B11 (adjusted from open-loop step response, at the drive #1 output)"}
     coulomb_friction: {value: 0.0, unit: N m, source: "assumption: none documented"}
     coulomb_velocity: {value: 0.01, unit: rad/s, source: "assumption: regularisation speed of the (zero) Coulomb term"}
@@ -47,9 +47,10 @@ joints:
       current_limit: {value: 0.94, unit: A, source: "README: the supplied controller limits the shoulder current to +-0.94 A"}
       voltage_limit: {value: 28.0, unit: V, source: "config_2dslf.m V_MAX (AMPAQ maximum output voltage)"}
       resistance: {value: 2.5, unit: ohm, source: "assumption: not given in config_2dslf.m; a typical armature resistance for a 0.119 N m/A motor"}
+      rotor_inertia: {value: 6.28e-6, unit: kg m^2, source: "config_2dslf.m Jm1 (at the motor #1 shaft)"}
       command: current
   - mass: {value: 0.0, unit: kg, source: "the elbow drive's mass is link 1's tip body"}
-    hub_inertia: {value: 0.00301955, unit: kg m^2, source: "config_2dslf.m J21 = Kg2^2*Jm2 + J2fix = 50^2*1.03e-6 + 0.00044455"}
+    hub_inertia: {value: 0.00044455, unit: kg m^2, source: "config_2dslf.m J2fix (the drive's output side; its J21 = Kg2^2*Jm2 + J2fix adds the rotor, here the motor's rotor_inertia: it turns relative to link 1's tip, not with link 2)"}
     viscous_friction: {value: 1.5, unit: N m s/rad, source: "config_2dslf.m B21 (adjusted from open-loop step response, at the drive #2 output)"}
     coulomb_friction: {value: 0.0, unit: N m, source: "assumption: none documented"}
     coulomb_velocity: {value: 0.01, unit: rad/s, source: "assumption: regularisation speed of the (zero) Coulomb term"}
@@ -62,6 +63,7 @@ joints:
       current_limit: {value: 1.2, unit: A, source: "README: the supplied controller limits the elbow current to +-1.2 A"}
       voltage_limit: {value: 28.0, unit: V, source: "config_2dslf.m V_MAX"}
       resistance: {value: 5.0, unit: ohm, source: "assumption: not given in config_2dslf.m; a typical armature resistance for a 0.0232 N m/A motor"}
+      rotor_inertia: {value: 1.03e-6, unit: kg m^2, source: "config_2dslf.m Jm2 (at the motor #2 shaft)"}
       command: current
 payload:
   mass: {value: 0.0, unit: kg, source: "the recordings carry no payload beyond the end block (link 2's tip body)"}

@@ -5,7 +5,8 @@ Generalised coordinates ``q = [q_1..q_n, q_11..q_1m1, q_21..]``: joint angles
 (q = [q_r; q_f], eq. 1–2), Yao 1993 (z, eq. 5) and Robotica 2009 (Q, eq. 3).
 The model is the Lagrangian assumed-modes model of those papers with payload
 mass and rotary inertia at the tip, lumped joint masses and hub inertias
-(Yao 1993 eq. 1–2) and rigid tip bodies carried by the links' tip frames; see :mod:`flexarm_sim.kernels` for the formulation.
+(Yao 1993 eq. 1–2), rigid tip bodies carried by the links' tip frames and geared motors'
+rotors turning relative to their stators; see :mod:`flexarm_sim.kernels` for the formulation.
 """
 
 from __future__ import annotations
@@ -46,8 +47,9 @@ def tip_loads(params: ArmParams) -> list[tuple[float, float, float]]:
             body = links[k].tip_body
             if body is not None:
                 bodies.append((body.mass, start + body.offset, body.inertia))
-            if k + 1 < len(links):
-                bodies.append((joints[k + 1].mass, start, joints[k + 1].hub_inertia))
+            if k + 1 < len(links):  # the next joint, locked: its rotor turns with the tip frame too
+                bodies.append((joints[k + 1].mass, start,
+                               joints[k + 1].hub_inertia + joints[k + 1].drive.rotor_inertia))
         bodies.append((params.payload.mass, start, params.payload.inertia))
         loads.append((sum(m for m, _, _ in bodies), sum(m * x for m, x, _ in bodies),
                       sum(j + m * x * x for m, x, j in bodies)))
@@ -166,8 +168,14 @@ class FlexibleArm:
 
         pt_start, pt_zeta, pt_w = pack(pts)
         gp_start, gp_zeta, gp_w = pack(gpts)
-        # hub i rotates with link i; a tip body with its link's tip frame (θ_i + α_i)
+        # hub i rotates with link i; a tip body with its link's tip frame (θ_i + α_i); a geared
+        # rotor with its stator (the frame joint i is mounted on, at angle θ_i − q_i) plus K_g q_i
         rot = [(angle[i], j.hub_inertia) for i, j in enumerate(p.joints) if j.hub_inertia > 0.0]
+        for i, j in enumerate(p.joints):
+            if j.drive.rotor_inertia > 0.0:
+                rotor = angle[i].copy()
+                rotor[i] += j.drive.gear_ratio - 1.0
+                rot.append((rotor, j.drive.rotor_inertia))
         rot += [(angle[i] + slope[i], lp.tip_body.inertia) for i, lp in enumerate(p.links)
                 if lp.tip_body is not None and lp.tip_body.inertia > 0.0]
         rot_omega = np.array([row for row, _ in rot])

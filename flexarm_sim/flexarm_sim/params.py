@@ -126,7 +126,11 @@ class MotorParams:
     ``torque_speed``: ``stall_torque`` (N m), ``no_load_speed`` (rad/s) (MLCC eq. 42–43).
     ``current``: current amplifier and DC motor, τ = efficiency·torque_constant·gear_ratio·I,
     |I| ≤ current_limit, voltage_limit ≥ resistance·I + back_emf_constant·gear_ratio·q̇
-    (Quanser ``config_2dslf.m``). ``command``: what the effort command carries (torque or current).
+    (Quanser ``config_2dslf.m``); ``rotor_inertia`` J_m (kg m², at the motor shaft, optional): the
+    rotor spins at gear_ratio·q̇ relative to the stator, which rides on the frame the joint is
+    mounted on (the previous link's tip), so it is not a hub inertia of the driven link: its
+    kinetic energy is ½ J_m (gear_ratio·q̇_j + ω_stator)² (:class:`flexarm_sim.model.FlexibleArm`).
+    ``command``: what the effort command carries (torque or current).
     """
 
     type: str = "torque_speed"
@@ -139,6 +143,7 @@ class MotorParams:
     current_limit: float = None
     voltage_limit: float = None
     resistance: float = None
+    rotor_inertia: float = 0.0
     command: str = "torque"
 
     def __post_init__(self):
@@ -152,8 +157,12 @@ class MotorParams:
         missing = [name for name in needed if getattr(self, name) is None]
         if missing:
             raise ParameterError(f"a {self.type} motor needs {missing}")
-        extra = [f.name for f in dataclasses.fields(self) if f.name not in needed + ("type", "command", "efficiency")
+        _check_fields(self, {"rotor_inertia": _non_negative})
+        optional = ("type", "command", "efficiency", "rotor_inertia")
+        extra = [f.name for f in dataclasses.fields(self) if f.name not in needed + optional
                  and getattr(self, f.name) is not None]
+        if self.type != "current" and self.rotor_inertia != 0.0:
+            extra.append("rotor_inertia")  # it needs the gear ratio: a line motor's goes in hub_inertia
         if extra:
             raise ParameterError(f"a {self.type} motor takes no {extra}")
         _check_fields(self, {name: _positive for name in needed})
@@ -187,8 +196,9 @@ class JointParams:
     line, MLCC paper eq. 42–43) or ``motor`` (a :class:`MotorParams`, or its mapping).
     ``mass`` is lumped at the joint (for joint i > 1: at the tip of link
     i − 1, Yao 1993 M_i); ``hub_inertia`` rotates with the link the joint
-    drives; ``viscous_friction`` acts on the joint rate; ``coulomb_friction`` τ_c
-    acts as τ_c tanh(q̇/``coulomb_velocity``) (a smooth regularisation of τ_c sign(q̇)).
+    drives (a geared motor's rotor does not: its ``rotor_inertia``); ``viscous_friction``
+    acts on the joint rate; ``coulomb_friction`` τ_c acts as τ_c tanh(q̇/``coulomb_velocity``)
+    (a smooth regularisation of τ_c sign(q̇)).
     """
 
     stall_torque: float = None

@@ -38,7 +38,7 @@ from flexarm_sim.params import ArmParams, ParameterError
 @dataclass(frozen=True)
 class Identifiable:
     """One row of the table: ``{i}`` in ``name`` and ``field`` is the 1-based / 0-based index of
-    a link (``per="link"``) or joint (``per="joint"``); ``per="arm"`` with ``field`` containing
+    a link (``per="link"``), joint (``per="joint"``) or strain gauge (``per="gauge"``); ``per="arm"`` with ``field`` containing
     ``[*]`` sets that field on every link. ``relative``: bounds and scale are multiples of the
     arm file's value (a ``value`` parameter whose arm-file value is 0 is then unavailable)."""
 
@@ -57,7 +57,9 @@ class Identifiable:
 #: depend on EI/ρ, so with an EI factor per link it is identified only through the link masses
 #: (small against tip bodies); ask for it with ``--params``. ``coulomb_velocity`` (off by default):
 #: a smaller v_c sticks harder (a hub under a torque below τ_c creeps at about v_c) and costs
-#: substeps (the plant's rule counts the slope τ_c/v_c).
+#: substeps (the plant's rule counts the slope τ_c/v_c). ``gauge_gain`` (off by default): a gauge's
+#: calibration (Quanser's strain per volt is "estimated"); it scales the simulated reading, which a
+#: full-state feedback loop feeds back.
 IDENTIFIABLE = (
     Identifiable("density", "plate density / the arm file's (scales every link's linear_density)",
                  "links[*].linear_density", "arm", "scale", (0.5, 2.0), 0.1, default=False),
@@ -73,6 +75,8 @@ IDENTIFIABLE = (
                  "joints[{i}].coulomb_velocity", "joint", "scale", (0.05, 2.0), 0.1, default=False),
     Identifiable("damping{n}", "modal damping ratio of link {n}'s modes",
                  "links[{i}].modal_damping", "link", "value", (0.0, 1.0), 0.01),
+    Identifiable("gauge_gain{n}", "calibration gain of strain gauge {n} / the arm file's",
+                 "sensors.strain_gauges[{i}].gain", "gauge", "scale", (0.25, 4.0), 0.1, default=False),
 )
 
 
@@ -148,7 +152,8 @@ def parameters_of(arm: ArmParams) -> list[Parameter]:
     """Every identifiable parameter this arm has (a field the arm lacks, e.g. a tip body, is skipped)."""
     out = []
     for row in IDENTIFIABLE:
-        count = {"arm": 1, "link": len(arm.links), "joint": len(arm.joints)}[row.per]
+        gauges = arm.sensors.strain_gauges if arm.sensors is not None else ()
+        count = {"arm": 1, "link": len(arm.links), "joint": len(arm.joints), "gauge": len(gauges)}[row.per]
         for i in range(count):
             if row.per == "arm":
                 fields = tuple(row.field.replace("[*]", f"[{k}]") for k in range(len(arm.links)))
