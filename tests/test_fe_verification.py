@@ -8,20 +8,23 @@ from scipy.optimize import brentq
 from fe_beam import converged_frequencies
 from flexarm_sim import ArmParams, FlexibleArm, JointParams, LinkParams
 from flexarm_sim.modes import clamped_free_roots, clamped_loaded_roots, mode_shapes
-from flexarm_sim.params import TipBody
+from flexarm_sim.params import MotorParams, TipBody
 
 L, RHO, EI = 0.9, 2.7, 310.0
 
 # The Quanser 2DSFL with its documented geometry (config_2dslf.m: L1, X1, T1, L2, X2, T2, Me,
-# M12, J12, J21 = Kg2² Jm2 + J2fix, M22, a22, b22), plate density 7850 kg/m³ (assumption), J12
-# read as the inertia about the shoulder axis of the elbow body at link 1's tip.
+# M12, J12, J2fix, Kg2, Jm2, M22, a22, b22), plate density 7850 kg/m³ (assumption), J12
+# read as the inertia about the shoulder axis of the elbow body at link 1's tip. With the joints
+# locked the elbow's rotor turns with link 1's tip frame: the FE load is J2fix + Jm2 (not Kg2² Jm2).
 _IN = 0.0254
 Q_L = (0.202, 0.20185)
 Q_RHO = (7850.0 * 3.0 * _IN * 0.050 * _IN, 7850.0 * 1.5 * _IN * 0.035 * _IN)
 Q_EI = (2.068427e11 * 3.0 * _IN * (0.050 * _IN) ** 3 / 12, 2.068427e11 * 1.5 * _IN * (0.035 * _IN) ** 3 / 12)
 Q_BODY1 = TipBody(1.578, 0.18028257 - 1.578 * 0.079**2 - 1.578 * 0.202**2, 0.0)
 Q_BODY2 = TipBody(0.157, 0.157 * (44.5e-3**2 + 22.4e-3**2) / 12, 0.0)
-Q_J21 = 50**2 * 1.03e-6 + 0.00044455
+Q_J2FIX, Q_KG2, Q_JM2 = 0.00044455, 50.0, 1.03e-6
+Q_MOTOR2 = MotorParams("current", gear_ratio=Q_KG2, torque_constant=0.0232, back_emf_constant=0.0232,
+                       efficiency=0.75, current_limit=1.2, voltage_limit=28.0, resistance=5.0, rotor_inertia=Q_JM2)
 
 
 def one_link(shape, modes, body):
@@ -31,11 +34,11 @@ def one_link(shape, modes, body):
 def quanser(shape, modes):
     links = [LinkParams(Q_L[0], Q_RHO[0], Q_EI[0], modes, shape, tip_body=Q_BODY1),
              LinkParams(Q_L[1], Q_RHO[1], Q_EI[1], modes, shape, tip_body=Q_BODY2)]
-    return FlexibleArm(ArmParams(links, [JointParams(1.0, 1.0), JointParams(1.0, 1.0, 0.0, Q_J21)]))
+    return FlexibleArm(ArmParams(links, [JointParams(1.0, 1.0), JointParams(hub_inertia=Q_J2FIX, motor=Q_MOTOR2)]))
 
 
 def quanser_fe(count):
-    bodies = {0: [(Q_BODY1.mass, Q_BODY1.offset, Q_BODY1.inertia), (0.0, 0.0, Q_J21)],
+    bodies = {0: [(Q_BODY1.mass, Q_BODY1.offset, Q_BODY1.inertia), (0.0, 0.0, Q_J2FIX + Q_JM2)],
               1: [(Q_BODY2.mass, Q_BODY2.offset, Q_BODY2.inertia)]}
     return converged_frequencies(list(zip(Q_L, Q_RHO, Q_EI)), bodies, count)
 
