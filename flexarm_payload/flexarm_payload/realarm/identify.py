@@ -38,9 +38,10 @@ from flexarm_sim.params import ArmParams, ParameterError
 @dataclass(frozen=True)
 class Identifiable:
     """One row of the table: ``{i}`` in ``name`` and ``field`` is the 1-based / 0-based index of
-    a link (``per="link"``), joint (``per="joint"``) or strain gauge (``per="gauge"``); ``per="arm"`` with ``field`` containing
-    ``[*]`` sets that field on every link. ``relative``: bounds and scale are multiples of the
-    arm file's value (a ``value`` parameter whose arm-file value is 0 is then unavailable)."""
+    a link (``per="link"``), joint (``per="joint"``) or strain gauge (``per="gauge"``);
+    ``per="arm"`` with ``field`` containing ``[*]`` sets that field on every link. ``relative``:
+    bounds and scale are multiples of the arm file's value (a ``value`` parameter whose arm-file
+    value is 0 is then unavailable)."""
 
     name: str
     description: str
