@@ -237,6 +237,18 @@ def tip_arm(tip_inertia=0.006, coulomb=(0.0, 0.0)) -> ArmParams:
     return dataclasses.replace(base, links=links, joints=joints, name="small_tip")
 
 
+def test_tip_offset_is_offered_off_by_default_and_moves_the_body():
+    documented = tip_arm()
+    offered = {p.name: p for p in ident.parameters_of(documented)}
+    assert "tip_offset1" in offered and "tip_offset2" not in offered and not offered["tip_offset1"].default
+    moved = ident.apply(documented, ident.select(documented, ["tip_offset1"]), [0.03])
+    assert moved.links[0].tip_body.offset == 0.03 and moved.links[0].tip_body.mass == 0.8
+    x = np.zeros(FlexibleArm(documented).n_dof)
+    # the body's mass further out: the joint-1 inertia grows by m ((L + d)² − L²)
+    gained = FlexibleArm(moved).mass_matrix(x)[0, 0] - FlexibleArm(documented).mass_matrix(x)[0, 0]
+    assert gained == pytest.approx(0.8 * ((0.5 + 0.03) ** 2 - 0.5**2), rel=1e-9)
+
+
 def test_synthetic_tip_inertia_and_coulomb_recovered():
     documented = tip_arm()
     names = [p.name for p in ident.parameters_of(documented)]

@@ -56,7 +56,8 @@ class Identifiable:
 
 #: The identifiable parameters (issue 11 item 7). ``density`` is off by default: the frequencies
 #: depend on EI/ρ, so with an EI factor per link it is identified only through the link masses
-#: (small against tip bodies); ask for it with ``--params``. ``coulomb_velocity`` (off by default):
+#: (small against tip bodies); ask for it with ``--params``. ``tip_offset`` (off by default): where a
+#: tip body's centre sits (the Quanser's end block: an assumption). ``coulomb_velocity`` (off by default):
 #: a smaller v_c sticks harder (a hub under a torque below τ_c creeps at about v_c) and costs
 #: substeps (the plant's rule counts the slope τ_c/v_c). ``gauge_gain`` (off by default): a gauge's
 #: calibration (Quanser's strain per volt is "estimated"); it scales the simulated reading, which a
@@ -68,6 +69,8 @@ IDENTIFIABLE = (
                  "links[{i}].flexural_rigidity", "link", "scale", (0.2, 5.0), 0.1),
     Identifiable("tip_inertia{n}", "rotary inertia of link {n}'s tip body (kg m^2)",
                  "links[{i}].tip_body.inertia", "link", "value", (0.2, 5.0), 0.1, relative=True),
+    Identifiable("tip_offset{n}", "offset of link {n}'s tip body's centre along the tip frame (m)",
+                 "links[{i}].tip_body.offset", "link", "value", (-0.05, 0.05), 0.01, default=False),
     Identifiable("viscous{n}", "viscous friction of joint {n} (N m s/rad)",
                  "joints[{i}].viscous_friction", "joint", "value", (0.0, 10.0), 0.1),
     Identifiable("coulomb{n}", "Coulomb friction of joint {n} (N m)",
