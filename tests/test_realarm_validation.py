@@ -134,7 +134,7 @@ DOCS = Path(__file__).resolve().parents[1] / "docs" / "real_arm"
 #: per stage (hub-angle deg, deflection-signal % of its RMS, current A), the targeted ring-downs (Hz)
 #: and which of the eight targets pass (validate's order: mode 1, mode 2, then per stage hub, deflection, current)
 SHIPPED = {
-    "fsf": ("psf", [(0.1252, 40.50, 0.04686), (0.1531, 52.28, 0.04318)], (1.7879, 4.8569),
+    "fsf": ("psf", [(0.1244, 40.52, 0.04718), (0.1527, 51.06, 0.04327)], (1.7879, 4.8535),
             [True, False, True, False, True, True, False, True]),
     "psf": ("fsf", [(0.2312, 31.91, 0.04905), (0.4424, 35.24, 0.09356)], (1.8417, 5.1810),
             [True, True, True, False, True, True, False, False]),
