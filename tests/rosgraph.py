@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from rclpy.exceptions import InvalidHandle
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from std_srvs.srv import Trigger
@@ -94,7 +95,12 @@ class Probe:
 
     def _spin(self):
         while not self._stop and rclpy.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except InvalidHandle:
+                # an entity the test thread destroyed while the executor built its wait set
+                # from a snapshot that still held it: the next spin builds it without
+                continue
 
     def subscribe(self, topic: Topic, qos=STREAM) -> None:
         """Keep every message on ``topic`` in ``messages[topic.name]``."""

@@ -1,5 +1,6 @@
 """The suite's own ROS environment (tests/conftest.py) is in force."""
 import os
+import time
 
 
 def test_process_env_is_loopback_and_private_domain():
@@ -47,3 +48,32 @@ def test_recorded_properties_reach_the_report_as_plain_python(record_property, r
         {"a": [1.5, [2, [0.5, 1.0]]]}
     assert type(conftest._plain(np.float64(1.5))) is float
     record_property("x", [np.float64(0.25)])
+
+
+def test_the_probe_keeps_spinning_while_the_test_destroys_its_entities():
+    """A publisher destroyed from the test thread while the probe's executor builds its wait set
+    raised InvalidHandle in the spin thread, which died: every later service call of the module's
+    probe went unanswered (seen in CI after test_a_flood_of_commands_is_applied_in_full). The race
+    is made certain here: a publisher's event handler destroyed while still among the node's
+    waitables is what the executor's snapshot of them held."""
+    import rclpy
+    from rosgraph import Probe
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    probe = Probe("destroy_race_probe")
+    try:
+        probe.node.create_service(Trigger, "destroy_race_ping",
+                                  lambda _req, res: setattr(res, "success", True) or res)
+        pub = probe.node.create_publisher(Float64MultiArray, "destroy_race", 10)
+        handler = pub.event_handlers[0]
+        handler.destroy()            # destruction requested, still waited on by the executor
+        time.sleep(0.3)              # several spins over the destroyed handler
+        probe.node.remove_waitable(handler)   # as destroy_publisher does, after the snapshot
+        assert probe._thread.is_alive()
+        assert probe.call(Trigger, "destroy_race_ping", Trigger.Request(), timeout=5.0).success
+        probe.node.add_waitable(handler)      # for destroy_publisher, which removes it again
+        probe.node.destroy_publisher(pub)
+    finally:
+        probe.close()
+        rclpy.try_shutdown()
