@@ -171,11 +171,11 @@ class FlexibleArm:
         # hub i rotates with link i; a tip body with its link's tip frame (θ_i + α_i); a geared
         # rotor with its stator (the frame joint i is mounted on, at angle θ_i − q_i) plus K_g q_i
         rot = [(angle[i], j.hub_inertia) for i, j in enumerate(p.joints) if j.hub_inertia > 0.0]
-        for i, j in enumerate(p.joints):
-            if j.drive.rotor_inertia > 0.0:
+        for i, drive in enumerate(j.drive for j in p.joints):
+            if drive.rotor_inertia > 0.0:
                 rotor = angle[i].copy()
-                rotor[i] += j.drive.gear_ratio - 1.0
-                rot.append((rotor, j.drive.rotor_inertia))
+                rotor[i] += drive.gear_ratio - 1.0
+                rot.append((rotor, drive.rotor_inertia))
         rot += [(angle[i] + slope[i], lp.tip_body.inertia) for i, lp in enumerate(p.links)
                 if lp.tip_body is not None and lp.tip_body.inertia > 0.0]
         rot_omega = np.array([row for row, _ in rot])

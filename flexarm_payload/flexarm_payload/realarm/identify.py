@@ -155,9 +155,10 @@ def _available(arm: ArmParams, path: str) -> bool:
 def parameters_of(arm: ArmParams) -> list[Parameter]:
     """Every identifiable parameter this arm has (a field the arm lacks, e.g. a tip body, is skipped)."""
     out = []
+    gauges = arm.sensors.strain_gauges if arm.sensors is not None else ()
+    counts = {"arm": 1, "link": len(arm.links), "joint": len(arm.joints), "gauge": len(gauges)}
     for row in IDENTIFIABLE:
-        gauges = arm.sensors.strain_gauges if arm.sensors is not None else ()
-        count = {"arm": 1, "link": len(arm.links), "joint": len(arm.joints), "gauge": len(gauges)}[row.per]
+        count = counts[row.per]
         for i in range(count):
             if row.per == "arm":
                 fields = tuple(row.field.replace("[*]", f"[{k}]") for k in range(len(arm.links)))
